@@ -1,0 +1,149 @@
+"""TaylorFlow: the paper's Taylor-series flow (Sec. IV) with its exact Jacobian and Hessian."""
+from __future__ import annotations
+
+import numpy as np
+
+from bo_ddp_gym.integrators.build import load_or_build
+from bo_ddp_gym.integrators.inputs import as_batch, as_sequence
+from bo_ddp_gym.models.base import DynamicsModel
+
+BACKENDS = ("auto", "c", "numpy")
+
+
+class TaylorFlow:
+    """F(x, u, τ) = Σ_{q=0}^{p} τ^q/q!·Ψ_q(x, u), eq. (14), with u held over the step.
+
+    `derivatives` returns the exact first and second derivatives of this truncated polynomial with
+    respect to z = [x, u, τ] (Sec. IV-B), so they are exact for the map a planner optimizes.
+    The symbolic work is done once per (model, parameters, order) and cached on disk.
+
+    backend: 'c' (compiled kernel, the fast path), 'numpy' (the generated numpy reference) or
+    'auto' (C when a compiler is available).
+    """
+
+    def __init__(self, model: DynamicsModel, order: int = 4, backend: str = "auto") -> None:
+        if not isinstance(order, (int, np.integer)) or isinstance(order, bool) or order < 1:
+            raise ValueError(f"order must be an integer >= 1, got {order!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.model = model
+        self.order = int(order)
+        self.n, self.m = model.n, model.m
+        self.nz = self.n + self.m + 1
+        code = load_or_build(model, self.order, compiled=backend != "numpy")
+        if backend == "c" and code.lib is None:
+            raise RuntimeError("backend='c' requested but the C kernel could not be built")
+        self._py = code.py
+        self._lib = code.lib
+        self.backend = "c" if code.lib is not None else "numpy"
+        self.built_now = code.built
+        self._outputs = list(code.py.DERIV_OUTPUTS)
+
+    def __repr__(self) -> str:
+        return f"TaylorFlow({self.model!r}, order={self.order}, backend={self.backend!r})"
+
+    def __reduce__(self):
+        return (type(self), (self.model, self.order, self.backend))
+
+    # --- the flow ------------------------------------------------------------------------
+    def step(self, x, u, tau) -> np.ndarray:
+        """x_next = F(x, u, τ); x (n,) or (K, n), u (m,) or (K, m), τ scalar or (K,)."""
+        x, u, tau, batched = as_batch(x, u, tau, self.n, self.m)
+        out = self._step_checked(x, u, tau)
+        return out if batched else out[0]
+
+    def _step_checked(self, x: np.ndarray, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The flow on already validated contiguous float64 arrays x (K, n), u (K, m), τ (K,)."""
+        K = x.shape[0]
+        if self._lib is not None:
+            x, u, tau = (np.ascontiguousarray(a) for a in (x, u, tau))
+            out = np.empty((K, self.n))
+            self._lib.boddp_step(K, x.ctypes.data, u.ctypes.data, tau.ctypes.data, out.ctypes.data)
+            return out
+        return self._step_numpy(x, u, tau)
+
+    def _columns(self, x: np.ndarray, u: np.ndarray) -> list:
+        return [x[:, i] for i in range(self.n)] + [u[:, j] for j in range(self.m)]
+
+    def _step_numpy(self, x: np.ndarray, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        K, n, p = x.shape[0], self.n, self.order
+        terms = self._py.flow_terms(*self._columns(x, u))
+        out = x.copy()
+        coeff = np.ones(K)
+        for q in range(1, p + 1):
+            coeff = coeff * tau / q
+            for i in range(n):
+                out[:, i] += coeff * terms[(q - 1) * n + i]
+        return out
+
+    def rollout(self, x0, U, T) -> np.ndarray:
+        """States X (N+1, n) from x0 (n,) under controls U (N, m) and steps T (N,)."""
+        x0, U, T = as_sequence(x0, U, T, self.n, self.m)
+        N = U.shape[0]
+        X = np.empty((N + 1, self.n))
+        if self._lib is not None:
+            self._lib.boddp_rollout(N, x0.ctypes.data, U.ctypes.data, T.ctypes.data, X.ctypes.data)
+            return X
+        X[0] = x0
+        for k in range(N):
+            X[k + 1] = self._step_numpy(X[k : k + 1], U[k : k + 1], T[k : k + 1])[0]
+        return X
+
+    # --- derivatives ---------------------------------------------------------------------
+    def derivatives(self, x, u, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F, F_z, F_zz) with z = [x, u, τ]: shapes (K, n), (K, n, nz), (K, n, nz, nz), nz = n+m+1.
+
+        A single point (no batch axis) gives arrays without the batch axis.
+        """
+        x, u, tau, batched = as_batch(x, u, tau, self.n, self.m)
+        if self._lib is not None:
+            F, Fz, Fzz = self._derivatives_c(x, u, tau)
+        else:
+            F, Fz, Fzz = self._derivatives_numpy(x, u, tau)
+        if batched:
+            return F, Fz, Fzz
+        return F[0], Fz[0], Fzz[0]
+
+    def _derivatives_c(self, x, u, tau):
+        K, n, nz = x.shape[0], self.n, self.nz
+        x, u, tau = (np.ascontiguousarray(a) for a in (x, u, tau))
+        F = np.empty((K, n))
+        Fz = np.zeros((K, n, nz))
+        Fzz = np.zeros((K, n, nz, nz))
+        self._lib.boddp_derivatives(K, x.ctypes.data, u.ctypes.data, tau.ctypes.data,
+                                    F.ctypes.data, Fz.ctypes.data, Fzz.ctypes.data)
+        return F, Fz, Fzz
+
+    def _derivatives_numpy(self, x, u, tau):
+        """Reference assembly of Sec. IV-B: with c_q = τ^q/q!,
+        F = x + Σ c_q Ψ_q,  F_ξ = I + Σ c_q J(Ψ_q),  F_τ = Σ c_{q-1} Ψ_q,
+        F_ξξ = Σ c_q H(Ψ_q),  F_ξτ = Σ c_{q-1} J(Ψ_q),  F_ττ = Σ c_{q-2} Ψ_q."""
+        K, n, nz, p = x.shape[0], self.n, self.nz, self.order
+        t = nz - 1
+        c = [np.ones(K)]
+        for q in range(1, p + 1):
+            c.append(c[-1] * tau / q)
+        values = self._py.derivative_terms(*self._columns(x, u))
+        F = x.copy()
+        Fz = np.zeros((K, n, nz))
+        Fzz = np.zeros((K, n, nz, nz))
+        Fz[:, np.arange(n), np.arange(n)] = 1.0
+        for key, v in zip(self._outputs, values):
+            kind, q = key[0], key[1]
+            if kind == "psi":
+                i = key[2]
+                F[:, i] += c[q] * v
+                Fz[:, i, t] += c[q - 1] * v
+                if q >= 2:
+                    Fzz[:, i, t, t] += c[q - 2] * v
+            elif kind == "jac":
+                _, _, i, a = key
+                Fz[:, i, a] += c[q] * v
+                Fzz[:, i, a, t] += c[q - 1] * v
+                Fzz[:, i, t, a] += c[q - 1] * v
+            else:
+                _, _, i, a, b = key
+                Fzz[:, i, a, b] += c[q] * v
+                if a != b:
+                    Fzz[:, i, b, a] += c[q] * v
+        return F, Fz, Fzz

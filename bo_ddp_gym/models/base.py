@@ -1,0 +1,112 @@
+"""The common shape of a dynamics model: names, a symbolic vector field, bounds and paper defaults.
+
+A model is written once and used everywhere: the integrators generate their numeric code from
+`vector_field()`, the environments and the planner read bounds, start and target from it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+import sympy
+
+
+class DynamicsModel:
+    """A continuous-time control system dx/dt = f(x, u) with u held constant over a step.
+
+    Subclasses set `name`, `state_names`, `control_names`, a frozen dataclass of parameters,
+    the default start/target and control bounds, and implement `_vector_field`.
+    """
+
+    name: ClassVar[str]
+    state_names: ClassVar[tuple[str, ...]]
+    control_names: ClassVar[tuple[str, ...]]
+    Params: ClassVar[type]
+
+    def __init__(self, params: Any = None, **overrides: Any) -> None:
+        if params is None:
+            params = self.Params()
+        if not isinstance(params, self.Params):
+            raise TypeError(f"params must be a {self.Params.__name__}, got {type(params).__name__}")
+        if overrides:
+            names = {f.name for f in dataclasses.fields(self.Params)}
+            unknown = sorted(set(overrides) - names)
+            if unknown:
+                raise TypeError(f"unknown parameter(s) {unknown} for {self.name}; known: {sorted(names)}")
+            params = dataclasses.replace(params, **overrides)
+        self.params = params
+        self.x_sym = tuple(sympy.Symbol(s, real=True) for s in self.state_names)
+        self.u_sym = tuple(sympy.Symbol(s, real=True) for s in self.control_names)
+        self._f_sym: sympy.Matrix | None = None
+
+    # --- sizes -----------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        """Number of controls (without τ)."""
+        return len(self.control_names)
+
+    # --- dynamics --------------------------------------------------------------------------
+    def _vector_field(self, x: Sequence[sympy.Symbol], u: Sequence[sympy.Symbol]) -> list:
+        raise NotImplementedError
+
+    def vector_field(self) -> sympy.Matrix:
+        """f(x, u) as an (n, 1) sympy Matrix in the symbols `x_sym`, `u_sym`."""
+        if self._f_sym is None:
+            f = sympy.Matrix(self._vector_field(self.x_sym, self.u_sym))
+            if f.shape != (self.n, 1):
+                raise RuntimeError(f"{self.name}: vector field has shape {f.shape}, expected ({self.n}, 1)")
+            self._f_sym = f
+        return self._f_sym
+
+    def cache_key(self) -> str:
+        """A hash of everything that determines generated code: the vector field with parameters in."""
+        text = f"{type(self).__name__}|{self.state_names}|{self.control_names}|{sympy.srepr(self.vector_field())}"
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+    # --- paper defaults (subclasses override) ----------------------------------------------
+    @property
+    def x_start(self) -> np.ndarray:
+        """Default start state, shape (n,)."""
+        raise NotImplementedError
+
+    @property
+    def x_target(self) -> np.ndarray:
+        """Default target state, shape (n,)."""
+        raise NotImplementedError
+
+    @property
+    def u_lower(self) -> np.ndarray:
+        """Lower control bound, shape (m,)."""
+        raise NotImplementedError
+
+    @property
+    def u_upper(self) -> np.ndarray:
+        """Upper control bound, shape (m,)."""
+        raise NotImplementedError
+
+    @property
+    def u_ref(self) -> np.ndarray:
+        """Control reference of the energy term (u − u_ref)ᵀ(u − u_ref)·τ; zero unless overridden."""
+        return np.zeros(self.m)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.params))
+
+    def __getstate__(self) -> dict:
+        return {"params": self.params}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["params"])
