@@ -10,7 +10,9 @@ directory to regenerate. A later process only loads them.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import types
@@ -24,11 +26,25 @@ from bo_ddp_gym.integrators.cache import cache_dir, write_atomic
 from bo_ddp_gym.integrators.symbolic import augmented_symbols, taylor_terms
 from bo_ddp_gym.models.base import DynamicsModel
 
-GENERATOR_VERSION = "4"
+GENERATOR_VERSION = "8"
+
+
+CFLAGS = ["-O2", "-march=native", "-ffp-contract=fast", "-fno-math-errno", "-fPIC", "-shared"]
 
 
 def _stem(model: DynamicsModel, order: int) -> str:
     return f"{model.name}-p{order}-{model.cache_key()}-g{GENERATOR_VERSION}"
+
+
+def _machine_tag() -> str:
+    """The compiled kernel uses -march=native: tie it to this CPU and these flags."""
+    cpu = platform.machine() + platform.processor()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu += next((line for line in fh if line.startswith(("model name", "flags"))), "")
+    except OSError:
+        pass
+    return hashlib.sha256((cpu + " ".join(CFLAGS)).encode()).hexdigest()[:8]
 
 
 def _deriv_outputs(terms) -> list[tuple]:
@@ -147,10 +163,22 @@ def _c_source(model: DynamicsModel, order: int, terms, deriv_outputs: list) -> s
     for (i, a), parts in fz.items():
         op = "+=" if a == i else "="
         src.append(f"    Fzk[{i * nz + a}] {op} " + " + ".join(parts) + ";")
+    mirror = []
     for (i, a, b), parts in fzz.items():
         src.append(f"    Fzzk[{(i * nz + a) * nz + b}] = " + " + ".join(parts) + ";")
         if a != b:
-            src.append(f"    Fzzk[{(i * nz + b) * nz + a}] = Fzzk[{(i * nz + a) * nz + b}];")
+            mirror.append(((i * nz + b) * nz + a, (i * nz + a) * nz + b))
+    # the lower half is copied from memory in a separate function: inlined, gcc may recompute a value
+    # with different FMA contraction and break the exact symmetry of F_zz
+    src.append("    mirror_hessian(Fzzk);")
+    mirror = mirror or [(0, 0)]  # keeps the C arrays non-empty; copying an entry onto itself is harmless
+    mirror_fn = ["static const int MIRROR_DST[] = {" + ", ".join(str(d) for d, _ in mirror) + "};",
+                 "static const int MIRROR_SRC[] = {" + ", ".join(str(s_) for _, s_ in mirror) + "};",
+                 "static __attribute__((noinline)) void mirror_hessian(double* H) {",
+                 f"    for (int j = 0; j < {len(mirror)}; ++j) H[MIRROR_DST[j]] = H[MIRROR_SRC[j]];",
+                 "}", ""]
+    at = src.index("void boddp_derivatives(int K, const double* xs, const double* us, const double* taus,")
+    src[at:at] = mirror_fn
     src += ["  }", "}", ""]
     return "\n".join(src)
 
@@ -160,7 +188,7 @@ def _compile(c_path: Path, so_path: Path) -> None:
     if cc is None:
         raise RuntimeError("no C compiler found (set CC)")
     tmp = so_path.with_name(so_path.name + f".{os.getpid()}.tmp")
-    cmd = [cc, "-O2", "-fPIC", "-shared", "-fno-math-errno", "-o", str(tmp), str(c_path), "-lm"]
+    cmd = [cc, *CFLAGS, "-o", str(tmp), str(c_path), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"C compilation failed ({' '.join(cmd)}):\n{res.stderr[-2000:]}")
@@ -186,13 +214,21 @@ def _load_c(so_path: Path) -> ctypes.CDLL:
 
 
 class GeneratedCode:
-    """The loaded kernels of one (model, order): `py` (numpy module) and `lib` (ctypes, or None)."""
+    """The loaded kernels of one (model, order): `py` (numpy module, loaded on first use) and `lib`
+    (ctypes, or None)."""
 
-    def __init__(self, py: types.ModuleType, lib: ctypes.CDLL | None, stem: str, built: bool):
-        self.py = py
+    def __init__(self, py_path: Path, lib: ctypes.CDLL | None, stem: str, built: bool):
+        self.py_path = py_path
         self.lib = lib
         self.stem = stem
         self.built = built  # True when this process generated the code (a cache miss)
+        self._py: types.ModuleType | None = None
+
+    @property
+    def py(self) -> types.ModuleType:
+        if self._py is None:
+            self._py = _load_python(self.py_path)
+        return self._py
 
 
 _LOADED: dict[tuple, GeneratedCode] = {}
@@ -209,7 +245,8 @@ def load_or_build(model: DynamicsModel, order: int, compiled: bool = True) -> Ge
     if key in _LOADED:
         return _LOADED[key]
     directory = cache_dir()
-    py_path, c_path, so_path = (directory / f"{stem}{ext}" for ext in (".py", ".c", ".so"))
+    py_path, c_path = directory / f"{stem}.py", directory / f"{stem}.c"
+    so_path = directory / f"{stem}-{_machine_tag()}.so"
     built = False
     if not py_path.exists() or (compiled and not c_path.exists()):
         terms = taylor_terms(model, order)
@@ -226,7 +263,7 @@ def load_or_build(model: DynamicsModel, order: int, compiled: bool = True) -> Ge
             lib = _load_c(so_path)
         except (RuntimeError, OSError) as err:
             warnings.warn(f"bo_ddp_gym: compiled kernel unavailable, using numpy ({err})", RuntimeWarning, stacklevel=2)
-    code = GeneratedCode(_load_python(py_path), lib, stem, built)
+    code = GeneratedCode(py_path, lib, stem, built)
     _LOADED[key] = code
     return code
 
@@ -236,16 +273,25 @@ def clear_loaded() -> None:
     _LOADED.clear()
 
 
-def vector_field_function(model: DynamicsModel):
-    """A numpy function f(x, u) → ẋ, batched over leading axes (for RK4 and ODE solvers)."""
+def vector_field_source(model: DynamicsModel) -> str:
+    """Source of `f(xi_0, ..., xi_{n+m-1}) -> list of n entries` using only `np.<func>` calls.
+
+    Executed with `np` bound to numpy, torch or jax.numpy it gives that library's vector field
+    (the benchmarks use this to differentiate the same model with autodiff).
+    """
     xi, f = augmented_symbols(model)
     stmts, outs = codegen.straight_line(f, xi, "py")
     args = ", ".join(str(s) for s in xi)
-    src = "import numpy as np\n" + f"def f({args}):\n" + "".join(f"    {s}\n" for s in stmts)
-    src += "    return [" + ", ".join(outs) + "]\n"
-    namespace: dict = {}
-    exec(compile(src, f"<vector field of {model.name}>", "exec"), namespace)
+    src = f"def f({args}):\n" + "".join(f"    {s}\n" for s in stmts)
+    return src + "    return [" + ", ".join(outs) + "]\n"
+
+
+def vector_field_function(model: DynamicsModel):
+    """A numpy function f(x, u) → ẋ, batched over leading axes (for RK4 and ODE solvers)."""
+    namespace: dict = {"np": np}
+    exec(compile(vector_field_source(model), f"<vector field of {model.name}>", "exec"), namespace)
     raw = namespace["f"]
+
     def vector_field(x, u):
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
@@ -254,4 +300,3 @@ def vector_field_function(model: DynamicsModel):
         return np.stack([np.broadcast_to(v, shape) for v in raw(*cols)], axis=-1)
 
     return vector_field
-

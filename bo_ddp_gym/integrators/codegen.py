@@ -85,7 +85,7 @@ def straight_line(exprs: list, inputs: list, lang: str) -> tuple[list[str], list
     return stmts, outs
 
 
-def c_program(fname: str, exprs: list, inputs: list, chunk: int = 250) -> str:
+def c_program(fname: str, exprs: list, inputs: list, chunk: int = 100) -> str:
     """A C function `void fname(const double* xi, double* t, double* o)` evaluating `exprs` into o.
 
     The CSE'd statements are split into small non-inlined functions writing temporaries to the

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from bo_ddp_gym.integrators.build import vector_field_function
 from bo_ddp_gym.integrators.inputs import as_batch, as_sequence
@@ -57,6 +56,8 @@ class ExactFlow(_FlowBase):
         return (type(self), (self.model, self.rtol, self.atol))
 
     def _step_checked(self, x, u, tau):
+        from scipy.integrate import solve_ivp  # deferred: scipy.integrate costs 0.5 s to import
+
         out = x.copy()
         for k in range(x.shape[0]):
             if tau[k] == 0.0:

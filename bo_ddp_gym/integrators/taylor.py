@@ -33,11 +33,10 @@ class TaylorFlow:
         code = load_or_build(model, self.order, compiled=backend != "numpy")
         if backend == "c" and code.lib is None:
             raise RuntimeError("backend='c' requested but the C kernel could not be built")
-        self._py = code.py
+        self._code = code
         self._lib = code.lib
         self.backend = "c" if code.lib is not None else "numpy"
         self.built_now = code.built
-        self._outputs = list(code.py.DERIV_OUTPUTS)
 
     def __repr__(self) -> str:
         return f"TaylorFlow({self.model!r}, order={self.order}, backend={self.backend!r})"
@@ -67,7 +66,7 @@ class TaylorFlow:
 
     def _step_numpy(self, x: np.ndarray, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         K, n, p = x.shape[0], self.n, self.order
-        terms = self._py.flow_terms(*self._columns(x, u))
+        terms = self._code.py.flow_terms(*self._columns(x, u))
         out = x.copy()
         coeff = np.ones(K)
         for q in range(1, p + 1):
@@ -123,12 +122,12 @@ class TaylorFlow:
         c = [np.ones(K)]
         for q in range(1, p + 1):
             c.append(c[-1] * tau / q)
-        values = self._py.derivative_terms(*self._columns(x, u))
+        values = self._code.py.derivative_terms(*self._columns(x, u))
         F = x.copy()
         Fz = np.zeros((K, n, nz))
         Fzz = np.zeros((K, n, nz, nz))
         Fz[:, np.arange(n), np.arange(n)] = 1.0
-        for key, v in zip(self._outputs, values):
+        for key, v in zip(self._code.py.DERIV_OUTPUTS, values):
             kind, q = key[0], key[1]
             if kind == "psi":
                 i = key[2]
