@@ -1,6 +1,19 @@
-"""bo-ddp-gym: Gymnasium environments whose action includes the step duration τ, and their models."""
+"""bo-ddp-gym: Gymnasium environments whose action includes the step duration τ, and their models.
+
+Importing the package registers BODDP-Car-v0, BODDP-Quadcopter-v0 and BODDP-CartPole-v0 with Gymnasium
+(Gymnasium 1.x no longer reads plugin entry points), so `gym.make("bo_ddp_gym:BODDP-Car-v0")` works too.
+"""
+import gymnasium as _gym
+
+from bo_ddp_gym.envs import ENV_IDS as _ENV_IDS
 from bo_ddp_gym.integrators import ExactFlow, RK4Flow, TaylorFlow
 from bo_ddp_gym.models import Car, CartPole, Quadcopter, make_model
+from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
+
+for _id, _entry in _ENV_IDS.items():
+    if _id not in _gym.registry:
+        _gym.register(id=_id, entry_point=_entry, disable_env_checker=False)
 
 __version__ = "0.1.0"
-__all__ = ["TaylorFlow", "RK4Flow", "ExactFlow", "Car", "CartPole", "Quadcopter", "make_model"]
+__all__ = ["TaylorFlow", "RK4Flow", "ExactFlow", "Car", "CartPole", "Quadcopter", "make_model", "Task",
+           "car_task", "quadcopter_task", "cartpole_task"]

@@ -1,0 +1,8 @@
+"""Gymnasium environments with the step duration τ in the action."""
+from bo_ddp_gym.envs.systems import CarEnv, CartPoleEnv, QuadcopterEnv, build_task
+from bo_ddp_gym.envs.timed_env import TimedControlEnv
+
+ENV_IDS = {"BODDP-Car-v0": "bo_ddp_gym.envs:CarEnv", "BODDP-Quadcopter-v0": "bo_ddp_gym.envs:QuadcopterEnv",
+           "BODDP-CartPole-v0": "bo_ddp_gym.envs:CartPoleEnv"}
+
+__all__ = ["TimedControlEnv", "CarEnv", "QuadcopterEnv", "CartPoleEnv", "build_task", "ENV_IDS"]

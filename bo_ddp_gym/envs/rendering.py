@@ -1,0 +1,123 @@
+"""Frames of the environments (matplotlib): car top-down, quadcopter in 3-D, cart-pole side view."""
+from __future__ import annotations
+
+import numpy as np
+
+SIZE_PX = (480, 480)
+
+
+class Renderer:
+    """Draws one frame per call; `draw` returns a uint8 (H, W, 3) array."""
+
+    def __init__(self, model, human: bool = False) -> None:
+        import matplotlib
+
+        if not human:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.plt = plt
+        self.model = model
+        self.human = human
+        dpi = 80
+        if human:
+            self.fig = plt.figure(figsize=(SIZE_PX[0] / dpi, SIZE_PX[1] / dpi), dpi=dpi)
+        else:
+            from matplotlib.figure import Figure
+
+            self.fig = Figure(figsize=(SIZE_PX[0] / dpi, SIZE_PX[1] / dpi), dpi=dpi)
+            FigureCanvasAgg(self.fig)
+        projection = "3d" if model.name == "quadcopter" else None
+        self.ax = self.fig.add_subplot(1, 1, 1, projection=projection)
+
+    def draw(self, path: np.ndarray, target: np.ndarray, k: int, horizon: int, time: float) -> np.ndarray:
+        ax = self.ax
+        ax.clear()
+        {"car": _car, "quadcopter": _quadcopter, "cartpole": _cartpole}[self.model.name](ax, path, target, self.model)
+        ax.set_title(f"{self.model.name}  step {k}/{horizon}  t = {time:.2f} s")
+        self.fig.canvas.draw()
+        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        if self.human:
+            self.plt.pause(0.001)
+        return frame
+
+    def close(self) -> None:
+        if self.human:
+            self.plt.close(self.fig)
+
+
+def _car(ax, path, target, model):
+    x, y, phi = path[-1, 0], path[-1, 1], path[-1, 2]
+    ax.plot(path[:, 0], path[:, 1], "-", color="tab:blue", lw=1.5, label="path")
+    ax.plot(path[0, 0], path[0, 1], "o", color="tab:red", label="start")
+    ax.plot(target[0], target[1], "o", color="navy", ms=9, label="target")
+    ax.arrow(target[0], target[1], 0.3 * np.sin(target[2]), 0.3 * np.cos(target[2]), color="navy", width=0.01)
+    # the car: a triangle pointing along the heading (φ from north towards east)
+    fwd = np.array([np.sin(phi), np.cos(phi)])
+    side = np.array([fwd[1], -fwd[0]])
+    pts = np.array([[x, y] + 0.25 * fwd, [x, y] - 0.12 * fwd + 0.1 * side, [x, y] - 0.12 * fwd - 0.1 * side])
+    ax.fill(pts[:, 0], pts[:, 1], color="tab:orange", label="car")
+    lo = np.minimum(path[:, :2].min(0), target[:2]) - 0.6
+    hi = np.maximum(path[:, :2].max(0), target[:2]) + 0.6
+    c, r = (lo + hi) / 2, max(hi - lo) / 2
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def _rotation(phi, th, psi):
+    c, s = np.cos, np.sin
+    return np.array([
+        [c(psi) * c(th), c(psi) * s(th) * s(phi) - s(psi) * c(phi), c(psi) * s(th) * c(phi) + s(psi) * s(phi)],
+        [s(psi) * c(th), s(psi) * s(th) * s(phi) + c(psi) * c(phi), s(psi) * s(th) * c(phi) - c(psi) * s(phi)],
+        [-s(th), c(th) * s(phi), c(th) * c(phi)],
+    ])
+
+
+def _quadcopter(ax, path, target, model):
+    p = path[-1]
+    ax.plot(path[:, 0], path[:, 1], path[:, 2], "-", color="tab:blue", lw=1.5, label="path")
+    ax.scatter(*path[0, :3], color="tab:red", label="start")
+    ax.scatter(*target[:3], color="navy", s=60, label="target")
+    R = _rotation(*p[3:6])
+    arm = 0.3
+    for body, color in [((arm, 0, 0), "k"), ((0, arm, 0), "tab:orange")]:
+        d = R @ np.array(body)
+        ax.plot(*np.stack([p[:3] - d, p[:3] + d]).T, color=color, lw=3)
+    up = R @ np.array([0, 0, 0.2])
+    ax.plot(*np.stack([p[:3], p[:3] + up]).T, color="tab:green", lw=1.5)
+    pts = np.vstack([path[:, :3], target[None, :3]])
+    lo, hi = pts.min(0) - 0.5, pts.max(0) + 0.5
+    c, r = (lo + hi) / 2, max(hi - lo) / 2
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(max(c[2] - r, -0.5), c[2] + r)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def _cartpole(ax, path, target, model):
+    from matplotlib.patches import Rectangle
+
+    x, th = path[-1, 0], path[-1, 1]
+    length = 2 * model.params.half_length  # the full pole
+    ax.axhline(0.0, color="gray", lw=1)
+    ax.add_patch(Rectangle((x - 0.25, -0.1), 0.5, 0.2, color="tab:orange"))
+    tip = np.array([x + length * np.sin(th), length * np.cos(th)])
+    ax.plot([x, tip[0]], [0, tip[1]], color="tab:brown", lw=4)
+    tips = np.stack([path[:, 0] + length * np.sin(path[:, 1]), length * np.cos(path[:, 1])], 1)
+    ax.plot(tips[:, 0], tips[:, 1], "-", color="tab:blue", lw=1, alpha=0.6, label="pole tip path")
+    ax.plot(target[0] + length * np.sin(target[1]), length * np.cos(target[1]), "o", color="navy", ms=9,
+            label="target tip")
+    ax.set_xlim(x - 2 * length - 0.5, x + 2 * length + 0.5)
+    ax.set_ylim(-1.5 * length, 1.5 * length)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.legend(loc="lower right", fontsize=8)

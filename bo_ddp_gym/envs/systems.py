@@ -1,0 +1,66 @@
+"""The registered environments: the paper's car and quadcopter, and the Fig. 2 cart-pole."""
+from __future__ import annotations
+
+from typing import Callable
+
+from bo_ddp_gym.envs.timed_env import TimedControlEnv
+from bo_ddp_gym.models import DynamicsModel
+from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
+
+
+def build_task(factory: Callable[..., Task], default_ratio: float, *, w_e=None, w_t=None, w_f=None,
+               w_t_over_w_e=None, horizon=None, start=None, target=None, tau_max=None, tau_min=None,
+               model: DynamicsModel | None = None) -> Task:
+    """The paper's task from `factory`, with the keywords that were given overriding its defaults."""
+    if w_t_over_w_e is not None and (w_e is not None or w_t is not None):
+        raise ValueError("give either w_t_over_w_e or (w_e, w_t), not both")
+    task = factory(default_ratio if w_t_over_w_e is None else w_t_over_w_e, **({"model": model} if model else {}))
+    changes = {k: v for k, v in dict(w_e=w_e, w_t=w_t, w_f=w_f, horizon=horizon, x_start=start, x_target=target,
+                                     tau_max=tau_max, tau_min=tau_min).items() if v is not None}
+    if "tau_max" in changes and "tau_init" not in changes:
+        changes["tau_init"] = min(task.tau_init, float(changes["tau_max"]))
+    return task.replace(**changes) if changes else task
+
+
+class _SystemEnv(TimedControlEnv):
+    task_factory: Callable[..., Task]
+    default_ratio: float
+
+    def __init__(self, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None, start=None, target=None,
+                 tau_max=None, tau_min=None, model=None, order: int = 4, integrator: str = "taylor", noise=0.0,
+                 reward_shaping=None, randomize_start: bool = False, render_mode=None) -> None:
+        task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
+                          w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
+                          tau_max=tau_max, tau_min=tau_min, model=model)
+        super().__init__(task, order=order, integrator=integrator, noise=noise, reward_shaping=reward_shaping,
+                         randomize_start=randomize_start, render_mode=render_mode)
+
+
+class CarEnv(_SystemEnv):
+    """BODDP-Car-v0: the paper's car (Sec. V-A), default w_t/w_e = 1, w_f = 5000, N = 100, τ ≤ 0.1 s.
+
+    randomize_start draws x, y ∈ ±0.5 m and φ ∈ ±π/4 around the origin, at rest.
+    """
+
+    task_factory = staticmethod(car_task)
+    default_ratio = 1.0
+
+
+class QuadcopterEnv(_SystemEnv):
+    """BODDP-Quadcopter-v0: the paper's quadcopter (Sec. V-B), default w_t/w_e = 199, energy (u − u_hov)²·τ.
+
+    randomize_start draws the position in ±0.5 m around the origin, at rest and level.
+    """
+
+    task_factory = staticmethod(quadcopter_task)
+    default_ratio = 199.0
+
+
+class CartPoleEnv(_SystemEnv):
+    """BODDP-CartPole-v0: swing the Fig. 2 cart-pole up from hanging, default w_t/w_e = 1, w_f = 1000.
+
+    randomize_start draws x ∈ ±0.5 m and θ ∈ π ± 0.3 rad, at rest.
+    """
+
+    task_factory = staticmethod(cartpole_task)
+    default_ratio = 1.0

@@ -1,0 +1,171 @@
+"""The planning task of the paper's eq. (9), shared by the environments and the planner.
+
+A `Task` holds a model, the horizon N, start and target, the weights (w_e, w_t, w_f), the control and τ
+bounds, the rule-(11) threshold τ_min and the planner's per-iteration τ trust region. Its cost
+functions are the only implementation of eq. (9) in the project: the env's reward is their negative
+and the planner minimizes them, so a plan's cost and its replayed return agree to round-off.
+Paper defaults are one call away: `car_task(w_t_over_w_e=1.0)`, `quadcopter_task(...)`, `cartpole_task(...)`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from bo_ddp_gym.models import Car, CartPole, DynamicsModel, Quadcopter
+
+
+def _vector(name: str, value, size: int) -> np.ndarray:
+    arr = np.array(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _scalar(name: str, value, minimum: float = 0.0, strict: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < minimum or (strict and v == minimum):
+        rel = ">" if strict else ">="
+        raise ValueError(f"{name} must be finite and {rel} {minimum}, got {value!r}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Task:
+    """Eq. (9): minimize Σ_k w_e·(u_k−u_ref)ᵀ(u_k−u_ref)·τ_k + w_t·τ_k + w_f·‖x_N − x_target‖².
+
+    u_lower ≤ u ≤ u_upper, 0 ≤ τ ≤ tau_max; τ ≤ tau_min is set to 0 (rule 11); tau_trust is the
+    planner's δτ (±, per iteration); tau_init the initial uniform step; start_spread the half-widths of
+    the uniform box around x_start that environments draw from with `randomize_start`.
+    """
+
+    model: DynamicsModel
+    horizon: int
+    x_start: np.ndarray
+    x_target: np.ndarray
+    w_e: float
+    w_t: float
+    w_f: float
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    tau_max: float
+    tau_min: float
+    tau_trust: float
+    tau_init: float
+    u_ref: np.ndarray
+    start_spread: np.ndarray
+
+    def __post_init__(self) -> None:
+        n, m = self.model.n, self.model.m
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {self.horizon!r}")
+        set_ = object.__setattr__
+        set_(self, "horizon", int(self.horizon))
+        for name, size in [("x_start", n), ("x_target", n), ("u_lower", m), ("u_upper", m), ("u_ref", m),
+                           ("start_spread", n)]:
+            set_(self, name, _vector(name, getattr(self, name), size))
+        for name in ("w_e", "w_t", "w_f"):
+            set_(self, name, _scalar(name, getattr(self, name)))
+        set_(self, "tau_max", _scalar("tau_max", self.tau_max, strict=True))
+        set_(self, "tau_min", _scalar("tau_min", self.tau_min))
+        set_(self, "tau_trust", _scalar("tau_trust", self.tau_trust, strict=True))
+        set_(self, "tau_init", _scalar("tau_init", self.tau_init))
+        bad = np.nonzero(self.u_lower > self.u_upper)[0]
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"infeasible control bounds: u_lower[{i}] = {self.u_lower[i]} > u_upper[{i}] = {self.u_upper[i]}")
+        if self.tau_min >= self.tau_max:
+            raise ValueError(f"tau_min must be < tau_max, got tau_min={self.tau_min}, tau_max={self.tau_max}")
+        if self.tau_init > self.tau_max:
+            raise ValueError(f"tau_init must be <= tau_max={self.tau_max}, got {self.tau_init}")
+        if np.any(self.start_spread < 0):
+            raise ValueError(f"start_spread must be >= 0, got {self.start_spread}")
+
+    @property
+    def n(self) -> int:
+        return self.model.n
+
+    @property
+    def m(self) -> int:
+        return self.model.m
+
+    def replace(self, **changes) -> "Task":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # --- eq. (9) -------------------------------------------------------------------------
+    def energy(self, u, tau) -> np.ndarray:
+        """(u − u_ref)ᵀ(u − u_ref)·τ per step; u (..., m), τ (...)."""
+        d = np.asarray(u, dtype=np.float64) - self.u_ref
+        return np.einsum("...i,...i->...", d, d) * np.asarray(tau, dtype=np.float64)
+
+    def stage_cost(self, u, tau) -> np.ndarray:
+        """w_e·(u − u_ref)ᵀ(u − u_ref)·τ + w_t·τ per step; u (..., m), τ (...)."""
+        return self.w_e * self.energy(u, tau) + self.w_t * np.asarray(tau, dtype=np.float64)
+
+    def terminal_cost(self, x) -> np.ndarray:
+        """w_f·‖x − x_target‖²; x (..., n)."""
+        d = np.asarray(x, dtype=np.float64) - self.x_target
+        return self.w_f * np.einsum("...i,...i->...", d, d)
+
+    def total_cost(self, X, U, T) -> float:
+        """J of eq. (9) for states X (N+1, n), controls U (N, m), steps T (N,)."""
+        return float(np.sum(self.stage_cost(U, T)) + self.terminal_cost(X[-1]))
+
+    def apply_tau_rule(self, tau) -> np.ndarray:
+        """Rule (11): τ_k = 0 where τ_k ≤ τ_min."""
+        tau = np.asarray(tau, dtype=np.float64)
+        return np.where(tau <= self.tau_min, 0.0, tau)
+
+
+def _weights(w_t_over_w_e: float) -> tuple[float, float]:
+    """(w_e, w_t) for a ratio: w_e = 1, w_t = ratio; ratio = ∞ means w_e = 0, w_t = 1 (paper's ∞ column)."""
+    r = float(w_t_over_w_e)
+    if math.isnan(r) or r < 0:
+        raise ValueError(f"w_t_over_w_e must be >= 0 (inf allowed), got {w_t_over_w_e!r}")
+    return (0.0, 1.0) if math.isinf(r) else (1.0, r)
+
+
+def car_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
+    """Sec. V-A: w_f = 5000, N = 100, τ ≤ 100 ms, δτ = ±5 ms, τ_0 = 50 ms, U_0 = 0."""
+    model = overrides.pop("model", None) or Car()
+    w_e, w_t = _weights(w_t_over_w_e)
+    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
+                  w_f=5000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
+                  tau_trust=0.005, tau_init=0.05, u_ref=model.u_ref,
+                  start_spread=[0.5, 0.5, np.pi / 4, 0.0])
+    fields.update(overrides)
+    return Task(**fields)
+
+
+def quadcopter_task(w_t_over_w_e: float = 199.0, **overrides) -> Task:
+    """Sec. V-B: as the car, but 600 ≤ u ≤ 650, δτ = ±2 ms and energy (u − u_hov)ᵀ(u − u_hov)·τ."""
+    model = overrides.pop("model", None) or Quadcopter()
+    w_e, w_t = _weights(w_t_over_w_e)
+    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
+                  w_f=5000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
+                  tau_trust=0.002, tau_init=0.05, u_ref=model.u_ref,
+                  start_spread=[0.5, 0.5, 0.5] + [0.0] * 9)
+    fields.update(overrides)
+    return Task(**fields)
+
+
+def cartpole_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
+    """Swing-up of the Fig. 2 cart-pole (not a task of the paper): |F| ≤ 10 N, N = 100, τ ≤ 100 ms."""
+    model = overrides.pop("model", None) or CartPole()
+    w_e, w_t = _weights(w_t_over_w_e)
+    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
+                  w_f=1000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
+                  tau_trust=0.005, tau_init=0.05, u_ref=model.u_ref,
+                  start_spread=[0.5, 0.3, 0.0, 0.0])
+    fields.update(overrides)
+    return Task(**fields)
+
+
+TASKS = {"car": car_task, "quadcopter": quadcopter_task, "cartpole": cartpole_task}
