@@ -96,7 +96,7 @@ def _quadcopter(ax, path, target, model):
     c, r = (lo + hi) / 2, max(hi - lo) / 2
     ax.set_xlim(c[0] - r, c[0] + r)
     ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(max(c[2] - r, -0.5), c[2] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
