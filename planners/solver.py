@@ -1,0 +1,269 @@
+"""BO-DDP (Algorithm 1): second-order box-constrained DDP over [u, τ], with the warm start of eq. (10).
+
+    result = solve(car_problem(w_t_over_w_e=1.0))
+    result.cost, result.U, result.T, result.X, result.K, result.converged, result.reason
+
+Each iteration: derivatives of the Taylor flow along the nominal trajectory, a backward pass
+(Levenberg-Marquardt μ on Q_ûû, raised and redone if a free block is not positive definite), a
+line-search forward pass accepted on actual vs expected reduction, rule (11) applied to 𝒯.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from planners.backward import backward_pass
+from planners.forward import forward_pass
+from planners.problem import Problem
+
+
+@dataclasses.dataclass
+class SolverOptions:
+    """Stopping, regularization and line-search settings (defaults after Tassa's iLQG)."""
+
+    max_iter: int = 500
+    second_order: bool = True          # False: iLQR / Gauss-Newton (drop V_x·F_zz)
+    tol_grad: float = 1e-7             # mean over steps of max_i |k_i| / (|û_i| + 1)
+    tol_fun: float = 1e-10             # relative cost improvement of an accepted step
+    mu_init: float = 1e-6
+    mu_min: float = 1e-8
+    mu_max: float = 1e10
+    mu_factor: float = 1.6
+    mu_converge_max: float = 1e-2      # guard: never declare convergence with μ above this
+    alphas: tuple = tuple(10.0 ** np.linspace(0, -3, 11))
+    z_min: float = 0.0                 # accept if actual/expected reduction > z_min
+    reg_u: float = 1e-3                # μ·reg_u on the u block, μ on τ: the u–τ coupling of w_e·uᵀu·τ
+                                       # makes Q_ûû indefinite along τ; damping τ alone keeps u Newton
+    reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
+    warm_start: bool = False           # Algorithm 1 step 1: DDP on eq. (10) with τ fixed first
+    w_e1: float = 1e-2
+    w_f1: float = 5000.0
+    warm_start_max_iter: int = 200
+    verbose: bool = False
+    callback: Callable | None = None   # called with (iteration record, result-so-far dict) per iteration
+
+
+@dataclasses.dataclass
+class IterationRecord:
+    iteration: int
+    cost: float
+    mu: float
+    alpha: float
+    expected: float
+    actual: float
+    grad_norm: float
+    qp_iterations: int
+    backward_failures: int
+    accepted: bool
+    time_s: float
+
+
+@dataclasses.dataclass
+class SolveResult:
+    """A plan and how it was found. X (N+1, n), U (N, m), T (N,), k (N, m+1), K (N, m+1, n)."""
+
+    X: np.ndarray
+    U: np.ndarray
+    T: np.ndarray
+    k: np.ndarray
+    K: np.ndarray
+    cost: float
+    energy: float
+    time: float
+    terminal_error: float
+    converged: bool
+    reason: str
+    iterations: int
+    solve_time_s: float
+    history: list
+    warm_start: "SolveResult | None" = None
+
+    def summary(self) -> str:
+        ws = f", warm start {self.warm_start.iterations} it" if self.warm_start is not None else ""
+        return (f"J = {self.cost:.6g}  energy = {self.energy:.6g}  time = {self.time:.4g} s  "
+                f"|x_N − x_target| = {self.terminal_error:.3g}  {self.iterations} iterations{ws}  "
+                f"{self.solve_time_s:.3g} s  {'converged' if self.converged else 'NOT converged'} ({self.reason})")
+
+
+def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
+    t = problem.task
+    N, m = t.horizon, t.m
+    U = np.array(np.clip(t.u_ref, t.u_lower, t.u_upper) if U0 is None else U0, dtype=np.float64)
+    if U.ndim == 1 and U0 is None:
+        U = np.tile(U, (N, 1))
+    T = np.array(np.full(N, t.tau_init) if T0 is None else T0, dtype=np.float64)
+    if U.shape != (N, m):
+        raise ValueError(f"U0 must have shape ({N}, {m}), got {U.shape}")
+    if T.shape != (N,):
+        raise ValueError(f"T0 must have shape ({N},), got {T.shape}")
+    if not np.all(np.isfinite(U)):
+        raise ValueError("U0 must be finite")
+    if not np.all(np.isfinite(T)):
+        raise ValueError("T0 must be finite")
+    if np.any(U < t.u_lower) or np.any(U > t.u_upper):
+        raise ValueError(f"U0 must lie inside the control box [{t.u_lower}, {t.u_upper}]")
+    if np.any(T < 0) or np.any(T > t.tau_max):
+        raise ValueError(f"T0 must lie in [0, tau_max={t.tau_max}], got values in [{T.min()}, {T.max()}]")
+    return U, T
+
+
+def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, **option_overrides) -> SolveResult:
+    """Algorithm 1. U0 defaults to u_ref clipped into the box (0 for the car, hover for the quadcopter),
+    T0 to τ_init (50 ms). With options.warm_start, first minimize eq. (10) with τ fixed at T0."""
+    options = dataclasses.replace(options or SolverOptions(), **option_overrides)
+    U, T = _check_initial(problem, U0, T0)
+    start = time.perf_counter()
+    warm = None
+    if options.warm_start and not problem.warm_start:
+        ws_problem = problem.for_warm_start(options.w_e1, options.w_f1)
+        warm = _ddp(ws_problem, U, T, dataclasses.replace(options, max_iter=options.warm_start_max_iter), fixed_tau=True)
+        U = warm.U
+    result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start)
+    result.warm_start = warm
+    result.solve_time_s = time.perf_counter() - start
+    return result
+
+
+def _header() -> str:
+    return (f"{'iter':>5} {'cost':>14} {'grad':>10} {'mu':>9} {'alpha':>7} {'dV_exp':>10} {'dV':>10} "
+            f"{'qp_it':>6} {'bp_fail':>7}")
+
+
+def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fixed_tau: bool) -> SolveResult:
+    task, flow = problem.task, problem.flow
+    n, m, N = task.n, task.m, task.horizon
+    start = time.perf_counter()
+    X = flow.rollout(task.x_start, U, T)
+    J = problem.cost(X, U, T)
+    mu, dmu = opt.mu_init, 1.0
+    history: list[IterationRecord] = []
+    k_ff = np.zeros((N, m + 1))
+    K_fb = np.zeros((N, m + 1, n))
+    converged, reason = False, "iteration limit"
+    derivatives_stale = True
+    if opt.verbose:
+        print(_header())
+    it = 0
+    for it in range(1, opt.max_iter + 1):
+        t_iter = time.perf_counter()
+        if derivatives_stale:
+            _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
+            lz, lzz = problem.stage_derivatives(U, T)
+            Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
+            if fixed_tau:
+                tau_lo = tau_hi = T.copy()
+            else:
+                tau_lo = np.maximum(T - task.tau_trust, 0.0)
+                tau_hi = np.minimum(T + task.tau_trust, task.tau_max)
+            lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
+            upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+            derivatives_stale = False
+        # backward pass, raising μ until every free block is positive definite
+        failures = 0
+        while True:
+            bp = backward_pass(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
+            if bp.ok:
+                break
+            failures += 1
+            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
+            mu = max(mu * dmu, opt.mu_min)
+            if mu > opt.mu_max:
+                break
+        if not bp.ok:
+            reason = f"regularization exceeded mu_max={opt.mu_max:g} in the backward pass"
+            break
+        grad = float(np.mean(np.max(np.abs(bp.k) / (np.abs(np.concatenate([U, T[:, None]], 1)) + 1.0), axis=1)))
+        if grad < opt.tol_grad and mu < opt.mu_converge_max:
+            k_ff, K_fb = bp.k, bp.K
+            converged, reason = True, "small gradient"
+            history.append(IterationRecord(it, J, mu, 0.0, 0.0, 0.0, grad, bp.qp_iterations, failures, False,
+                                           time.perf_counter() - t_iter))
+            break
+        accepted = False
+        for alpha in opt.alphas:
+            Xn, Un, Tn = forward_pass(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, task.u_lower, task.u_upper,
+                                      tau_lo, tau_hi, 0.0 if fixed_tau else task.tau_min)
+            if not np.all(np.isfinite(Xn)):
+                continue
+            Jn = problem.cost(Xn, Un, Tn)
+            expected = -(alpha * bp.dV[0] + alpha**2 * bp.dV[1])
+            actual = J - Jn
+            z = actual / expected if expected > 0 else math.copysign(1.0, actual)
+            if z > opt.z_min and actual > 0:
+                accepted = True
+                break
+        rec = IterationRecord(it, J, mu, alpha if accepted else 0.0, expected, actual if accepted else 0.0, grad,
+                              bp.qp_iterations, failures, accepted, 0.0)
+        if accepted:
+            dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
+            mu = mu * dmu if mu * dmu > opt.mu_min else 0.0
+            rel = (J - Jn) / max(abs(J), 1e-300)
+            X, U, T, J = Xn, Un, Tn, Jn
+            k_ff, K_fb = bp.k, bp.K
+            derivatives_stale = True
+            rec.cost = J
+        else:
+            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
+            mu = max(mu * dmu, opt.mu_min)
+        if opt.reseed_zero_steps and not fixed_tau and _reseed_zero_steps(problem, X, U, T, bp.Vx):
+            derivatives_stale = True  # u changed on τ = 0 steps only: X and J are unchanged
+        rec.time_s = time.perf_counter() - t_iter
+        history.append(rec)
+        if opt.verbose:
+            print(f"{it:5d} {rec.cost:14.8g} {grad:10.3e} {rec.mu:9.2e} {rec.alpha:7.4f} {expected:10.3e} "
+                  f"{rec.actual:10.3e} {rec.qp_iterations:6d} {failures:7d}")
+        if opt.callback is not None:
+            opt.callback(rec)
+        if accepted and rel < opt.tol_fun and mu < opt.mu_converge_max:
+            converged, reason = True, "small cost improvement"
+            break
+        if mu > opt.mu_max:
+            reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
+            break
+    d = X[-1] - task.x_target
+    return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
+                       time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
+                       reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history)
+
+
+def _hamiltonian(problem: Problem, x, u, Vx_next):
+    """H = l_τ + V_x⁺·f at τ = 0 (the rate of change of the cost-to-go when a zero step starts to grow),
+    with its gradient in u. Returns (H, H_u) for a batch."""
+    task = problem.task
+    n, m = task.n, task.m
+    _, Fz, Fzz = problem.flow.derivatives(x, u, np.zeros(len(x)))
+    f = Fz[:, :, -1]                   # F_τ at τ = 0 is f(x, u)
+    f_u = Fzz[:, :, n:n + m, -1]       # F_uτ at τ = 0 is ∂f/∂u
+    d = u - task.u_ref
+    H = task.w_e * np.sum(d * d, 1) + task.w_t + np.einsum("ki,ki->k", Vx_next, f)
+    H_u = 2 * task.w_e * d + np.einsum("ki,kij->kj", Vx_next, f_u)
+    return H, H_u
+
+
+def _reseed_zero_steps(problem: Problem, X, U, T, Vx) -> bool:
+    """On steps with τ = 0 the control has no effect on J; move it (in place) to lower the Hamiltonian
+    H(x, u, V_x⁺) (V_x from the latest backward pass, one iteration old after an accepted step), so that where H < 0 the next backward pass sees a first-order reason to grow τ again.
+    Without this, a step that reached τ = 0 almost never grows back (DESIGN.md). Returns whether U changed."""
+    zero = np.nonzero(T == 0.0)[0]
+    if zero.size == 0:
+        return False
+    task = problem.task
+    x, u, v = X[zero], U[zero].copy(), Vx[zero + 1]
+    H, H_u = _hamiltonian(problem, x, u, v)
+    changed = False
+    for _ in range(3):
+        curvature = max(2 * task.w_e, 1e-8)
+        trial = np.clip(u - H_u / curvature, task.u_lower, task.u_upper)
+        H_t, H_u_t = _hamiltonian(problem, x, trial, v)
+        better = H_t < H - 1e-12 * np.abs(H)
+        if not better.any():
+            break
+        u[better], H[better], H_u[better] = trial[better], H_t[better], H_u_t[better]
+        changed = True
+    U[zero] = u
+    return changed
+
