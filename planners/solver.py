@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from planners.backward import backward_pass
+from planners.backward import BackwardResult, backward_pass
 from planners.forward import forward_pass
 from planners.problem import Problem
 
@@ -43,6 +43,7 @@ class SolverOptions:
     w_e1: float = 1e-2
     w_f1: float = 5000.0
     warm_start_max_iter: int = 200
+    backend: str = "auto"              # "auto" (compiled backward/forward pass when available) or "numpy"
     verbose: bool = False
     callback: Callable | None = None   # called with (iteration record, result-so-far dict) per iteration
 
@@ -128,6 +129,26 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     return result
 
 
+def _passes(backend: str, flow):
+    """The backward and forward pass implementations: compiled (numba + the flow's C kernel) or numpy."""
+    if backend not in ("auto", "numpy"):
+        raise ValueError(f"backend must be 'auto' or 'numpy', got {backend!r}")
+    if backend == "numpy" or flow.backend != "c":
+        return backward_pass, forward_pass
+    from planners.kernels import backward_pass_nb
+
+    def backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg_u):
+        ok, k, K, dV, qp, failed, Vx = backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, np.ascontiguousarray(lower),
+                                                        np.ascontiguousarray(upper), float(mu), bool(second_order),
+                                                        float(reg_u))
+        return BackwardResult(ok, k, K, dV, qp, failed, Vx)
+
+    def forward(flow, *args):
+        return flow.forward_pass(*args)
+
+    return backward, forward
+
+
 def _header() -> str:
     return (f"{'iter':>5} {'cost':>14} {'grad':>10} {'mu':>9} {'alpha':>7} {'dV_exp':>10} {'dV':>10} "
             f"{'qp_it':>6} {'bp_fail':>7}")
@@ -145,6 +166,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     K_fb = np.zeros((N, m + 1, n))
     converged, reason = False, "iteration limit"
     derivatives_stale = True
+    run_backward, run_forward = _passes(opt.backend, flow)
     if opt.verbose:
         print(_header())
     it = 0
@@ -165,7 +187,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         # backward pass, raising μ until every free block is positive definite
         failures = 0
         while True:
-            bp = backward_pass(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
+            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
             if bp.ok:
                 break
             failures += 1
@@ -185,8 +207,8 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             break
         accepted = False
         for alpha in opt.alphas:
-            Xn, Un, Tn = forward_pass(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, task.u_lower, task.u_upper,
-                                      tau_lo, tau_hi, 0.0 if fixed_tau else task.tau_min)
+            Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, task.u_lower, task.u_upper,
+                                     tau_lo, tau_hi, 0.0 if fixed_tau else task.tau_min)
             if not np.all(np.isfinite(Xn)):
                 continue
             Jn = problem.cost(Xn, Un, Tn)

@@ -26,7 +26,7 @@ from bo_ddp_gym.integrators.cache import cache_dir, write_atomic
 from bo_ddp_gym.integrators.symbolic import augmented_symbols, taylor_terms
 from bo_ddp_gym.models.base import DynamicsModel
 
-GENERATOR_VERSION = "8"
+GENERATOR_VERSION = "9"
 
 
 CFLAGS = ["-O2", "-march=native", "-ffp-contract=fast", "-fno-math-errno", "-fPIC", "-shared"]
@@ -127,6 +127,32 @@ def _c_source(model: DynamicsModel, order: int, terms, deriv_outputs: list) -> s
         f"    for (int k = 0; k < N; ++k) flow_one(X + {n}*k, U + {m}*k, T[k], X + {n}*(k+1));",
         "}",
         "",
+        "/* one DDP forward pass: u = clamp(U + alpha*k + K*(x - X)), tau clamped to [tlo, thi], rule (11) */",
+        "void boddp_forward(int N, const double* x0, const double* X, const double* U, const double* T,",
+        "                   const double* kff, const double* Kfb, double alpha, const double* ulo,",
+        "                   const double* uhi, const double* tlo, const double* thi, double tau_min,",
+        "                   double* Xn, double* Un, double* Tn) {",
+        f"    double dx[{n}], du[{m + 1}];",
+        f"    memcpy(Xn, x0, {n}*sizeof(double));",
+        "    for (int t = 0; t < N; ++t) {",
+        f"        for (int i = 0; i < {n}; ++i) dx[i] = Xn[{n}*t + i] - X[{n}*t + i];",
+        f"        for (int j = 0; j <= {m}; ++j) {{",
+        f"            double v = alpha*kff[{m + 1}*t + j];",
+        f"            for (int i = 0; i < {n}; ++i) v += Kfb[({m + 1}*t + j)*{n} + i]*dx[i];",
+        "            du[j] = v;",
+        "        }",
+        f"        for (int j = 0; j < {m}; ++j) {{",
+        f"            double v = U[{m}*t + j] + du[j];",
+        "            v = v < ulo[j] ? ulo[j] : (v > uhi[j] ? uhi[j] : v);",
+        f"            Un[{m}*t + j] = v;",
+        "        }",
+        f"        double tau = T[t] + du[{m}];",
+        "        tau = tau < tlo[t] ? tlo[t] : (tau > thi[t] ? thi[t] : tau);",
+        "        Tn[t] = tau <= tau_min ? 0.0 : tau;",
+        f"        flow_one(Xn + {n}*t, Un + {m}*t, Tn[t], Xn + {n}*(t+1));",
+        "    }",
+        "}",
+        "",
         "void boddp_derivatives(int K, const double* xs, const double* us, const double* taus,",
         "                       double* F, double* Fz, double* Fzz) {",
         f"  double xi[{n + m}], t[DERIV_TERMS_NT], o[DERIV_TERMS_NO];",
@@ -208,7 +234,9 @@ def _load_c(so_path: Path) -> ctypes.CDLL:
     lib.boddp_step.argtypes = [ci, vp, vp, vp, vp]
     lib.boddp_rollout.argtypes = [ci, vp, vp, vp, vp]
     lib.boddp_derivatives.argtypes = [ci, vp, vp, vp, vp, vp, vp]
-    for fn in (lib.boddp_step, lib.boddp_rollout, lib.boddp_derivatives):
+    lib.boddp_forward.argtypes = [ci, vp, vp, vp, vp, vp, vp, ctypes.c_double, vp, vp, vp, vp, ctypes.c_double,
+                                  vp, vp, vp]
+    for fn in (lib.boddp_step, lib.boddp_rollout, lib.boddp_derivatives, lib.boddp_forward):
         fn.restype = None
     return lib
 

@@ -88,6 +88,20 @@ class TaylorFlow:
             X[k + 1] = self._step_numpy(X[k : k + 1], U[k : k + 1], T[k : k + 1])[0]
         return X
 
+    def forward_pass(self, x0, X, U, T, k, K, alpha, u_lower, u_upper, tau_lower, tau_upper, tau_min):
+        """One DDP forward pass in compiled code (see planners.forward for the reference and the law);
+        returns None when only the numpy backend is available."""
+        if self._lib is None:
+            return None
+        N = U.shape[0]
+        Xn, Un, Tn = np.empty_like(X), np.empty_like(U), np.empty_like(T)
+        c = np.ascontiguousarray
+        args = [c(a, dtype=np.float64) for a in (x0, X, U, T, k, K)]
+        bounds = [c(a, dtype=np.float64) for a in (u_lower, u_upper, tau_lower, tau_upper)]
+        self._lib.boddp_forward(N, *(a.ctypes.data for a in args), float(alpha), *(b.ctypes.data for b in bounds),
+                                float(tau_min), Xn.ctypes.data, Un.ctypes.data, Tn.ctypes.data)
+        return Xn, Un, Tn
+
     # --- derivatives ---------------------------------------------------------------------
     def derivatives(self, x, u, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(F, F_z, F_zz) with z = [x, u, τ]: shapes (K, n), (K, n, nz), (K, n, nz, nz), nz = n+m+1.

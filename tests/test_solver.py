@@ -1,0 +1,148 @@
+"""BO-DDP solver: one-iteration LQ solution, bounds, monotone cost, bad input, env replay."""
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import sympy
+
+from bo_ddp_gym import TaylorFlow
+from bo_ddp_gym.models.base import DynamicsModel
+from bo_ddp_gym.tasks import Task, car_task
+from planners.problem import Problem, car_problem
+from planners.solver import SolverOptions, solve
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearParams:
+    damping: float = 0.3
+
+
+class DampedDoubleIntegrator(DynamicsModel):
+    """ẋ = A·x + B·u with x = [p1, p2, v1, v2], u = [a1, a2] (a linear model: the LQ test)."""
+
+    name = "linear_test"
+    state_names = ("p1", "p2", "v1", "v2")
+    control_names = ("a1", "a2")
+    Params = LinearParams
+
+    def _vector_field(self, x, u):
+        c = sympy.Float(self.params.damping)
+        return [x[2], x[3], -c * x[2] + u[0] + 0.5 * u[1], -c * x[3] + u[1]]
+
+    x_start = property(lambda self: np.array([1.0, -1.0, 0.0, 0.5]))
+    x_target = property(lambda self: np.array([0.0, 0.0, 0.0, 0.0]))
+    u_lower = property(lambda self: np.full(2, -100.0))
+    u_upper = property(lambda self: np.full(2, 100.0))
+
+
+def lq_problem(N=30, tau=0.1):
+    model = DampedDoubleIntegrator()
+    task = Task(model=model, horizon=N, x_start=model.x_start, x_target=model.x_target, w_e=1.0, w_t=0.0, w_f=50.0,
+                u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.2, tau_min=1e-4, tau_trust=0.01,
+                tau_init=tau, u_ref=np.zeros(2), start_spread=np.zeros(4))
+    # eq. (10) with τ fixed: an LQ problem x+ = A_d x + B_d u, cost w_e1·Σ|u|² + w_f1·|x_N|²
+    return Problem.from_task(task).for_warm_start(w_e1=0.7, w_f1=50.0)
+
+
+def discrete_matrices(flow, tau):
+    _, Fz, _ = flow.derivatives(np.zeros(4), np.zeros(2), tau)
+    return Fz[:, :4], Fz[:, 4:6]
+
+
+def test_lq_problem_is_solved_in_one_iteration_and_matches_riccati():
+    from scipy.linalg import solve as lin_solve
+
+    problem = lq_problem()
+    N, tau = problem.task.horizon, problem.task.tau_init
+    A, B = discrete_matrices(problem.flow, tau)
+    # finite-horizon discrete Riccati recursion (P_N = Q_f, no running state cost, R = w_e1·I)
+    R, P = 0.7 * np.eye(2), 50.0 * np.eye(4)
+    gains = []
+    for _ in range(N):
+        Kt = -lin_solve(R + B.T @ P @ B, B.T @ P @ A, assume_a="pos")
+        P = A.T @ P @ (A + B @ Kt)
+        P = 0.5 * (P + P.T)
+        gains.append(Kt)
+    gains = gains[::-1]
+    x = problem.task.x_start
+    U_opt = []
+    for Kt in gains:
+        U_opt.append(Kt @ x)
+        x = A @ x + B @ U_opt[-1]
+    J_opt = 0.7 * np.sum(np.square(U_opt)) + 50.0 * x @ x
+    res = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0))
+    first = res.history[0]
+    assert first.accepted and first.alpha == 1.0
+    assert res.cost == pytest.approx(J_opt, rel=1e-10)
+    assert res.converged and res.iterations <= 2
+    np.testing.assert_allclose(res.U, np.array(U_opt), rtol=1e-7, atol=1e-9)
+    for t in (0, N // 2, N - 1):  # DDP's feedback gains are the Riccati gains (τ row fixed, so zero)
+        np.testing.assert_allclose(res.K[t][:2], gains[t], rtol=1e-6, atol=1e-9)
+    assert np.all(res.K[:, 2] == 0) and np.all(res.T == tau)
+
+
+def test_second_order_terms_vanish_for_linear_models():
+    problem = lq_problem()
+    fo = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0, second_order=False))
+    so = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0))
+    assert fo.cost == pytest.approx(so.cost, rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def car_solution():
+    costs = []
+    res = solve(car_problem(1.0, horizon=40, tau_init=0.08), max_iter=60, callback=lambda rec: costs.append(rec))
+    return res, costs
+
+
+def test_plan_satisfies_bounds_exactly_and_cost_decreases(car_solution):
+    res, records = car_solution
+    task = car_task(1.0)
+    assert np.all(res.U >= task.u_lower) and np.all(res.U <= task.u_upper)
+    assert np.all(res.T >= 0) and np.all(res.T <= task.tau_max)
+    assert np.all((res.T == 0) | (res.T > task.tau_min))  # rule (11)
+    accepted = [r.cost for r in res.history if r.accepted]
+    assert len(accepted) > 10
+    assert all(b < a for a, b in zip(accepted, accepted[1:]))
+    assert records and all(r in res.history for r in records)  # the callback saw the iterations
+    assert np.all(np.isfinite(res.X)) and res.terminal_error < 0.05
+    assert res.cost == pytest.approx(task.replace(horizon=40).total_cost(res.X, res.U, res.T), rel=1e-14)
+    assert res.time == pytest.approx(res.T.sum()) and res.K.shape == (40, 3, 4) and res.k.shape == (40, 3)
+
+
+def test_env_replay_of_a_plan_returns_minus_its_cost(car_solution):
+    res, _ = car_solution
+    env = gym.make("BODDP-Car-v0", horizon=40)
+    env.reset(seed=0)
+    R = sum(env.step(np.r_[u, t])[1] for u, t in zip(res.U, res.T))
+    assert R == pytest.approx(-res.cost, rel=1e-9)
+
+
+def test_iteration_trust_region_limits_tau_moves():
+    res = solve(car_problem(1.0, horizon=20), max_iter=1)
+    assert np.all(np.abs(res.T - 0.05) <= 0.005 + 1e-15) or np.any(res.T == 0)
+
+
+def test_bad_input_raises_value_error():
+    with pytest.raises(ValueError, match="x_start must be finite"):
+        car_problem(1.0, x_start=[np.nan, 0, 0, 0])
+    with pytest.raises(ValueError, match="infeasible control bounds"):
+        car_problem(1.0, u_lower=[1.0, -2.0], u_upper=[-1.0, 2.0])
+    with pytest.raises(ValueError, match="horizon must be an integer >= 1, got 0"):
+        car_problem(1.0, horizon=0)
+    with pytest.raises(ValueError, match="tau_max must be finite and > 0"):
+        car_problem(1.0, tau_max=-0.1)
+    with pytest.raises(ValueError, match="w_t_over_w_e must be >= 0"):
+        car_problem(-1.0)
+    problem = car_problem(1.0, horizon=10)
+    with pytest.raises(ValueError, match=r"U0 must have shape \(10, 2\)"):
+        solve(problem, U0=np.zeros((9, 2)))
+    with pytest.raises(ValueError, match=r"T0 must have shape \(10,\)"):
+        solve(problem, T0=np.zeros(11))
+    with pytest.raises(ValueError, match="U0 must lie inside the control box"):
+        solve(problem, U0=np.full((10, 2), 5.0))
+    with pytest.raises(ValueError, match="T0 must lie in"):
+        solve(problem, T0=np.full(10, 0.5))
+    with pytest.raises(ValueError, match="U0 must be finite"):
+        solve(problem, U0=np.full((10, 2), np.nan))
