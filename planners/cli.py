@@ -1,26 +1,117 @@
-"""The `bo-ddp` command line."""
+"""The `bo-ddp` command line: plan with BO-DDP, build kernels."""
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
+import time
+
+import numpy as np
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated floats, got {text!r}") from None
+
+
+def _ratio(text: str) -> float:
+    return math.inf if text.lower() in ("inf", "infinity", "∞") else float(text)
+
+
+def _plan(args) -> int:
+    from planners.plotting import plot_plan
+    from planners.problem import PROBLEMS
+    from planners.solver import solve
+
+    overrides = {}
+    if args.horizon is not None:
+        overrides["horizon"] = args.horizon
+    if args.start is not None:
+        overrides["x_start"] = args.start
+    if args.target is not None:
+        overrides["x_target"] = args.target
+    explicit = [v is not None for v in (args.we, args.wt, args.wf)]
+    if any(explicit[:2]) and args.wt_we is not None:
+        print("error: give --wt-we or --we/--wt, not both", file=sys.stderr)
+        return 2
+    ratio = 1.0 if args.wt_we is None else args.wt_we
+    if args.system == "quadcopter" and args.wt_we is None and not any(explicit[:2]):
+        ratio = 199.0
+    for key, value in (("w_e", args.we), ("w_t", args.wt), ("w_f", args.wf)):
+        if value is not None:
+            overrides[key] = value
+    try:
+        problem = PROBLEMS[args.system](ratio, order=args.order, **overrides)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    warm = (args.system == "quadcopter") if args.warm_start is None else args.warm_start
+    t0 = time.perf_counter()
+    res = solve(problem, warm_start=warm, max_iter=args.max_iter, verbose=args.verbose)
+    task = problem.task
+    print(f"BO-DDP on {args.system}: w_e = {task.w_e:g}, w_t = {task.w_t:g}, w_f = {task.w_f:g}, N = {task.horizon}, "
+          f"order {args.order}")
+    print(f"  cost J          {res.cost:.6g}")
+    print(f"  energy          {res.energy:.6g}")
+    print(f"  time Σ τ        {res.time:.4f} s   ({int(np.sum(res.T == 0))} steps at τ = 0)")
+    print(f"  |x_N − target|  {res.terminal_error:.3g}")
+    ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
+    print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
+    print(f"  solve time      {res.solve_time_s:.3f} s (wall {time.perf_counter() - t0:.3f} s)")
+    if args.json:
+        out = {"system": args.system, "w_e": task.w_e, "w_t": task.w_t, "w_f": task.w_f, "cost": res.cost,
+               "energy": res.energy, "time": res.time, "terminal_error": res.terminal_error,
+               "iterations": res.iterations, "converged": res.converged, "reason": res.reason,
+               "solve_time_s": res.solve_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+        print(f"  wrote {args.json}")
+    if args.plot:
+        plot_plan(res, task, args.plot)
+        print(f"  wrote {args.plot}")
+    return 0 if res.converged else 1
+
+
+def _build(args) -> int:
+    from bo_ddp_gym import TaylorFlow, make_model
+
+    t0 = time.perf_counter()
+    flow = TaylorFlow(make_model(args.model), order=args.order)
+    print(f"{flow!r}: {'built' if flow.built_now else 'loaded from cache'} in {time.perf_counter() - t0:.2f} s")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bo-ddp", description="BO-DDP planning over bo_ddp_gym models")
+    parser = argparse.ArgumentParser(prog="bo-ddp", description="BO-DDP: energy/time-optimal planning with τ as a control")
     sub = parser.add_subparsers(dest="command", required=True)
+    plan = sub.add_parser("plan", help="solve a planning problem and print a summary")
+    plan.add_argument("system", choices=["car", "quadcopter", "cartpole"])
+    plan.add_argument("--wt-we", type=_ratio, default=None, metavar="RATIO", help="w_t/w_e (inf: w_e = 0, w_t = 1)")
+    plan.add_argument("--we", type=float, default=None)
+    plan.add_argument("--wt", type=float, default=None)
+    plan.add_argument("--wf", type=float, default=None)
+    plan.add_argument("--horizon", type=int, default=None)
+    plan.add_argument("--start", type=_floats, default=None, help="comma-separated start state")
+    plan.add_argument("--target", type=_floats, default=None, help="comma-separated target state")
+    plan.add_argument("--order", type=int, default=4, help="Taylor order p")
+    plan.add_argument("--max-iter", type=int, default=1000)
+    ws = plan.add_mutually_exclusive_group()
+    ws.add_argument("--warm-start", dest="warm_start", action="store_true", default=None,
+                    help="eq. (10) warm start first (default for the quadcopter)")
+    ws.add_argument("--no-warm-start", dest="warm_start", action="store_false")
+    plan.add_argument("--json", default=None, metavar="PATH")
+    plan.add_argument("--plot", default=None, metavar="PATH")
+    plan.add_argument("--verbose", action="store_true", help="print a table per iteration")
+    plan.set_defaults(func=_plan)
     build = sub.add_parser("build", help="generate and compile the Taylor-flow kernels of a model")
     build.add_argument("model", choices=["car", "quadcopter", "cartpole"])
     build.add_argument("--order", type=int, default=4)
+    build.set_defaults(func=_build)
     args = parser.parse_args(argv)
-    if args.command == "build":
-        import time
-
-        from bo_ddp_gym import TaylorFlow, make_model
-
-        t0 = time.perf_counter()
-        flow = TaylorFlow(make_model(args.model), order=args.order)
-        print(f"{flow!r}: {'built' if flow.built_now else 'loaded from cache'} in {time.perf_counter() - t0:.2f} s")
-    return 0
+    return args.func(args)
 
 
 if __name__ == "__main__":
