@@ -75,6 +75,83 @@ def _plan(args) -> int:
     return 0 if res.converged else 1
 
 
+def _make_env(env_id: str, kwargs: list[str]):
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401  (registers the envs)
+
+    options = {}
+    for item in kwargs or []:
+        key, _, value = item.partition("=")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return gym.make(env_id, **options)
+
+
+def _policy(env, args):
+    if args.policy == "bo-ddp":
+        from planners.policy import BODDPPolicy
+
+        return BODDPPolicy(env, mode=args.mode)
+    if args.policy == "random":
+        class Random:
+            def predict(self, obs, state=None, episode_start=None, deterministic=True):
+                return env.action_space.sample(), state
+        env.action_space.seed(args.seed)
+        return Random()
+    raise SystemExit(f"error: unknown policy {args.policy!r} (bo-ddp or random)")
+
+
+def _rollout(args) -> int:
+    from planners.rollouts import progress, rollout
+
+    try:
+        env = _make_env(args.env_id, args.env_kwarg)
+    except Exception as err:  # gymnasium's unknown-id and our ValueErrors
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if args.render and not args.render.endswith(".gif"):
+        print("error: --render writes a .gif", file=sys.stderr)
+        return 2
+    if args.render:
+        env = _make_env(args.env_id, (args.env_kwarg or []) + ['render_mode="rgb_array"'])
+    policy = _policy(env, args)
+    rows = []
+    for ep in range(args.episodes):
+        traj = rollout(env, policy, seed=args.seed + ep, render=bool(args.render) and ep == 0)
+        rows.append(traj)
+        if ep == 0 and args.render:
+            from PIL import Image
+
+            frames = [Image.fromarray(f) for f in traj.frames]
+            frames[0].save(args.render, save_all=True, append_images=frames[1:], duration=50, loop=0)
+        progress(ep + 1, args.episodes, "episodes")
+    print(f"{args.env_id}, policy {args.policy}" + (f" ({args.mode})" if args.policy == "bo-ddp" else ""))
+    print(f"{'episode':>7} {'return':>12} {'energy':>10} {'time [s]':>9} {'|x_N - x*|':>11} {'infer [ms/step]':>15}")
+    for i, t in enumerate(rows):
+        print(f"{i:7d} {t.episode_return:12.5g} {t.energy:10.4g} {t.time:9.4f} {t.terminal_error:11.3g} "
+              f"{1000 * t.inference_time_s / t.length:15.3f}")
+    R = np.array([t.episode_return for t in rows])
+    print(f"{'mean':>7} {R.mean():12.5g} ± {R.std():.3g}")
+    if args.render:
+        print(f"wrote {args.render}")
+    return 0
+
+
+def _demos(args) -> int:
+    from planners.rollouts import collect_demonstrations
+
+    env = _make_env(args.env_id, args.env_kwarg)
+    policy = _policy(env, args)
+    data = collect_demonstrations(env, policy, args.episodes, args.seed, path=args.out, show_progress=True,
+                                  options={"randomize_start": True} if args.randomize_start else None)
+    print(f"wrote {args.out}: {len(data['actions'])} transitions from {args.episodes} episodes, "
+          f"mean return {data['returns'].mean():.5g}")
+    return 0
+
+
 def _build(args) -> int:
     from bo_ddp_gym import TaylorFlow, make_model
 
@@ -106,6 +183,22 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--plot", default=None, metavar="PATH")
     plan.add_argument("--verbose", action="store_true", help="print a table per iteration")
     plan.set_defaults(func=_plan)
+    for name, helptext in (("rollout", "run a policy in an env and print a summary table"),
+                           ("demos", "collect BO-DDP demonstrations into an .npz dataset")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("env_id")
+        p.add_argument("--policy", default="bo-ddp", help="bo-ddp or random")
+        p.add_argument("--mode", default="feedback", choices=["open_loop", "feedback", "mpc"])
+        p.add_argument("--episodes", type=int, default=1)
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="passed to gym.make (JSON values)")
+        if name == "rollout":
+            p.add_argument("--render", default=None, metavar="OUT.gif")
+            p.set_defaults(func=_rollout)
+        else:
+            p.add_argument("--out", required=True)
+            p.add_argument("--randomize-start", action="store_true")
+            p.set_defaults(func=_demos)
     build = sub.add_parser("build", help="generate and compile the Taylor-flow kernels of a model")
     build.add_argument("model", choices=["car", "quadcopter", "cartpole"])
     build.add_argument("--order", type=int, default=4)

@@ -25,3 +25,13 @@ def test_plan_cli_rejects_bad_input(capsys):
     assert main(["plan", "car", "--wt-we", "1", "--we", "2"]) == 2
     assert main(["plan", "car", "--start", "0,0,0"]) == 2
     assert "x_start must have shape (4,)" in capsys.readouterr().err
+
+
+def test_rollout_and_demos_cli(tmp_path, capsys):
+    gif, npz = tmp_path / "run.gif", tmp_path / "d.npz"
+    assert main(["rollout", "BODDP-Car-v0", "--episodes", "2", "--env-kwarg", "horizon=15", "--render", str(gif)]) == 0
+    out = capsys.readouterr().out
+    assert "mean" in out and "return" in out and gif.read_bytes()[:3] == b"GIF"
+    assert main(["demos", "BODDP-Car-v0", "--episodes", "2", "--env-kwarg", "horizon=15", "--out", str(npz)]) == 0
+    assert np.load(npz)["actions"].shape == (30, 3)
+    assert main(["rollout", "BODDP-Boat-v0"]) == 2
