@@ -58,6 +58,7 @@ class BODDPPolicy:
         self._high = np.minimum(self.env._high, space.high.astype(np.float64))
         self.plan: SolveResult | None = None
         self._plan_offset = 0
+        self._initial_plans: dict = {}  # (start, target) → plan: the first solve is deterministic
         self.planning_times: list[float] = []
 
     # --- SB3 interface -------------------------------------------------------------------
@@ -75,7 +76,12 @@ class BODDPPolicy:
         env = self.env
         k, x = env.k, env.state
         if k == 0 or self.plan is None:
-            self._replan(x, 0, max_iter=self.options.max_iter, warm=self.warm_start)
+            key = (x.tobytes(), env.x_target.tobytes())
+            if key in self._initial_plans:
+                self.plan, self._plan_offset = self._initial_plans[key], 0
+            else:
+                self._replan(x, 0, max_iter=self.options.max_iter, warm=self.warm_start)
+                self._initial_plans[key] = self.plan
         elif self.mode == "mpc":
             self._replan(x, k, max_iter=self.mpc_max_iter, warm=False)
         j = k - self._plan_offset
