@@ -30,7 +30,7 @@ PAPER = {  # Tables II and III: (energy, time)
 }
 
 
-def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool) -> dict:
+def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool, nlp_wall: float = 60.0) -> dict:
     problem = (car_problem if system == "car" else quadcopter_problem)(ratio)
     kw = {"warm_start": system == "quadcopter", "max_iter": max_iter}
     if system == "car":
@@ -49,9 +49,9 @@ def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool
     if with_nlp:
         from planners.nlp import solve_nlp
 
-        tries = [solve_nlp(problem.task, order=problem.flow.order),
-                 solve_nlp(problem.task, order=problem.flow.order, U0=best.U, T0=best.T)]
-        nlp = min((t for t in tries if t.success) or tries, key=lambda t: t.cost)
+        tries = [solve_nlp(problem.task, order=problem.flow.order, max_wall_time=nlp_wall),
+                 solve_nlp(problem.task, order=problem.flow.order, U0=best.U, T0=best.T, max_wall_time=nlp_wall)]
+        nlp = min(tries, key=lambda t: t.cost if t.terminal_error < 0.5 else math.inf)
         row["nlp"] = {"J": nlp.cost, "energy": nlp.energy, "time": nlp.time, "iterations": nlp.iterations,
                       "solve_time_s": nlp.solve_time_s, "status": nlp.status,
                       "J_from_default_start": tries[0].cost, "J_from_bo_ddp": tries[1].cost}
@@ -92,6 +92,7 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--max-iter", type=int, default=1000)
     parser.add_argument("--no-nlp", action="store_true")
+    parser.add_argument("--nlp-wall", type=float, default=60.0, help="IPOPT wall-time limit per solve [s]")
     parser.add_argument("--out", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
     try:
@@ -104,7 +105,7 @@ def main(argv=None) -> list[dict]:
     rows = []
     for system in args.systems:
         for ratio in RATIOS[system]:
-            row = run_case(system, ratio, args.reps, args.max_iter, with_nlp)
+            row = run_case(system, ratio, args.reps, args.max_iter, with_nlp, args.nlp_wall)
             rows.append(row)
             b = row["bo_ddp"]
             gap = f" gap {b['gap']:+.1e}" if "gap" in b else ""

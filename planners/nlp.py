@@ -50,7 +50,7 @@ def taylor_flow_casadi(task: Task, order: int):
 
 
 def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000, tol: float = 1e-10,
-              verbose: bool = False) -> NLPResult:
+              max_wall_time: float = 120.0, verbose: bool = False) -> NLPResult:
     """Solve eq. (9) for `task` by IPOPT from the initial guess (U0, T0) (default: u_ref clipped, τ_init)."""
     import casadi as ca
 
@@ -78,6 +78,7 @@ def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000
     opti.set_initial(U, U0.T)
     opti.set_initial(T, T0[None, :])
     opts = {"ipopt.max_iter": max_iter, "ipopt.tol": tol, "ipopt.acceptable_tol": 1e-8,
+            "ipopt.max_wall_time": float(max_wall_time),
             "ipopt.print_level": 5 if verbose else 0, "print_time": False}
     opti.solver("ipopt", opts)
     t0 = time.perf_counter()
@@ -87,8 +88,13 @@ def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000
     except RuntimeError:
         success, get = False, opti.debug.value
     stats = opti.stats()
-    Xs, Us, Ts = np.asarray(get(X)).T, np.asarray(get(U)).reshape(m, N).T, np.asarray(get(T)).ravel()
-    Ts = np.clip(Ts, 0.0, task.tau_max)
+    Us = np.clip(np.asarray(get(U)).reshape(m, N).T, task.u_lower, task.u_upper)
+    Ts = np.clip(np.asarray(get(T)).ravel(), 0.0, task.tau_max)
+    # report the cost of the controls rolled out, so an unconverged NLP cannot look better than it is
+    Xs = np.zeros((N + 1, n))
+    Xs[0] = task.x_start
+    for k in range(N):
+        Xs[k + 1] = np.asarray(F(Xs[k], Us[k], Ts[k])).ravel()
     d = Xs[-1] - task.x_target
     return NLPResult(X=Xs, U=Us, T=Ts, cost=task.total_cost(Xs, Us, Ts), energy=float(np.sum(task.energy(Us, Ts))),
                      time=float(Ts.sum()), terminal_error=float(np.sqrt(d @ d)), success=success,

@@ -243,6 +243,9 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         if accepted and rel < opt.tol_fun and mu < opt.mu_converge_max:
             converged, reason = True, "small cost improvement"
             break
+        if accepted and expected < opt.tol_fun * abs(J) and mu < opt.mu_converge_max:
+            converged, reason = True, "small expected reduction"
+            break
         if mu > opt.mu_max:
             reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break

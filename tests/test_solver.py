@@ -146,3 +146,36 @@ def test_bad_input_raises_value_error():
         solve(problem, T0=np.full(10, 0.5))
     with pytest.raises(ValueError, match="U0 must be finite"):
         solve(problem, U0=np.full((10, 2), np.nan))
+
+
+@pytest.mark.parametrize("warm", [False, True])
+def test_cost_derivatives_match_finite_differences(warm):
+    from planners.problem import quadcopter_problem
+
+    problem = quadcopter_problem(9.0, horizon=3)
+    if warm:
+        problem = problem.for_warm_start(0.3, 100.0)
+    task, n, m = problem.task, problem.n, problem.m
+    rng = np.random.default_rng(4)
+    U, T = rng.uniform(600, 650, (3, 4)), rng.uniform(0, 0.1, 3)
+    lz, lzz = problem.stage_derivatives(U, T)
+
+    def stage(z):  # the stage cost as a function of z = [x, u, τ]
+        u, tau = z[n:n + m], z[-1]
+        d = u - task.u_ref
+        return problem.w_e1 * d @ d if warm else float(task.stage_cost(u, tau))
+
+    h = 1e-4
+    for k in range(3):
+        z = np.concatenate([np.zeros(n), U[k], [T[k]]])
+        E = np.eye(z.size) * h
+        g = np.array([(stage(z + e) - stage(z - e)) / (2 * h) for e in E])
+        Hs = np.array([[(stage(z + a + b) - stage(z + a - b) - stage(z - a + b) + stage(z - a - b)) / (4 * h * h)
+                        for b in E] for a in E])
+        np.testing.assert_allclose(lz[k], g, rtol=1e-7, atol=1e-6)
+        np.testing.assert_allclose(lzz[k], Hs, rtol=1e-5, atol=1e-4)
+    x = rng.normal(size=n)
+    Vx, Vxx = problem.terminal_derivatives(x)
+    w = 100.0 if warm else task.w_f
+    np.testing.assert_allclose(Vx, 2 * w * (x - task.x_target))
+    np.testing.assert_allclose(Vxx, 2 * w * np.eye(n))
