@@ -152,6 +152,19 @@ def _demos(args) -> int:
     return 0
 
 
+def _reproduce(args) -> int:
+    try:
+        from experiments import reproduce
+    except ImportError:
+        print("error: `bo-ddp reproduce` needs the project checkout (experiments/ and benchmarks/)", file=sys.stderr)
+        return 2
+    from pathlib import Path
+
+    reproduce.main(args.targets, Path(args.out), args.quick)
+    print(f"results in {args.out}/")
+    return 0
+
+
 def _build(args) -> int:
     from bo_ddp_gym import TaylorFlow, make_model
 
@@ -199,6 +212,12 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("--out", required=True)
             p.add_argument("--randomize-start", action="store_true")
             p.set_defaults(func=_demos)
+    rep = sub.add_parser("reproduce", help="reproduce the paper's tables and figures (and go past them)")
+    rep.add_argument("targets", nargs="+", choices=["table1", "table2", "table3", "fig2", "fig3", "fig4", "pareto",
+                                                    "beyond", "all"])
+    rep.add_argument("--quick", action="store_true", help="reduced version (what CI runs)")
+    rep.add_argument("--out", default="results")
+    rep.set_defaults(func=_reproduce)
     build = sub.add_parser("build", help="generate and compile the Taylor-flow kernels of a model")
     build.add_argument("model", choices=["car", "quadcopter", "cartpole"])
     build.add_argument("--order", type=int, default=4)
