@@ -165,6 +165,53 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    from planners.rl.evaluate import evaluate_run
+    from planners.rl.train import behaviour_cloning, train
+
+    env_kwargs = {}
+    if args.wt_we is not None:
+        env_kwargs["w_t_over_w_e"] = args.wt_we
+    t0 = time.perf_counter()
+    if args.algo == "bc":
+        if not args.demos:
+            print("error: bc needs --demos FILE.npz (see `bo-ddp demos`)", file=sys.stderr)
+            return 2
+        res = behaviour_cloning(args.env, args.demos, args.out, algo=args.bc_policy, seed=args.seed,
+                                env_kwargs=env_kwargs)
+    else:
+        res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
+                    init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
+                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq)
+    ev = evaluate_run(args.out, episodes=5)
+    print(f"{args.algo} on {args.env}: {res.get('timesteps', 0)} env steps in {time.perf_counter() - t0:.1f} s -> {args.out}")
+    print(f"  evaluation (5 episodes, fixed start): return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}, "
+          f"terminal error {ev['terminal_error_mean']:.3g}, success {100 * ev['success_rate']:.0f}%")
+    return 0
+
+
+def _evaluate(args) -> int:
+    from planners.rl.evaluate import evaluate_run
+
+    for rand in (False, True):
+        ev = evaluate_run(args.run_dir, episodes=args.episodes, randomize_start=rand)
+        print(f"{'random' if rand else 'fixed':6s} start: return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}  "
+              f"energy {ev['energy_mean']:.4g}  time {ev['time_mean']:.4g} s  terminal error "
+              f"{ev['terminal_error_mean']:.3g}  success {100 * ev['success_rate']:.0f}%  "
+              f"{ev['inference_ms_per_step']:.2f} ms/step")
+    return 0
+
+
+def _compare(args) -> int:
+    try:
+        from experiments import rl_vs_ddp
+    except ImportError:
+        print("error: `bo-ddp compare` needs the project checkout (experiments/)", file=sys.stderr)
+        return 2
+    rl_vs_ddp.main(args.rest)
+    return 0
+
+
 def _build(args) -> int:
     from bo_ddp_gym import TaylorFlow, make_model
 
@@ -218,6 +265,27 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--quick", action="store_true", help="reduced version (what CI runs)")
     rep.add_argument("--out", default="results")
     rep.set_defaults(func=_reproduce)
+    tr = sub.add_parser("train", help="train an SB3 agent (or behaviour-clone BO-DDP) on an env")
+    tr.add_argument("algo", choices=["ppo", "sac", "td3", "bc"])
+    tr.add_argument("--env", required=True)
+    tr.add_argument("--wt-we", type=_ratio, default=None)
+    tr.add_argument("--timesteps", type=int, default=100_000)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", required=True)
+    tr.add_argument("--demos", default=None, help="demonstrations .npz (bc; seeds SAC/TD3 buffers)")
+    tr.add_argument("--init-from", default=None, help="a BC run directory to initialize the policy from")
+    tr.add_argument("--bc-policy", default="ppo", choices=["ppo", "sac", "td3"])
+    tr.add_argument("--checkpoint-freq", type=int, default=None)
+    tr.add_argument("--tensorboard", action="store_true")
+    tr.add_argument("--no-progress", action="store_true")
+    tr.set_defaults(func=_train)
+    ev = sub.add_parser("evaluate", help="evaluate a run directory on fixed and randomized starts")
+    ev.add_argument("run_dir")
+    ev.add_argument("--episodes", type=int, default=10)
+    ev.set_defaults(func=_evaluate)
+    cmp_ = sub.add_parser("compare", help="the RL-vs-BO-DDP sweep (experiments/rl_vs_ddp.py; options pass through)")
+    cmp_.add_argument("rest", nargs=argparse.REMAINDER)
+    cmp_.set_defaults(func=_compare)
     build = sub.add_parser("build", help="generate and compile the Taylor-flow kernels of a model")
     build.add_argument("model", choices=["car", "quadcopter", "cartpole"])
     build.add_argument("--order", type=int, default=4)

@@ -68,13 +68,21 @@ def progress(i: int, total: int, label: str = "") -> None:
 
 def collect_demonstrations(env, policy, n_episodes: int, seed: int, path: str | None = None,
                            options: dict | None = None, show_progress: bool = False) -> dict:
-    """Roll out `n_episodes` (seeds seed, seed+1, …) and return (and save as .npz) observations, actions,
-    rewards, episode starts and returns, the layout the behaviour-cloning code reads."""
-    obs, acts, rews, starts, rets = [], [], [], [], []
+    """Roll out `n_episodes` (seeds seed, seed+1, …) and return (and save as .npz) observations,
+    next_observations, physical actions and actions_normalized (the [-1, 1] box of NormalizedAction),
+    rewards, episode_starts, terminals and returns: what behaviour cloning and buffer seeding read."""
+    obs, nxt, acts, acts_n, rews, starts, terms, rets = [], [], [], [], [], [], [], []
+    inner = env.unwrapped
+    low, high = inner._low, inner._high
     for i in range(n_episodes):
         traj = rollout(env, policy, seed=seed + i, options=options)
         obs.append(traj.observations[:-1])
+        nxt.append(traj.observations[1:])
         acts.append(traj.actions)
+        acts_n.append(2.0 * (traj.actions - low) / (high - low) - 1.0)
+        t = np.zeros(traj.length, dtype=bool)
+        t[-1] = True
+        terms.append(t)
         rews.append(traj.rewards)
         s = np.zeros(traj.length, dtype=bool)
         s[0] = True
@@ -82,8 +90,10 @@ def collect_demonstrations(env, policy, n_episodes: int, seed: int, path: str | 
         rets.append(traj.episode_return)
         if show_progress:
             progress(i + 1, n_episodes, "demonstrations")
-    data = {"observations": np.concatenate(obs).astype(np.float32), "actions": np.concatenate(acts),
-            "rewards": np.concatenate(rews), "episode_starts": np.concatenate(starts), "returns": np.array(rets)}
+    data = {"observations": np.concatenate(obs).astype(np.float32),
+            "next_observations": np.concatenate(nxt).astype(np.float32), "actions": np.concatenate(acts),
+            "actions_normalized": np.concatenate(acts_n).astype(np.float32), "rewards": np.concatenate(rews),
+            "episode_starts": np.concatenate(starts), "terminals": np.concatenate(terms), "returns": np.array(rets)}
     if path is not None:
         np.savez_compressed(path, **data)
     return data

@@ -1,0 +1,238 @@
+"""RL against BO-DDP on the same reward: PPO, SAC, TD3, BC and BC-seeded SAC vs BO-DDP open loop/feedback.
+
+One restartable sweep: each (system, ratio, contender, seed) is a run directory under --out; a run whose
+result.json and eval.json exist is skipped. Runs go to local worker processes (default) or, with
+--backend ray, to a Ray cluster. Evaluation uses seeds disjoint from training, on the paper's fixed start
+and on the randomized-start distribution; returns are −J (unshaped). Writes comparison.json/.md and
+learning-curve PNGs.  python experiments/rl_vs_ddp.py [--quick] [--seeds 5] [--out results/rl]
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import itertools  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
+RL = ("ppo", "sac", "td3")
+CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback") + RL + ("bc", "bc-sac")
+TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
+
+
+def _ratio_name(r: float) -> str:
+    return "inf" if math.isinf(r) else f"{r:g}"
+
+
+def budgets(quick: bool) -> dict:
+    if quick:
+        return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 2}
+    return {"ppo": 200_000, "sac": 20_000, "td3": 20_000, "bc_demos": 50, "bc_epochs": 300, "bc-sac": 20_000, "eval": 10}
+
+
+def run_one(job: dict) -> dict:
+    """Train (if needed) and evaluate one contender; idempotent on its directory."""
+    from planners.rl.evaluate import evaluate_run, summarize
+
+    out = Path(job["dir"])
+    if (out / "eval.json").exists():
+        return json.loads((out / "eval.json").read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    env_id, ratio, seed, b = job["env_id"], job["ratio"], job["seed"], job["budgets"]
+    env_kwargs = {"w_t_over_w_e": ratio, **job.get("env_kwargs", {})}
+    name = job["contender"]
+    n_eval = b["eval"]
+    if name.startswith("bo-ddp"):
+        import gymnasium as gym
+
+        import bo_ddp_gym  # noqa: F401
+        from planners.policy import BODDPPolicy
+        from planners.rollouts import rollout
+
+        env = gym.make(env_id, **env_kwargs)
+        policy = BODDPPolicy(env, mode=name.split("-", 2)[2])
+        t0 = time.perf_counter()
+        fixed = summarize([rollout(env, policy, seed=EVAL_SEED_FIXED + i) for i in range(n_eval)])
+        rand = summarize([rollout(env, policy, seed=EVAL_SEED_RANDOM + i, options={"randomize_start": True})
+                          for i in range(n_eval)])
+        train = {"timesteps": 0, "train_wall_s": 0.0, "planning_s": time.perf_counter() - t0}
+    else:
+        from planners.rl.train import behaviour_cloning, train as train_rl
+
+        if name in RL:
+            train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs)
+        else:
+            demos = out / "demos.npz"
+            _demos(env_id, env_kwargs, b["bc_demos"], seed, demos)
+            if name == "bc":
+                train = behaviour_cloning(env_id, demos, out, algo="ppo", epochs=b["bc_epochs"], seed=seed,
+                                          env_kwargs=env_kwargs)
+            else:  # BC on SAC's actor, then SAC from it with a replay buffer seeded by the demonstrations
+                behaviour_cloning(env_id, demos, out / "bc", algo="sac", epochs=b["bc_epochs"], seed=seed,
+                                  env_kwargs=env_kwargs)
+                train = train_rl("sac", env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
+                                 init_from=out / "bc", demos=demos)
+        fixed = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_FIXED)
+        rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
+    record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "train": train, "fixed_start": fixed,
+              "random_start": rand}
+    (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
+    return record
+
+
+def _demos(env_id, env_kwargs, episodes, seed, path):
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rl.setup import load_hyperparams
+    from planners.rollouts import collect_demonstrations
+
+    _, env_cfg = load_hyperparams(env_id, "ppo")
+    env = gym.make(env_id, **{**env_cfg, **env_kwargs})  # the training env: shaped rewards, random starts
+    collect_demonstrations(env, BODDPPolicy(env, mode="feedback"), episodes, seed, path=str(path),
+                           options={"randomize_start": True})
+
+
+def jobs_for(args) -> list[dict]:
+    b = budgets(args.quick)
+    jobs = []
+    for system in args.systems:
+        env_id, ratios = SYSTEMS[system]
+        if args.quick:
+            ratios = ratios[1:2]
+        for ratio, contender in itertools.product(ratios, args.contenders):
+            seeds = [0] if contender.startswith("bo-ddp") else range(TRAIN_SEEDS0, TRAIN_SEEDS0 + args.seeds)
+            for seed in seeds:
+                d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
+                env_kwargs = {"horizon": 30} if args.quick else {}
+                jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender, "seed": seed,
+                             "dir": str(d), "budgets": b, "env_kwargs": env_kwargs})
+    return jobs
+
+
+def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
+    if backend == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise SystemExit("--backend ray needs the optional extra: pip install -e '.[ray]'") from None
+        ray.init(ignore_reinit_error=True)
+        remote = ray.remote(num_cpus=1)(run_one)
+        return ray.get([remote.remote(j) for j in jobs])
+    if workers <= 1:
+        return [run_one(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(run_one, jobs))
+
+
+def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = sorted({(r["system"], r["ratio"]) for r in records}, key=lambda k: (k[0], k[1]))
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4), squeeze=False)
+    for ax, (system, ratio) in zip(axes[0], keys):
+        for contender in RL + ("bc-sac",):
+            curves = []
+            for j in jobs:
+                if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender):
+                    f = Path(j["dir"]) / "evaluations.npz"
+                    if f.exists():
+                        d = np.load(f)
+                        curves.append((d["timesteps"], d["results"].mean(axis=1)))
+            if not curves:
+                continue
+            n = min(len(c[0]) for c in curves)
+            t = curves[0][0][:n]
+            Y = np.array([c[1][:n] for c in curves])
+            ax.plot(t, Y.mean(0), label=f"{contender} ({len(curves)} seeds)")
+            ax.fill_between(t, Y.mean(0) - Y.std(0), Y.mean(0) + Y.std(0), alpha=0.2)
+        ddp = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, "bo-ddp-open_loop")]
+        if ddp:
+            ax.axhline(ddp[0]["fixed_start"]["return_mean"], color="k", ls="--", label="BO-DDP −J")
+        ax.set_yscale("symlog")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return (−J, fixed start)")
+        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=100)
+    plt.close(fig)
+
+
+def table(records: list[dict]) -> tuple[list[dict], str]:
+    rows = []
+    groups = {}
+    for r in records:
+        groups.setdefault((r["system"], r["ratio"], r["contender"]), []).append(r)
+    for (system, ratio, contender), rs in groups.items():
+        def stat(split, key):
+            v = np.array([x[split][key] for x in rs])
+            return float(v.mean()), float(v.std())
+        ddp = groups.get((system, ratio, "bo-ddp-open_loop"))
+        ddp_R = ddp[0]["fixed_start"]["return_mean"] if ddp else float("nan")
+        R, Rs = stat("fixed_start", "return_mean")
+        rows.append({"system": system, "ratio": ratio, "contender": contender, "seeds": len(rs),
+                     "return_fixed": R, "return_fixed_std": Rs, "gap_to_bo_ddp": (-R) / (-ddp_R) - 1 if ddp else None,
+                     "return_random": stat("random_start", "return_mean")[0],
+                     "return_random_std": stat("random_start", "return_mean")[1],
+                     "energy": stat("fixed_start", "energy_mean")[0], "time": stat("fixed_start", "time_mean")[0],
+                     "terminal_error": stat("fixed_start", "terminal_error_mean")[0],
+                     "success_fixed": stat("fixed_start", "success_rate")[0],
+                     "success_random": stat("random_start", "success_rate")[0],
+                     "env_steps": int(np.mean([x["train"].get("timesteps", 0) for x in rs])),
+                     "train_wall_s": float(np.mean([x["train"].get("train_wall_s", 0.0) for x in rs])),
+                     "inference_ms_per_step": stat("fixed_start", "inference_ms_per_step")[0]})
+    lines = ["| system | w_t/w_e | contender | seeds | return, fixed start | J / J_BO-DDP − 1 | return, random starts | "
+             "energy | time [s] | terminal error | success fixed / random | env steps | train [s] | ms/step |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        gap = f"{r['gap_to_bo_ddp']:+.2g}" if r["gap_to_bo_ddp"] is not None else "-"
+        lines.append(f"| {r['system']} | {_ratio_name(r['ratio'])} | {r['contender']} | {r['seeds']} | "
+                     f"{r['return_fixed']:.4g} ± {r['return_fixed_std']:.2g} | {gap} | "
+                     f"{r['return_random']:.4g} ± {r['return_random_std']:.2g} | {r['energy']:.3g} | {r['time']:.3g} | "
+                     f"{r['terminal_error']:.3g} | {100 * r['success_fixed']:.0f}% / {100 * r['success_random']:.0f}% | "
+                     f"{r['env_steps']} | {r['train_wall_s']:.0f} | {r['inference_ms_per_step']:.2f} |")
+    return rows, "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--systems", nargs="+", default=list(SYSTEMS), choices=list(SYSTEMS))
+    parser.add_argument("--contenders", nargs="+", default=list(CONTENDERS), choices=list(CONTENDERS))
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")
+    parser.add_argument("--backend", choices=["local", "ray"], default="local")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("results/rl"))
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.seeds = 1
+    jobs = jobs_for(args)
+    t0 = time.perf_counter()
+    print(f"{len(jobs)} runs ({sum((Path(j['dir']) / 'eval.json').exists() for j in jobs)} already done)", flush=True)
+    records = run_all(jobs, args.backend, args.workers)
+    rows, md = table(records)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
+    (args.out / "comparison.md").write_text(md)
+    learning_curves(records, jobs, args.out)
+    print(md)
+    print(f"sweep took {time.perf_counter() - t0:.0f} s")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

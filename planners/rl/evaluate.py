@@ -1,0 +1,63 @@
+"""Load a run directory (trained or cloned) and evaluate it on the unshaped env: returns are −J."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class SB3Agent:
+    """A saved SB3 model with its frozen VecNormalize statistics, acting on raw env observations in the
+    physical action box (so `planners.rollouts.rollout` can drive it like BODDPPolicy)."""
+
+    def __init__(self, run_dir: str | Path) -> None:
+        import pickle
+
+        import torch
+        from stable_baselines3 import PPO, SAC, TD3
+
+        torch.set_num_threads(1)
+        run_dir = Path(run_dir)
+        self.config = json.loads((run_dir / "config.json").read_text())
+        algo = self.config.get("policy_algo", self.config["algo"])
+        self.model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo].load(run_dir / "model.zip", device="cpu")
+        with open(run_dir / "vecnormalize.pkl", "rb") as fh:
+            self.vecnorm = pickle.load(fh)
+        self.vecnorm.training = False
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = self.vecnorm.normalize_obs(np.asarray(observation, dtype=np.float64)[None])
+        action, _ = self.model.predict(obs.astype(np.float32), deterministic=deterministic)
+        return np.clip(action[0], -1.0, 1.0), state
+
+
+def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, randomize_start: bool = False,
+                 tol: float = 0.1) -> dict:
+    """Mean/std of return, energy, time, terminal error, success rate and inference time per step."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from bo_ddp_gym.wrappers import NormalizedAction
+    from planners.rollouts import rollout
+
+    agent = SB3Agent(run_dir)
+    kwargs = dict(agent.config.get("eval_env_kwargs", {}))
+    env = NormalizedAction(gym.make(agent.config["env_id"], **kwargs))
+    trajs = []
+    t0 = time.perf_counter()
+    for i in range(episodes):
+        trajs.append(rollout(env, agent, seed=seed + i, options={"randomize_start": randomize_start}))
+    wall = time.perf_counter() - t0
+    return summarize(trajs, tol) | {"eval_wall_s": wall}
+
+
+def summarize(trajs: list, tol: float = 0.1) -> dict:
+    R = np.array([t.episode_return for t in trajs])
+    E = np.array([t.terminal_error for t in trajs])
+    steps = sum(t.length for t in trajs)
+    return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
+            "energy_mean": float(np.mean([t.energy for t in trajs])), "time_mean": float(np.mean([t.time for t in trajs])),
+            "terminal_error_mean": float(E.mean()), "success_rate": float(np.mean(E < tol)),
+            "inference_ms_per_step": 1000 * sum(t.inference_time_s for t in trajs) / steps, "episodes": len(trajs)}

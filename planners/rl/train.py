@@ -1,0 +1,164 @@
+"""Train PPO / SAC / TD3 on a bo_ddp_gym env, or clone BO-DDP demonstrations (behaviour cloning).
+
+A run directory holds: model.zip, vecnormalize.pkl (observation statistics, beside the model), config.json,
+monitor_*.csv, evaluations.npz (the evaluation callback's learning curve), checkpoints/ and result.json.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from planners.rl.setup import ALGOS, load_hyperparams, make_vec_env
+
+
+def _algo_class(algo: str):
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
+
+
+def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
+    import torch
+
+    torch.set_num_threads(1)
+    hp = dict(hp)
+    hp.pop("n_envs", None)
+    policy = hp.pop("policy", "MlpPolicy")
+    if algo == "td3":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        std = hp.pop("action_noise_std", 0.1)
+        n = venv.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(n), std * np.ones(n))
+    return _algo_class(algo)(policy, venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard, **hp)
+
+
+def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0, env_kwargs: dict | None = None,
+          eval_freq: int | None = None, n_eval_episodes: int = 5, init_from: str | Path | None = None,
+          demos: str | Path | None = None, progress_bar: bool = False, tensorboard: bool = False,
+          checkpoint_freq: int | None = None) -> dict:
+    """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
+    `demos` seeds the replay buffer). Returns the result dict also written to result.json."""
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    hp, env_cfg = load_hyperparams(env_id, algo)
+    kwargs = {**env_cfg, **(env_kwargs or {})}
+    n_envs = int(hp.get("n_envs", 1))
+    venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out))
+    eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
+    eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False)
+    model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
+    if init_from is not None:
+        _load_bc(model, venv, Path(init_from))
+    if demos is not None and algo in ("sac", "td3"):
+        _seed_replay_buffer(model, Path(demos))
+    freq = eval_freq or max(timesteps // 10, 1000)
+    callbacks = [EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
+                              log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0)]
+    if checkpoint_freq:
+        callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar)
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    venv.save(str(out / "vecnormalize.pkl"))
+    config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
+              "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
+              "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None}
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    result = {"algo": algo, "env_id": env_id, "seed": seed, "timesteps": int(model.num_timesteps),
+              "train_wall_s": wall, "steps_per_s": model.num_timesteps / wall}
+    (out / "result.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _load_bc(model, venv, bc_dir: Path) -> None:
+    """Copy a BC run's policy weights (as far as the architectures match) and its observation statistics."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    state = torch.load(bc_dir / "policy.pt", map_location="cpu")
+    target = model.policy.actor if hasattr(model.policy, "actor") else model.policy
+    own = target.state_dict()
+    matched = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    if not matched:
+        raise ValueError(f"no parameter of {bc_dir} matches the {type(model).__name__} policy")
+    own.update(matched)
+    target.load_state_dict(own)
+    if hasattr(model, "actor_target"):
+        model.actor_target.load_state_dict(model.actor.state_dict())
+    stats = VecNormalize.load(str(bc_dir / "vecnormalize.pkl"), venv.venv)
+    venv.obs_rms = stats.obs_rms
+
+
+def _seed_replay_buffer(model, demos: Path) -> None:
+    """Add demonstration transitions (in the agent's normalized action space) to an off-policy buffer."""
+    data = np.load(demos)
+    obs, nxt, acts, rews, dones = (data["observations"], data["next_observations"], data["actions_normalized"],
+                                   data["rewards"], data["terminals"])
+    for i in range(len(acts)):
+        model.replay_buffer.add(obs[i:i + 1], nxt[i:i + 1], acts[i:i + 1], rews[i:i + 1], dones[i:i + 1],
+                                [{"TimeLimit.truncated": False}])
+
+
+def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str = "ppo", epochs: int = 200,
+                      seed: int = 0, env_kwargs: dict | None = None, lr: float = 1e-3) -> dict:
+    """Fit the SB3 `algo` policy network to BO-DDP demonstrations (by hand: the `imitation` package would
+    downgrade gymnasium/SB3). Observations are normalized with the dataset's own statistics (stored in
+    vecnormalize.pkl, like a trained run), actions mapped to the agent's [-1, 1] box."""
+    import torch
+
+    torch.manual_seed(seed)
+    torch.set_num_threads(1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    hp, env_cfg = load_hyperparams(env_id, algo)
+    kwargs = {**env_cfg, **(env_kwargs or {})}
+    venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
+    data = np.load(demos)
+    obs, acts = data["observations"].astype(np.float64), data["actions_normalized"].astype(np.float32)
+    venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
+    x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
+    y = torch.as_tensor(np.clip(acts, -1, 1))
+    model = _build_model(algo, venv, hp, seed, None)
+    policy = model.policy
+    net = policy.actor if hasattr(policy, "actor") else policy
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    t0 = time.perf_counter()
+    losses = []
+    batch = 256
+    rng = np.random.default_rng(seed)
+    for _ in range(epochs):
+        perm = rng.permutation(len(x))
+        for i in range(0, len(x), batch):
+            idx = torch.as_tensor(perm[i:i + batch])
+            if algo == "ppo":
+                dist = policy.get_distribution(x[idx])
+                pred = dist.distribution.mean
+            else:
+                pred = net(x[idx], deterministic=True) if algo == "sac" else net(x[idx])
+            loss = torch.mean((pred - y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        losses.append(loss.item())
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    venv.save(str(out / "vecnormalize.pkl"))
+    torch.save(net.state_dict(), out / "policy.pt")
+    config = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
+              "demos": str(demos), "epochs": epochs,
+              "eval_env_kwargs": {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}}
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    result = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
+              "demo_transitions": int(len(x)), "train_wall_s": wall, "final_mse": losses[-1]}
+    (out / "result.json").write_text(json.dumps(result, indent=2))
+    np.save(out / "bc_losses.npy", np.array(losses))
+    return result

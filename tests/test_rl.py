@@ -1,0 +1,63 @@
+"""RL plumbing: training, behaviour cloning, evaluation and the comparison sweep run end to end (--quick).
+Nothing here asserts RL performance."""
+import json
+
+import numpy as np
+import pytest
+
+from planners.cli import main
+
+
+def test_train_and_evaluate_cli(tmp_path, capsys):
+    out = tmp_path / "ppo"
+    assert main(["train", "ppo", "--env", "BODDP-Car-v0", "--timesteps", "2048", "--seed", "1", "--out", str(out),
+                 "--no-progress"]) == 0
+    for name in ("model.zip", "vecnormalize.pkl", "config.json", "result.json", "evaluations.npz"):
+        assert (out / name).exists(), name
+    assert json.loads((out / "config.json").read_text())["hyperparams"]["gamma"] == 1.0
+    assert main(["evaluate", str(out), "--episodes", "2"]) == 0
+    assert "random start" in capsys.readouterr().out
+
+
+def test_bc_learns_the_demonstrations(tmp_path):
+    import gymnasium as gym
+
+    from planners import BODDPPolicy, collect_demonstrations
+    from planners.rl.evaluate import SB3Agent
+    from planners.rl.train import behaviour_cloning
+
+    env = gym.make("BODDP-Car-v0", horizon=20, reward_shaping="potential", randomize_start=True)
+    demos = tmp_path / "d.npz"
+    data = collect_demonstrations(env, BODDPPolicy(env), 4, 0, path=str(demos), options={"randomize_start": True})
+    assert np.all(np.abs(data["actions_normalized"]) <= 1 + 1e-6)
+    behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc", epochs=150, env_kwargs={"horizon": 20})
+    agent = SB3Agent(tmp_path / "bc")
+    pred = np.array([agent.predict(o)[0] for o in data["observations"]])
+    err_bc = np.mean((pred - data["actions_normalized"]) ** 2)
+    err_mean = np.mean((data["actions_normalized"].mean(0) - data["actions_normalized"]) ** 2)
+    assert err_bc < 0.5 * err_mean  # fits the expert better than its mean action does
+
+
+def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
+    from experiments import rl_vs_ddp
+
+    args = ["--quick", "--systems", "car", "--out", str(tmp_path), "--workers", "1"]
+    rows = rl_vs_ddp.main(args)
+    assert {r["contender"] for r in rows} == set(rl_vs_ddp.CONTENDERS)
+    assert (tmp_path / "comparison.md").read_text().count("\n") == len(rows) + 2
+    assert (tmp_path / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    for r in rows:
+        assert np.isfinite(r["return_fixed"]) and 0 <= r["success_fixed"] <= 1
+    stamp = {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
+    rl_vs_ddp.main(args)  # finished runs are skipped, not redone
+    assert stamp == {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
+
+
+def test_bad_algo_and_missing_hyperparameters():
+    from planners.rl.setup import load_hyperparams
+    from planners.rl.train import train
+
+    with pytest.raises(ValueError, match="algo must be one of"):
+        train("dqn", "BODDP-Car-v0", "/tmp/never", 10)
+    with pytest.raises(ValueError, match="no hyperparameters for 'BODDP-CartPole-v0'"):
+        load_hyperparams("BODDP-CartPole-v0", "ppo")
