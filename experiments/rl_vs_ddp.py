@@ -32,10 +32,11 @@ def _ratio_name(r: float) -> str:
     return "inf" if math.isinf(r) else f"{r:g}"
 
 
-def budgets(quick: bool) -> dict:
+def budgets(quick: bool, ppo_steps: int = 200_000, off_policy_steps: int = 20_000) -> dict:
     if quick:
         return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 2}
-    return {"ppo": 200_000, "sac": 20_000, "td3": 20_000, "bc_demos": 50, "bc_epochs": 300, "bc-sac": 20_000, "eval": 10}
+    return {"ppo": ppo_steps, "sac": off_policy_steps, "td3": off_policy_steps, "bc_demos": 50, "bc_epochs": 300,
+            "bc-sac": off_policy_steps, "eval": 10}
 
 
 def run_one(job: dict) -> dict:
@@ -103,7 +104,7 @@ def _demos(env_id, env_kwargs, episodes, seed, path):
 
 
 def jobs_for(args) -> list[dict]:
-    b = budgets(args.quick)
+    b = budgets(args.quick, args.ppo_steps, args.off_policy_steps)
     jobs = []
     for system in args.systems:
         env_id, ratios = SYSTEMS[system]
@@ -216,6 +217,8 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--ppo-steps", type=int, default=200_000)
+    parser.add_argument("--off-policy-steps", type=int, default=20_000, help="SAC, TD3 and BC-seeded SAC")
     parser.add_argument("--out", type=Path, default=Path("results/rl"))
     args = parser.parse_args(argv)
     if args.quick:
