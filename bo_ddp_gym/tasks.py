@@ -132,40 +132,34 @@ def _weights(w_t_over_w_e: float) -> tuple[float, float]:
     return (0.0, 1.0) if math.isinf(r) else (1.0, r)
 
 
+def _task(model: DynamicsModel, w_t_over_w_e: float, overrides: dict, **defaults) -> Task:
+    """A Task with the model's start, target, bounds and u_ref, the shared defaults (N = 100, τ ≤ 100 ms,
+    τ_0 = 50 ms, τ_min = 0.1 ms), the given system defaults, then the user's overrides."""
+    w_e, w_t = _weights(w_t_over_w_e)
+    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
+                  u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4, tau_init=0.05,
+                  u_ref=model.u_ref)
+    fields.update(defaults)
+    fields.update(overrides)
+    return Task(**fields)
+
+
 def car_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
     """Sec. V-A: w_f = 5000, N = 100, τ ≤ 100 ms, δτ = ±5 ms, τ_0 = 50 ms, U_0 = 0."""
     model = overrides.pop("model", None) or Car()
-    w_e, w_t = _weights(w_t_over_w_e)
-    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
-                  w_f=5000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
-                  tau_trust=0.005, tau_init=0.05, u_ref=model.u_ref,
-                  start_spread=[0.5, 0.5, np.pi / 4, 0.0])
-    fields.update(overrides)
-    return Task(**fields)
+    return _task(model, w_t_over_w_e, overrides, w_f=5000.0, tau_trust=0.005, start_spread=[0.5, 0.5, np.pi / 4, 0.0])
 
 
 def quadcopter_task(w_t_over_w_e: float = 199.0, **overrides) -> Task:
     """Sec. V-B: as the car, but 600 ≤ u ≤ 650, δτ = ±2 ms and energy (u − u_hov)ᵀ(u − u_hov)·τ."""
     model = overrides.pop("model", None) or Quadcopter()
-    w_e, w_t = _weights(w_t_over_w_e)
-    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
-                  w_f=5000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
-                  tau_trust=0.002, tau_init=0.05, u_ref=model.u_ref,
-                  start_spread=[0.5, 0.5, 0.5] + [0.0] * 9)
-    fields.update(overrides)
-    return Task(**fields)
+    return _task(model, w_t_over_w_e, overrides, w_f=5000.0, tau_trust=0.002, start_spread=[0.5, 0.5, 0.5] + [0.0] * 9)
 
 
 def cartpole_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
     """Swing-up of the Fig. 2 cart-pole (not a task of the paper): |F| ≤ 10 N, N = 100, τ ≤ 100 ms."""
     model = overrides.pop("model", None) or CartPole()
-    w_e, w_t = _weights(w_t_over_w_e)
-    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
-                  w_f=1000.0, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4,
-                  tau_trust=0.005, tau_init=0.05, u_ref=model.u_ref,
-                  start_spread=[0.5, 0.3, 0.0, 0.0])
-    fields.update(overrides)
-    return Task(**fields)
+    return _task(model, w_t_over_w_e, overrides, w_f=1000.0, tau_trust=0.005, start_spread=[0.5, 0.3, 0.0, 0.0])
 
 
 TASKS = {"car": car_task, "quadcopter": quadcopter_task, "cartpole": cartpole_task}
