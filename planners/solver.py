@@ -205,7 +205,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             history.append(IterationRecord(it, J, mu, 0.0, 0.0, 0.0, grad, bp.qp_iterations, failures, False,
                                            time.perf_counter() - t_iter))
             break
-        accepted = False
+        accepted, expected, actual = False, 0.0, 0.0
         for alpha in opt.alphas:
             Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, task.u_lower, task.u_upper,
                                      tau_lo, tau_hi, 0.0 if fixed_tau else task.tau_min)
@@ -249,10 +249,32 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         if mu > opt.mu_max:
             reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break
+    if history and history[-1].accepted:
+        k_ff, K_fb = _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     d = X[-1] - task.x_target
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history)
+
+
+def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb):
+    """k and K of a backward pass about the returned trajectory (the last accepted step moved it away
+    from the one the latest gains were computed on); the feedback policy linearizes about X."""
+    task = problem.task
+    _, Fz, Fzz = problem.flow.derivatives(X[:-1], U, T)
+    lz, lzz = problem.stage_derivatives(U, T)
+    Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
+    tau_lo = T if fixed_tau else np.maximum(T - task.tau_trust, 0.0)
+    tau_hi = T if fixed_tau else np.minimum(T + task.tau_trust, task.tau_max)
+    lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
+    upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+    mu = max(mu, opt.mu_min)
+    for _ in range(60):
+        bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
+        if bp.ok:
+            return bp.k, bp.K
+        mu = max(mu * opt.mu_factor**2, 1e-6)
+    return k_ff, K_fb
 
 
 def _hamiltonian(problem: Problem, x, u, Vx_next):
