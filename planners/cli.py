@@ -104,6 +104,18 @@ def _policy(env, args):
     raise SystemExit(f"error: unknown policy {args.policy!r} (bo-ddp or random)")
 
 
+def _write_video(path: str, frames: list) -> None:
+    if path.endswith(".mp4"):
+        import imageio.v2 as imageio
+
+        imageio.mimwrite(path, frames, fps=20, macro_block_size=16)
+        return
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=50, loop=0)
+
+
 def _rollout(args) -> int:
     from planners.rollouts import progress, rollout
 
@@ -112,9 +124,15 @@ def _rollout(args) -> int:
     except Exception as err:  # gymnasium's unknown-id and our ValueErrors
         print(f"error: {err}", file=sys.stderr)
         return 2
-    if args.render and not args.render.endswith(".gif"):
-        print("error: --render writes a .gif", file=sys.stderr)
+    if args.render and not args.render.endswith((".gif", ".mp4")):
+        print("error: --render writes a .gif or an .mp4", file=sys.stderr)
         return 2
+    if args.render and args.render.endswith(".mp4"):
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            print("error: .mp4 needs the optional extra: pip install -e '.[video]'", file=sys.stderr)
+            return 2
     if args.render:
         env = _make_env(args.env_id, (args.env_kwarg or []) + ['render_mode="rgb_array"'])
     policy = _policy(env, args)
@@ -123,10 +141,7 @@ def _rollout(args) -> int:
         traj = rollout(env, policy, seed=args.seed + ep, render=bool(args.render) and ep == 0)
         rows.append(traj)
         if ep == 0 and args.render:
-            from PIL import Image
-
-            frames = [Image.fromarray(f) for f in traj.frames]
-            frames[0].save(args.render, save_all=True, append_images=frames[1:], duration=50, loop=0)
+            _write_video(args.render, traj.frames)
         progress(ep + 1, args.episodes, "episodes")
     print(f"{args.env_id}, policy {args.policy}" + (f" ({args.mode})" if args.policy == "bo-ddp" else ""))
     print(f"{'episode':>7} {'return':>12} {'energy':>10} {'time [s]':>9} {'|x_N - x*|':>11} {'infer [ms/step]':>15}")
@@ -253,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="passed to gym.make (JSON values)")
         if name == "rollout":
-            p.add_argument("--render", default=None, metavar="OUT.gif")
+            p.add_argument("--render", default=None, metavar="OUT.gif|OUT.mp4")
             p.set_defaults(func=_rollout)
         else:
             p.add_argument("--out", required=True)

@@ -35,3 +35,12 @@ def test_rollout_and_demos_cli(tmp_path, capsys):
     assert main(["demos", "BODDP-Car-v0", "--episodes", "2", "--env-kwarg", "horizon=15", "--out", str(npz)]) == 0
     assert np.load(npz)["actions"].shape == (30, 3)
     assert main(["rollout", "BODDP-Boat-v0"]) == 2
+
+
+def test_rollout_renders_mp4_with_the_video_extra(tmp_path):
+    import pytest
+
+    pytest.importorskip("imageio_ffmpeg", reason="the optional `video` extra is not installed")
+    mp4 = tmp_path / "run.mp4"
+    assert main(["rollout", "BODDP-Car-v0", "--env-kwarg", "horizon=10", "--render", str(mp4)]) == 0
+    assert mp4.stat().st_size > 1000 and mp4.read_bytes()[4:8] == b"ftyp"
