@@ -223,7 +223,7 @@ def _compare(args) -> int:
     except ImportError:
         print("error: `bo-ddp compare` needs the project checkout (experiments/)", file=sys.stderr)
         return 2
-    rl_vs_ddp.main(args.rest)
+    rl_vs_ddp.main(args.rest[1:] if args.rest[:1] == ["--"] else args.rest)
     return 0
 
 
