@@ -29,7 +29,7 @@ class SolverOptions:
     second_order: bool = True          # False: iLQR / Gauss-Newton (drop V_x·F_zz)
     tol_grad: float = 1e-7             # mean over steps of max_i |k_i| / (|û_i| + 1)
     tol_fun: float = 1e-10             # relative cost improvement of an accepted step
-    mu_init: float = 1e-6
+    mu_init: float = 1.0               # Tassa's default; 1e-6 crawled at w_e = 0 (car ∞: 8e-4 vs 2e-5 gap at 1000 it)
     mu_min: float = 1e-8
     mu_max: float = 1e10
     mu_factor: float = 1.6
