@@ -24,8 +24,9 @@ def _plt():
 
 
 def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: bool = True, horizon: int | None = None,
-           max_iter: int = 1000) -> dict:
-    """Log-spaced w_t/w_e, each solve warm-started from its neighbour (continuation, increasing ratio)."""
+           max_iter: int = 1000, nlp_systems=("car", "quadcopter")) -> dict:
+    """Log-spaced w_t/w_e, each solve warm-started from its neighbour (continuation, increasing ratio);
+    the NLP (from the BO-DDP plan, wall-time limited) gives the reference points."""
     ranges = {"car": (0.03, 30.0), "quadcopter": (1.0, 3000.0)}
     result = {}
     plt = _plt()
@@ -40,10 +41,10 @@ def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: 
             res = solve(p, max_iter=max_iter, **kw)
             row = {"ratio": float(r), "J": res.cost, "energy": res.energy, "time": res.time,
                    "iterations": res.iterations, "solve_time_s": res.solve_time_s}
-            if with_nlp and system == "car":
+            if with_nlp and system in nlp_systems:
                 from planners.nlp import solve_nlp
 
-                nlp = solve_nlp(p.task, U0=res.U, T0=res.T, max_wall_time=30)
+                nlp = solve_nlp(p.task, U0=res.U, T0=res.T, max_wall_time=30 if system == "car" else 45)
                 row.update(nlp_J=nlp.cost, nlp_energy=nlp.energy, nlp_time=nlp.time)
             rows.append(row)
             prev = res
@@ -58,7 +59,7 @@ def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: 
         ax.set_xlabel("time Σ τ [s]")
         ax.set_ylabel("energy Σ (u − u_ref)ᵀ(u − u_ref)·τ")
         ax.set_yscale("log")
-        ax.set_title(f"{system}: energy-time front (labels: w_t/w_e)")
+        ax.set_title(f"{system}: energy-time front (labels: w_t/w_e)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -84,7 +84,8 @@ def run_target(target: str, out: Path, quick: bool) -> dict:
         return paper_figures.fig4(out, max_iter=100 if quick else 1000)
     if target == "pareto":
         return beyond_paper.pareto(out, points=3 if quick else 9, with_nlp=_has_casadi(),
-                                   horizon=40 if quick else None, max_iter=200 if quick else 1000)
+                                   horizon=40 if quick else None, max_iter=200 if quick else 1000,
+                                   nlp_systems=("car",) if quick else ("car", "quadcopter"))
     if target == "beyond":
         fixed = beyond_paper.fixed_rate(out, ratios=(1.0,) if quick else (0.0, 1.0, 3.0))
         warm = beyond_paper.warm_horizon(out)
