@@ -122,3 +122,21 @@ def test_exact_flow_agrees_with_high_order_taylor_for_small_steps(flow_cache):
     model = Car()
     x, u = np.array([0.0, 0.0, 0.3, 1.0]), np.array([0.5, 1.0])
     np.testing.assert_allclose(ExactFlow(model).step(x, u, 0.01), flow_cache("car", 4).step(x, u, 0.01), atol=1e-10)
+
+
+def test_without_a_compiler_everything_falls_back_to_numpy(tmp_path, monkeypatch):
+    from planners.problem import Problem
+    from planners.solver import solve
+    from bo_ddp_gym.tasks import car_task
+
+    monkeypatch.setenv("BODDP_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    build.clear_loaded()
+    with pytest.warns(RuntimeWarning, match="compiled kernel unavailable"):
+        flow = TaylorFlow(Car(), order=4)
+    assert flow.backend == "numpy" and flow.forward_pass(None, None, None, None, None, None, 1, 0, 0, 0, 0, 0) is None
+    with pytest.raises(RuntimeError, match="backend='c' requested"):
+        TaylorFlow(Car(), order=4, backend="c")
+    res = solve(Problem(car_task(1.0, horizon=15), flow), max_iter=20)
+    assert np.isfinite(res.cost) and res.iterations > 1
+    build.clear_loaded()
