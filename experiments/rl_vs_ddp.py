@@ -156,16 +156,18 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
                 continue
             n = min(len(c[0]) for c in curves)
             t = curves[0][0][:n]
-            Y = np.array([c[1][:n] for c in curves])
-            ax.plot(t, Y.mean(0), label=f"{contender} ({len(curves)} seeds)")
-            ax.fill_between(t, Y.mean(0) - Y.std(0), Y.mean(0) + Y.std(0), alpha=0.2)
-        ddp = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, "bo-ddp-open_loop")]
-        if ddp:
-            ax.axhline(ddp[0]["fixed_start"]["return_mean"], color="k", ls="--", label="BO-DDP −J")
-        ax.set_yscale("symlog")
+            Jc = -np.array([c[1][:n] for c in curves])  # cost J = −return, per seed
+            ax.plot(t, np.median(Jc, 0), label=f"{contender} (median of {len(curves)} seeds)")
+            ax.fill_between(t, Jc.min(0), Jc.max(0), alpha=0.15)
+        for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):
+            hit = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
+            if hit:
+                J = np.median([-r["fixed_start"]["return_mean"] for r in hit])
+                ax.axhline(J, color=style[0], ls=style[1:], label=f"{'BO-DDP' if name.startswith('bo') else 'BC'} J = {J:.3g}")
+        ax.set_yscale("log")
         ax.set_xlabel("environment steps")
-        ax.set_ylabel("evaluation return (−J, fixed start)")
-        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}")
+        ax.set_ylabel("cost J = −return, fixed start")
+        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)} (band: min-max over seeds)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
