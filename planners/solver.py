@@ -176,13 +176,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
             lz, lzz = problem.stage_derivatives(U, T)
             Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
-            if fixed_tau:
-                tau_lo = tau_hi = T.copy()
-            else:
-                tau_lo = np.maximum(T - task.tau_trust, 0.0)
-                tau_hi = np.minimum(T + task.tau_trust, task.tau_max)
-            lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
-            upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+            tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, fixed_tau)
             derivatives_stale = False
         # backward pass, raising μ until every free block is positive definite
         failures = 0
@@ -257,6 +251,18 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history)
 
 
+def _step_bounds(task, U, T, fixed_tau: bool):
+    """Per-step τ bounds (trust region ∩ [0, τ_max], or τ fixed) and the box of δû = [δu, δτ] for the QP."""
+    if fixed_tau:
+        tau_lo, tau_hi = T.copy(), T.copy()
+    else:
+        tau_lo = np.maximum(T - task.tau_trust, 0.0)
+        tau_hi = np.minimum(T + task.tau_trust, task.tau_max)
+    lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
+    upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+    return tau_lo, tau_hi, lower, upper
+
+
 def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb):
     """k and K of a backward pass about the returned trajectory (the last accepted step moved it away
     from the one the latest gains were computed on); the feedback policy linearizes about X."""
@@ -264,10 +270,7 @@ def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     _, Fz, Fzz = problem.flow.derivatives(X[:-1], U, T)
     lz, lzz = problem.stage_derivatives(U, T)
     Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
-    tau_lo = T if fixed_tau else np.maximum(T - task.tau_trust, 0.0)
-    tau_hi = T if fixed_tau else np.minimum(T + task.tau_trust, task.tau_max)
-    lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
-    upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+    _, _, lower, upper = _step_bounds(task, U, T, fixed_tau)
     mu = max(mu, opt.mu_min)
     for _ in range(60):
         bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
