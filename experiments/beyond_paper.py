@@ -11,16 +11,8 @@ import numpy as np
 
 import bo_ddp_gym  # noqa: F401
 from planners.problem import car_problem, quadcopter_problem
+from planners.plotting import pyplot, save_figure
 from planners.solver import solve
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: bool = True, horizon: int | None = None,
@@ -29,7 +21,7 @@ def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: 
     the NLP (from the BO-DDP plan, wall-time limited) gives the reference points."""
     ranges = {"car": (0.03, 30.0), "quadcopter": (1.0, 3000.0)}
     result = {}
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(systems), figsize=(6 * len(systems), 4.2), squeeze=False)
     for ax, system in zip(axes[0], systems):
         make = car_problem if system == "car" else quadcopter_problem
@@ -62,9 +54,7 @@ def pareto(out: Path, systems=("car", "quadcopter"), points: int = 9, with_nlp: 
         ax.set_title(f"{system}: energy-time front (labels: w_t/w_e)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "pareto.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "pareto.png")
     return result
 
 

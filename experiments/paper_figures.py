@@ -9,16 +9,8 @@ import numpy as np
 from bo_ddp_gym import TaylorFlow
 from bo_ddp_gym.models import CartPole
 from planners.problem import car_problem, quadcopter_problem
+from planners.plotting import pyplot, save_figure
 from planners.solver import solve
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _label(r: float) -> str:
@@ -41,7 +33,7 @@ def fig2(out: Path, sequences: int = 40, N: int = 100, tau: float = 0.05, seed: 
         norms["F_τ"] += list(np.linalg.norm(Fz[:, :, -1], axis=1))
         norms["F_uu"] += list(np.linalg.norm(Fzz[:, :, n, n], axis=1))
         norms["F_ττ"] += list(np.linalg.norm(Fzz[:, :, -1, -1], axis=1))
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     all_vals = np.concatenate([np.array(v) for v in norms.values()])
     bins = np.logspace(np.log10(max(all_vals[all_vals > 0].min(), 1e-12)), np.log10(all_vals.max()), 60)
@@ -52,14 +44,12 @@ def fig2(out: Path, sequences: int = 40, N: int = 100, tau: float = 0.05, seed: 
     ax.set_ylabel("count (steps)")
     ax.set_title(f"Fig. 2: cart-pole, τ = {1000 * tau:g} ms, N = {N}, {sequences} random input sequences")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig2.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "fig2.png")
     return {k: {"median": float(np.median(v)), "mean": float(np.mean(v)), "max": float(np.max(v))} for k, v in norms.items()}
 
 
 def _controls_figure(results: dict, title: str, path: Path, ylabel: str) -> None:
-    plt = _plt()
+    plt = pyplot()
     rows = len(results)
     fig, axes = plt.subplots(rows, 2, figsize=(11, 2.4 * rows), squeeze=False)
     for (label, (res, names)), (ax_u, ax_t) in zip(results.items(), axes):
@@ -77,9 +67,7 @@ def _controls_figure(results: dict, title: str, path: Path, ylabel: str) -> None
     for ax in axes[-1]:
         ax.set_xlabel("step k")
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def fig3(out: Path, ratios=(0.0, 1.0, math.inf), max_iter: int = 1000) -> dict:
@@ -91,7 +79,7 @@ def fig3(out: Path, ratios=(0.0, 1.0, math.inf), max_iter: int = 1000) -> dict:
         results[f"w_t/w_e = {_label(r)}"] = (res, ["u_φ [rad/s]", "u_v [m/s²]"])
         summary[_label(r)] = {"J": res.cost, "energy": res.energy, "time": res.time}
     _controls_figure(results, "Fig. 3a: car, BO-DDP", out / "fig3a.png", "u")
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
     for label, (res, _) in results.items():
         ax.plot(res.X[:, 0], res.X[:, 1], label=f"{label} (T = {res.time:.2f} s)")
@@ -103,9 +91,7 @@ def fig3(out: Path, ratios=(0.0, 1.0, math.inf), max_iter: int = 1000) -> dict:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Fig. 3b: car paths")
-    fig.tight_layout()
-    fig.savefig(out / "fig3b.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "fig3b.png")
     return summary
 
 
@@ -120,7 +106,7 @@ def fig4(out: Path, ratios=(0.0, math.inf), max_iter: int = 1000) -> dict:
         results[f"w_t/w_e = {_label(r)}"] = (res, names)
         summary[_label(r)] = {"J": res.cost, "energy": res.energy, "time": res.time}
     _controls_figure(results, "Fig. 4a: quadcopter, BO-DDP (rotor speeds)", out / "fig4a.png", "u [rad/s]")
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     for label, (res, _) in results.items():
@@ -132,7 +118,5 @@ def fig4(out: Path, ratios=(0.0, math.inf), max_iter: int = 1000) -> dict:
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=7)
     ax.set_title("Fig. 4b: quadcopter paths")
-    fig.tight_layout()
-    fig.savefig(out / "fig4b.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "fig4b.png")
     return summary

@@ -136,10 +136,9 @@ def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 
 
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
-    import matplotlib
+    from planners.plotting import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     keys = sorted({(r["system"], r["ratio"]) for r in records}, key=lambda k: (k[0], k[1]))
     fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4), squeeze=False)
@@ -170,9 +169,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)} (band: min-max over seeds)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "learning_curves.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "learning_curves.png")
 
 
 def table(records: list[dict]) -> tuple[list[dict], str]:

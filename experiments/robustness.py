@@ -75,10 +75,9 @@ def write(rows: list[dict], args) -> None:
                      f"{r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | {100 * r['success_rate']:.0f}% | "
                      f"{r['planning_time_per_step_ms']:.2f} |")
     (out / "robustness.md").write_text("\n".join(lines) + "\n")
-    import matplotlib
+    from planners.plotting import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     systems = sorted({r["system"] for r in rows}, key=list(SYSTEMS).index)
     fig, axes = plt.subplots(1, len(systems), figsize=(6 * len(systems), 4), squeeze=False)
@@ -97,9 +96,7 @@ def write(rows: list[dict], args) -> None:
         ax.axhline(args.tol, color="k", ls="--", lw=1, label=f"success tolerance {args.tol:g}")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(out / "robustness.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, out / "robustness.png")
     print("\n".join(lines))
 
 

@@ -4,13 +4,28 @@ from __future__ import annotations
 import numpy as np
 
 
-def plot_plan(result, task, path: str, title: str = "") -> None:
-    """Write a PNG with U per step, 𝒯 per step and the path (x-y for the car, 3-D for the quadcopter)."""
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (every figure here goes to a file)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save_figure(fig, path) -> None:
+    """Lay out, write as PNG (100 dpi) and close."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_plan(result, task, path: str, title: str = "") -> None:
+    """Write a PNG with U per step, 𝒯 per step and the path (x-y for the car, 3-D for the quadcopter)."""
+    plt = pyplot()
     model = task.model
     fig = plt.figure(figsize=(13, 4))
     ax_u = fig.add_subplot(1, 3, 1)
@@ -50,6 +65,4 @@ def plot_plan(result, task, path: str, title: str = "") -> None:
     ax_p.legend(fontsize=8)
     fig.suptitle(title or f"{model.name}: J = {result.cost:.5g}, energy = {result.energy:.4g}, "
                  f"time = {result.time:.3f} s")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path)

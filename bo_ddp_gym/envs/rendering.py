@@ -47,6 +47,15 @@ class Renderer:
             self.plt.close(self.fig)
 
 
+def _equal_limits(ax, points: np.ndarray, pad: float) -> None:
+    """Axis limits of one common span around `points` (k, 2 or 3), so that the scene is not distorted."""
+    lo, hi = points.min(0) - pad, points.max(0) + pad
+    c, r = (lo + hi) / 2, max(hi - lo) / 2
+    setters = (ax.set_xlim, ax.set_ylim, getattr(ax, "set_zlim", None))
+    for i in range(points.shape[1]):
+        setters[i](c[i] - r, c[i] + r)
+
+
 def _car(ax, path, target, model):
     x, y, phi = path[-1, 0], path[-1, 1], path[-1, 2]
     ax.plot(path[:, 0], path[:, 1], "-", color="tab:blue", lw=1.5, label="path")
@@ -58,11 +67,7 @@ def _car(ax, path, target, model):
     side = np.array([fwd[1], -fwd[0]])
     pts = np.array([[x, y] + 0.25 * fwd, [x, y] - 0.12 * fwd + 0.1 * side, [x, y] - 0.12 * fwd - 0.1 * side])
     ax.fill(pts[:, 0], pts[:, 1], color="tab:orange", label="car")
-    lo = np.minimum(path[:, :2].min(0), target[:2]) - 0.6
-    hi = np.maximum(path[:, :2].max(0), target[:2]) + 0.6
-    c, r = (lo + hi) / 2, max(hi - lo) / 2
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
+    _equal_limits(ax, np.vstack([path[:, :2], target[None, :2]]), pad=0.6)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -91,12 +96,7 @@ def _quadcopter(ax, path, target, model):
         ax.plot(*np.stack([p[:3] - d, p[:3] + d]).T, color=color, lw=3)
     up = R @ np.array([0, 0, 0.2])
     ax.plot(*np.stack([p[:3], p[:3] + up]).T, color="tab:green", lw=1.5)
-    pts = np.vstack([path[:, :3], target[None, :3]])
-    lo, hi = pts.min(0) - 0.5, pts.max(0) + 0.5
-    c, r = (lo + hi) / 2, max(hi - lo) / 2
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
+    _equal_limits(ax, np.vstack([path[:, :3], target[None, :3]]), pad=0.5)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
