@@ -2,7 +2,7 @@
 
 Quadcopter, N = 200, τ = 50 ms, p = 4, a fixed random control sequence in [600, 650]. Contenders run
 side by side in one process, one thread each; symbolic build and JIT compilation are excluded from
-the timings and reported separately. Usage: python benchmarks/derivatives.py [--reps 15] [--out results]
+the timings and reported separately. Usage: python benchmarks/derivatives.py [--reps 31] [--out results]
 """
 from __future__ import annotations
 
@@ -36,9 +36,9 @@ def problem():
     return model, U, np.full(N, TAU)
 
 
-def taylor_contender(backend: str):
+def taylor_contender(backend: str, control_features: bool = True):
     model, U, T = problem()
-    flow = TaylorFlow(model, ORDER, backend=backend)
+    flow = TaylorFlow(model, ORDER, backend=backend, control_features=control_features)
 
     def run():
         X = flow.rollout(model.x_start, U, T)
@@ -177,19 +177,24 @@ def cached_load_seconds() -> float:
                                 check=True).stdout.split()[-1])
 
 
-def time_it(run, reps: int) -> list[float]:
-    run()  # warm-up (JIT compilation, caches)
-    out = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
+def time_interleaved(runs: dict, reps: dict) -> dict[str, list[float]]:
+    """Time the contenders round-robin (one repetition of each in turn), so that a noisy neighbour on
+    this shared machine slows all of them alike; each is warmed up first (JIT compilation, caches)."""
+    for run in runs.values():
         run()
-        out.append(time.perf_counter() - t0)
-    return out
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for r in range(max(reps.values())):
+        for name, run in runs.items():
+            if r < reps[name]:
+                t0 = time.perf_counter()
+                run()
+                times[name].append(time.perf_counter() - t0)
+    return times
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=15)
+    parser.add_argument("--reps", type=int, default=31)
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--skip-build", action="store_true", help="do not time the first build")
     args = parser.parse_args(argv)
@@ -197,27 +202,30 @@ def main(argv=None) -> dict:
     TaylorFlow(Quadcopter(), ORDER)  # make sure the cache is warm before timing loads
     contenders = {
         "Taylor, compiled C (ours)": (taylor_contender, ("c",), args.reps),
+        "Taylor, compiled C, differentiated in u (ours)": (taylor_contender, ("c", False), args.reps),
         "Taylor, numpy reference (ours)": (taylor_contender, ("numpy",), max(3, args.reps // 5)),
         "RK4 + central FD (numpy, vectorized)": (fd_contender, (), max(3, args.reps // 3)),
         "RK4 + torch.func (jacfwd, vmap)": (torch_contender, (), max(3, args.reps // 5)),
         "RK4 + jax.jit(vmap(jacfwd(jacfwd)))": (jax_contender, (), args.reps),
     }
-    rows, reference = {}, None
-    for name, (factory, fargs, reps) in contenders.items():
+    runs, reps = {}, {}
+    for name, (factory, fargs, n_reps) in contenders.items():
         try:
-            run = factory(*fargs)
+            runs[name], reps[name] = factory(*fargs), n_reps
         except ImportError as err:
             print(f"{name}: skipped ({err})")
-            continue
-        ts = time_it(run, reps)
+    times = time_interleaved(runs, reps)
+    rows, reference = {}, None
+    for name, run in runs.items():
+        ts, n_reps = times[name], reps[name]
         F, Fz, Fzz = (np.asarray(a) for a in run())
         if reference is None:
             reference = (F, Fz, Fzz)
         rel = float(np.linalg.norm(Fzz - reference[2]) / np.linalg.norm(reference[2]))
-        rows[name] = {"median_s": float(np.median(ts)), "min_s": float(np.min(ts)), "reps": reps,
+        rows[name] = {"median_s": float(np.median(ts)), "min_s": float(np.min(ts)), "reps": n_reps,
                       "rel_diff_Fzz_vs_taylor": rel}
         print(f"{name:40s} median {np.median(ts) * 1e3:9.2f} ms   min {np.min(ts) * 1e3:9.2f} ms   "
-              f"(n={reps}, |ΔF_zz|/|F_zz| vs Taylor {rel:.1e})")
+              f"(n={n_reps}, |ΔF_zz|/|F_zz| vs Taylor {rel:.1e})")
     base = rows["Taylor, compiled C (ours)"]["median_s"]
     for r in rows.values():
         r["ratio_to_taylor_c"] = r["median_s"] / base

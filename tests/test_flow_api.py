@@ -140,3 +140,30 @@ def test_without_a_compiler_everything_falls_back_to_numpy(tmp_path, monkeypatch
     res = solve(Problem(car_task(1.0, horizon=15), flow), max_iter=20)
     assert np.isfinite(res.cost) and res.iterations > 1
     build.clear_loaded()
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_control_features_chain_rule_matches_differentiating_in_u(flow_cache, backend):
+    """The quadcopter's code is generated in w = u² and carried back to u by the chain rule; it must
+    agree with code differentiated in u directly, at every batch size around the vector width."""
+    from bo_ddp_gym.models import Quadcopter
+
+    fast = flow_cache("quadcopter", 4, backend)
+    plain = TaylorFlow(Quadcopter(), 4, backend=backend, control_features=False)
+    assert fast._code.stem != plain._code.stem
+    rng = np.random.default_rng(11)
+    for K in (1, 3, 4, 5, 9):
+        pts = [random_point(fast.model, rng) for _ in range(K)]
+        X, U = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+        tau = rng.uniform(0, 0.1, K)
+        for a, b in zip(fast.derivatives(X, U, tau), plain.derivatives(X, U, tau)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)))
+        np.testing.assert_allclose(fast.step(X, U, tau), plain.step(X, U, tau), rtol=1e-14, atol=1e-14)
+        Fzz = fast.derivatives(X, U, tau)[2]
+        np.testing.assert_array_equal(Fzz, np.swapaxes(Fzz, -1, -2))
+
+
+def test_models_without_control_features_ignore_the_flag(flow_cache):
+    car = flow_cache("car")
+    other = TaylorFlow(Car(), 4, control_features=False)
+    assert other._code.stem == car._code.stem

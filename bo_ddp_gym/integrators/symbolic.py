@@ -5,6 +5,10 @@ On the augmented state ξ = [x, u] with u̇ = 0 (the Remark of Sec. IV-B), eq. (
 q = 0 and 0 afterwards). The flow of eq. (14) and its derivatives with respect to z = [x, u, τ] are
 linear in these terms with coefficients τ^q/q!, so the terms are all that needs generating.
 symengine does the differentiation (sympy took minutes on the quadcopter; symengine takes a second).
+
+When the model declares control features v(u) (f = g(x, v(u)), see `DynamicsModel.control_features`),
+the terms are generated on ξ = [x, v] instead, where they are smaller (v̇ = 0 as well), and the first
+and second derivatives of v(u) are generated for the chain rule back to u.
 """
 from __future__ import annotations
 
@@ -32,6 +36,23 @@ class TaylorTerms:
     psi: list
     jac: dict
     hess: dict
+    features: ControlFeatures | None = None
+
+    @property
+    def mv(self) -> int:
+        """Number of control coordinates in ξ (features if any, else controls)."""
+        return len(self.xi) - self.n
+
+
+@dataclasses.dataclass
+class ControlFeatures:
+    """v(u) in symbols `u`, with its structurally non-zero first (k, j) and second (k, j, l), j ≤ l,
+    derivatives."""
+
+    u: list
+    v: list
+    jac: dict
+    hess: dict
 
 
 def augmented_symbols(model: DynamicsModel) -> tuple[list, list]:
@@ -42,10 +63,45 @@ def augmented_symbols(model: DynamicsModel) -> tuple[list, list]:
     return xi, f
 
 
-def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True) -> TaylorTerms:
-    """Ψ_1..Ψ_order of eq. (13) with Jacobians (and, optionally, Hessians) w.r.t. ξ = [x, u]."""
+def feature_symbols(model: DynamicsModel) -> tuple[list, list, ControlFeatures] | None:
+    """ξ = [x, v] symbols, g(x, v) in them and the features v(u), or None when the model has none."""
+    u = [se.Symbol(f"u_{j}") for j in range(model.m)]
+    usubs = {sympy.Symbol(s.name, real=True): sympy.Symbol(f"u_{j}") for j, s in enumerate(model.u_sym)}
+    v_exprs = model.control_features(model.u_sym)
+    if v_exprs is None:
+        return None
+    v_exprs = [se.sympify(sympy.sympify(e).xreplace(usubs)) for e in v_exprs]
+    mv = len(v_exprs)
+    xi = [se.Symbol(f"xi_{i}") for i in range(model.n + mv)]
+    v_sym = [sympy.Symbol(f"xi_{model.n + k}") for k in range(mv)]
+    xsubs = {sympy.Symbol(s.name, real=True): sympy.Symbol(f"xi_{i}") for i, s in enumerate(model.x_sym)}
+    g = [se.sympify(sympy.sympify(gi).xreplace(xsubs)) for gi in model._vector_field_of_features(model.x_sym, v_sym)]
+    if len(g) != model.n:
+        raise RuntimeError(f"{model.name}: _vector_field_of_features has {len(g)} entries, expected {model.n}")
+    jac, hess = {}, {}
+    for k, e in enumerate(v_exprs):
+        for j in range(model.m):
+            d = se.diff(e, u[j])
+            if d == 0:
+                continue
+            jac[(k, j)] = d
+            for l_ in range(j, model.m):
+                dd = se.diff(d, u[l_])
+                if dd != 0:
+                    hess[(k, j, l_)] = dd
+    return xi, g, ControlFeatures(u=u, v=v_exprs, jac=jac, hess=hess)
+
+
+def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True,
+                 use_features: bool = True) -> TaylorTerms:
+    """Ψ_1..Ψ_order of eq. (13) with Jacobians (and, optionally, Hessians) w.r.t. ξ = [x, u]
+    (ξ = [x, v] when the model has control features and `use_features`)."""
     n, m = model.n, model.m
-    xi, f = augmented_symbols(model)
+    feat = feature_symbols(model) if use_features else None
+    if feat is not None:
+        xi, f, features = feat
+    else:
+        (xi, f), features = augmented_symbols(model), None
     psi: list[list] = []
     jac: dict = {}
     hess: dict = {}
@@ -61,7 +117,7 @@ def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True) -
         psi.append(cur)
         for i, e in enumerate(cur):
             free = e.free_symbols
-            for a in range(n + m):
+            for a in range(len(xi)):
                 if xi[a] not in free:
                     continue
                 da = se.diff(e, xi[a])
@@ -71,10 +127,10 @@ def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True) -
                 if not with_hessians:
                     continue
                 free_a = da.free_symbols
-                for b in range(a, n + m):
+                for b in range(a, len(xi)):
                     if xi[b] in free_a:
                         dab = se.diff(da, xi[b])
                         if dab != 0:
                             hess[(q, i, a, b)] = dab
         prev = cur
-    return TaylorTerms(n=n, m=m, order=order, xi=xi, f=f, psi=psi, jac=jac, hess=hess)
+    return TaylorTerms(n=n, m=m, order=order, xi=xi, f=f, psi=psi, jac=jac, hess=hess, features=features)

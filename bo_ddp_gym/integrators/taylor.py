@@ -18,10 +18,13 @@ class TaylorFlow:
     The symbolic work is done once per (model, parameters, order) and cached on disk.
 
     backend: 'c' (compiled kernel, the fast path), 'numpy' (the generated numpy reference) or
-    'auto' (C when a compiler is available).
+    'auto' (C when a compiler is available). control_features: generate the code in the model's
+    control features v(u) when it has them (`DynamicsModel.control_features`) and apply the chain
+    rule numerically; False differentiates in u directly (same numbers to round-off, slower).
     """
 
-    def __init__(self, model: DynamicsModel, order: int = 4, backend: str = "auto") -> None:
+    def __init__(self, model: DynamicsModel, order: int = 4, backend: str = "auto",
+                 control_features: bool = True) -> None:
         if not isinstance(order, (int, np.integer)) or isinstance(order, bool) or order < 1:
             raise ValueError(f"order must be an integer >= 1, got {order!r}")
         if backend not in BACKENDS:
@@ -30,19 +33,20 @@ class TaylorFlow:
         self.order = int(order)
         self.n, self.m = model.n, model.m
         self.nz = self.n + self.m + 1
-        code = load_or_build(model, self.order, compiled=backend != "numpy")
+        code = load_or_build(model, self.order, compiled=backend != "numpy", features=control_features)
         if backend == "c" and code.lib is None:
             raise RuntimeError("backend='c' requested but the C kernel could not be built")
         self._code = code
         self._lib = code.lib
         self.backend = "c" if code.lib is not None else "numpy"
         self.built_now = code.built
+        self.control_features = bool(control_features)
 
     def __repr__(self) -> str:
         return f"TaylorFlow({self.model!r}, order={self.order}, backend={self.backend!r})"
 
     def __reduce__(self):
-        return (type(self), (self.model, self.order, self.backend))
+        return (type(self), (self.model, self.order, self.backend, self.control_features))
 
     # --- the flow ------------------------------------------------------------------------
     def step(self, x, u, tau) -> np.ndarray:
@@ -62,7 +66,11 @@ class TaylorFlow:
         return self._step_numpy(x, u, tau)
 
     def _columns(self, x: np.ndarray, u: np.ndarray) -> list:
-        return [x[:, i] for i in range(self.n)] + [u[:, j] for j in range(self.m)]
+        """The columns of ξ = [x, u], or [x, v(u)] with control features."""
+        us = [u[:, j] for j in range(self.m)]
+        if self._code.py.N_FEATURES:
+            us = [np.broadcast_to(v, u.shape[:1]) for v in self._code.py.control_features(*us)]
+        return [x[:, i] for i in range(self.n)] + us
 
     def _step_numpy(self, x: np.ndarray, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         K, n, p = x.shape[0], self.n, self.order
@@ -121,8 +129,8 @@ class TaylorFlow:
         K, n, nz = x.shape[0], self.n, self.nz
         x, u, tau = (np.ascontiguousarray(a) for a in (x, u, tau))
         F = np.empty((K, n))
-        Fz = np.zeros((K, n, nz))
-        Fzz = np.zeros((K, n, nz, nz))
+        Fz = np.empty((K, n, nz))  # the kernel writes every entry, zeros included
+        Fzz = np.empty((K, n, nz, nz))
         self._lib.boddp_derivatives(K, x.ctypes.data, u.ctypes.data, tau.ctypes.data,
                                     F.ctypes.data, Fz.ctypes.data, Fzz.ctypes.data)
         return F, Fz, Fzz
@@ -130,18 +138,21 @@ class TaylorFlow:
     def _derivatives_numpy(self, x, u, tau):
         """Reference assembly of Sec. IV-B: with c_q = τ^q/q!,
         F = x + Σ c_q Ψ_q,  F_ξ = I + Σ c_q J(Ψ_q),  F_τ = Σ c_{q-1} Ψ_q,
-        F_ξξ = Σ c_q H(Ψ_q),  F_ξτ = Σ c_{q-1} J(Ψ_q),  F_ττ = Σ c_{q-2} Ψ_q."""
-        K, n, nz, p = x.shape[0], self.n, self.nz, self.order
-        t = nz - 1
+        F_ξξ = Σ c_q H(Ψ_q),  F_ξτ = Σ c_{q-1} J(Ψ_q),  F_ττ = Σ c_{q-2} Ψ_q.
+        With control features ξ = [x, v(u)], followed by the chain rule to z = [x, u, τ]."""
+        py = self._code.py
+        K, n, p = x.shape[0], self.n, self.order
+        nzf = n + (py.N_FEATURES or self.m) + 1
+        t = nzf - 1
         c = [np.ones(K)]
         for q in range(1, p + 1):
             c.append(c[-1] * tau / q)
-        values = self._code.py.derivative_terms(*self._columns(x, u))
+        values = py.derivative_terms(*self._columns(x, u))
         F = x.copy()
-        Fz = np.zeros((K, n, nz))
-        Fzz = np.zeros((K, n, nz, nz))
+        Fz = np.zeros((K, n, nzf))
+        Fzz = np.zeros((K, n, nzf, nzf))
         Fz[:, np.arange(n), np.arange(n)] = 1.0
-        for key, v in zip(self._code.py.DERIV_OUTPUTS, values):
+        for key, v in zip(py.DERIV_OUTPUTS, values):
             kind, q = key[0], key[1]
             if kind == "psi":
                 i = key[2]
@@ -159,4 +170,26 @@ class TaylorFlow:
                 Fzz[:, i, a, b] += c[q] * v
                 if a != b:
                     Fzz[:, i, b, a] += c[q] * v
+        if py.N_FEATURES:
+            Fz, Fzz = self._chain_rule_numpy(u, Fz, Fzz)
         return F, Fz, Fzz
+
+    def _chain_rule_numpy(self, u, Gz, Gzz):
+        """From ξ = [x, v, τ] to z = [x, u, τ]: F_z = G_z·P and F_zz = PᵀG_zzP + Σ_k G_{z,v_k}·E_k,
+        with P = ∂ξ/∂z (identity except the block ∂v/∂u) and E_k = ∂²v_k/∂z² (only its u block)."""
+        py = self._code.py
+        K, n, m, mv = u.shape[0], self.n, self.m, py.N_FEATURES
+        values = py.feature_derivatives(*[u[:, j] for j in range(m)])
+        P = np.zeros((K, n + mv + 1, self.nz))
+        P[:, np.arange(n), np.arange(n)] = 1.0
+        P[:, -1, -1] = 1.0
+        E = np.zeros((K, mv, self.nz, self.nz))
+        for (k, j), v in zip(py.FEATURE_JAC, values):
+            P[:, n + k, n + j] = v
+        for (k, j, l_), v in zip(py.FEATURE_HESS, values[len(py.FEATURE_JAC):]):
+            E[:, k, n + j, n + l_] = v
+            E[:, k, n + l_, n + j] = v
+        Fz = Gz @ P
+        Pt = np.swapaxes(P, -1, -2)[:, None]
+        Fzz = Pt @ Gzz @ P[:, None] + np.einsum("kiv,kvcd->kicd", Gz[:, :, n:n + mv], E)
+        return Fz, 0.5 * (Fzz + np.swapaxes(Fzz, -1, -2))  # exactly symmetric, like the C kernel

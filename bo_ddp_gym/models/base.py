@@ -56,6 +56,20 @@ class DynamicsModel:
     def _vector_field(self, x: Sequence[sympy.Symbol], u: Sequence[sympy.Symbol]) -> list:
         raise NotImplementedError
 
+    def control_features(self, u: Sequence[sympy.Expr]) -> list | None:
+        """Optional smooth reparametrization v(u) of the controls with f(x, u) = g(x, v(u)), or None.
+
+        A model whose f depends on u only through a few simple features (the quadcopter: f is affine
+        in w_i = u_i²) returns them here and implements `_vector_field_of_features(x, v)`. The Taylor
+        code is then generated in (x, v), where it is much smaller, and the derivatives are carried
+        back to u by the chain rule (`bo_ddp_gym.integrators`). None means v = u.
+        """
+        return None
+
+    def _vector_field_of_features(self, x: Sequence[sympy.Symbol], v: Sequence[sympy.Symbol]) -> list:
+        """g(x, v) with f(x, u) = g(x, v(u)); only models that define `control_features` implement it."""
+        raise NotImplementedError
+
     def vector_field(self) -> sympy.Matrix:
         """f(x, u) as an (n, 1) sympy Matrix in the symbols `x_sym`, `u_sym`."""
         if self._f_sym is None:
@@ -68,6 +82,9 @@ class DynamicsModel:
     def cache_key(self) -> str:
         """A hash of everything that determines generated code: the vector field with parameters in."""
         text = f"{type(self).__name__}|{self.state_names}|{self.control_names}|{sympy.srepr(self.vector_field())}"
+        features = self.control_features(self.u_sym)
+        if features is not None:
+            text += "|" + sympy.srepr(sympy.Matrix(features))
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     # --- paper defaults (subclasses override) ----------------------------------------------

@@ -51,11 +51,17 @@ class Quadcopter(DynamicsModel):
     control_names = ("u1", "u2", "u3", "u4")
     Params = QuadcopterParams
 
+    def control_features(self, u):
+        """w_i = u_i²: the dynamics are affine in the squared rotor speeds (the paper's form)."""
+        return [ui**2 for ui in u]
+
     def _vector_field(self, x, u):
+        return self._vector_field_of_features(x, self.control_features(u))
+
+    def _vector_field_of_features(self, x, w2):
         P = self.params
         F = sympy.Float
         _, _, _, phi, th, psi, vx, vy, vz, p, q, r = x
-        w2 = [ui**2 for ui in u]
         k, l, b, m, g = F(P.thrust_coeff), F(P.arm_length), F(P.drag_torque_coeff), F(P.mass), F(P.gravity)
         Ixx, Iyy, Izz = F(P.Ixx), F(P.Iyy), F(P.Izz)
         Ax, Ay, Az = (F(a) for a in P.drag)
