@@ -194,7 +194,8 @@ def time_interleaved(runs: dict, reps: dict) -> dict[str, list[float]]:
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=31)
+    parser.add_argument("--reps", type=int, default=31, help="repetitions of the fast contenders")
+    parser.add_argument("--min-reps", type=int, default=10, help="repetitions of the slow ones (at least)")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--skip-build", action="store_true", help="do not time the first build")
     args = parser.parse_args(argv)
@@ -203,9 +204,9 @@ def main(argv=None) -> dict:
     contenders = {
         "Taylor, compiled C (ours)": (taylor_contender, ("c",), args.reps),
         "Taylor, compiled C, differentiated in u (ours)": (taylor_contender, ("c", False), args.reps),
-        "Taylor, numpy reference (ours)": (taylor_contender, ("numpy",), max(3, args.reps // 5)),
-        "RK4 + central FD (numpy, vectorized)": (fd_contender, (), max(3, args.reps // 3)),
-        "RK4 + torch.func (jacfwd, vmap)": (torch_contender, (), max(3, args.reps // 5)),
+        "Taylor, numpy reference (ours)": (taylor_contender, ("numpy",), max(args.min_reps, args.reps // 3)),
+        "RK4 + central FD (numpy, vectorized)": (fd_contender, (), max(args.min_reps, args.reps // 3)),
+        "RK4 + torch.func (jacfwd, vmap)": (torch_contender, (), max(args.min_reps, args.reps // 3)),
         "RK4 + jax.jit(vmap(jacfwd(jacfwd)))": (jax_contender, (), args.reps),
     }
     runs, reps = {}, {}

@@ -70,7 +70,8 @@ def run_target(target: str, out: Path, quick: bool) -> dict:
     if target == "table1":
         from benchmarks import derivatives
 
-        args = ["--reps", "3" if quick else "31", "--out", str(out)] + (["--skip-build"] if quick else [])
+        args = ["--reps", "3" if quick else "31", "--min-reps", "2" if quick else "10", "--out", str(out)]
+        args += ["--skip-build"] if quick else []
         return derivatives.main(args)
     if target == "table2":
         return _table("car", out, quick)
