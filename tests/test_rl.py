@@ -61,3 +61,19 @@ def test_bad_algo_and_missing_hyperparameters():
         train("dqn", "BODDP-Car-v0", "/tmp/never", 10)
     with pytest.raises(ValueError, match="no hyperparameters for 'BODDP-CartPole-v0'"):
         load_hyperparams("BODDP-CartPole-v0", "ppo")
+
+
+def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
+    from experiments import rl_robustness
+
+    rows = rl_robustness.main(["--quick", "--out", str(tmp_path), "--workers", "1"])
+    plants = [name for name, _ in rl_robustness.plants(True)]
+    names = rl_robustness.PLANNERS + rl_robustness.LEARNERS
+    assert [(r["plant"], r["contender"]) for r in rows] == [(p, c) for p in plants for c in names]
+    assert all(np.isfinite(r["return_mean"]) and r["episodes"] >= 2 for r in rows)
+    # the nominal plant is the planner's own model: open loop, feedback and MPC all realize the plan
+    nominal = {r["contender"]: r for r in rows if r["plant"] == plants[0]}
+    assert nominal["bo-ddp-open_loop"]["return_mean"] == pytest.approx(nominal["bo-ddp-feedback"]["return_mean"], rel=1e-9)
+    saved = json.loads((tmp_path / "rl_robustness.json").read_text())
+    assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
+    assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2

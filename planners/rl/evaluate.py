@@ -34,8 +34,11 @@ class SB3Agent:
 
 
 def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, randomize_start: bool = False,
-                 tol: float = 0.1) -> dict:
-    """Mean/std of return, energy, time, terminal error, success rate and inference time per step."""
+                 tol: float = 0.1, env_overrides: dict | None = None) -> dict:
+    """Mean/std of return, energy, time, terminal error, success rate and inference time per step.
+
+    env_overrides change the evaluation env, e.g. {"integrator": "exact"} or {"noise": 0.05} to test
+    the agent on a plant other than the one it was trained on."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
@@ -43,7 +46,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, ra
     from planners.rollouts import rollout
 
     agent = SB3Agent(run_dir)
-    kwargs = dict(agent.config.get("eval_env_kwargs", {}))
+    kwargs = dict(agent.config.get("eval_env_kwargs", {})) | dict(env_overrides or {})
     env = NormalizedAction(gym.make(agent.config["env_id"], **kwargs))
     trajs = []
     t0 = time.perf_counter()

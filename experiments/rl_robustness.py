@@ -1,0 +1,175 @@
+"""RL against BO-DDP when the plant is not the planner's model: where a learned feedback policy could win.
+
+The RL sweep (experiments/rl_vs_ddp.py) evaluates every contender on the plant it was trained and planned
+on. Here BO-DDP (open loop, DDP feedback, MPC) and learned policies (BC, PPO; trained by the sweep's own
+runner into --out, restartable) meet on the nominal Taylor plant, on the exact ODE and on the Taylor plant
+with process noise x += σ·sqrt(τ)·ε (the plants of experiments/robustness.py). Every contender sees the
+same evaluation seeds (common random numbers); learned policies are evaluated per training seed and
+pooled. Writes rl_robustness.json/.md and rl_robustness.png into --out.
+python experiments/rl_robustness.py [--quick] [--system car] [--ratio 1] [--seeds 5] [--out results/rl_robustness]
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from experiments import robustness, rl_vs_ddp  # noqa: E402
+
+PLANNERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc")
+LEARNERS = ("bc", "ppo")
+EVAL_SEED = 70_000  # disjoint from the training and the sweep's evaluation seeds
+
+
+def plants(quick: bool) -> list[tuple[str, dict]]:
+    return [("nominal (Taylor)", {})] + robustness.plants(quick)
+
+
+def train_jobs(args) -> list[dict]:
+    env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
+    b = rl_vs_ddp.budgets(args.quick, args.ppo_steps)
+    jobs = []
+    for name in LEARNERS:
+        for seed in range(args.seeds):
+            d = args.out / args.system / rl_vs_ddp._ratio_name(args.ratio) / name / f"seed_{seed}"
+            jobs.append({"system": args.system, "env_id": env_id, "ratio": args.ratio, "contender": name, "seed": seed,
+                         "dir": str(d), "budgets": b, "env_kwargs": {"horizon": 30} if args.quick else {}})
+    return jobs
+
+
+def _summary(trajs: list, tol: float) -> dict:
+    R = np.array([t.episode_return for t in trajs])
+    E = np.array([t.terminal_error for t in trajs])
+    return {"return_mean": float(R.mean()), "return_std": float(R.std()), "terminal_error_mean": float(E.mean()),
+            "terminal_error_std": float(E.std()), "success_rate": float(np.mean(E < tol)), "episodes": len(trajs)}
+
+
+def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int], tol: float, mpc_iter: int) -> dict:
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make(env_id, **env_kwargs)
+    policy = BODDPPolicy(env, mode=mode, mpc_max_iter=mpc_iter)
+    t0 = time.perf_counter()
+    trajs = [rollout(env, policy, seed=s) for s in seeds]
+    return _summary(trajs, tol) | {"wall_s": time.perf_counter() - t0}
+
+
+def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:
+    """Each training seed on every evaluation seed; success and errors pooled, return std over seeds."""
+    from planners.rl.evaluate import evaluate_run
+
+    per_seed = [evaluate_run(d, episodes=len(seeds), seed=seeds[0], tol=tol, env_overrides=overrides)
+                for d in run_dirs]
+    R = np.concatenate([r["returns"] for r in per_seed])
+    return {"return_mean": float(R.mean()), "return_std": float(R.std()),
+            "return_std_over_training_seeds": float(np.std([r["return_mean"] for r in per_seed])),
+            "terminal_error_mean": float(np.mean([r["terminal_error_mean"] for r in per_seed])),
+            "terminal_error_std": float(np.std([r["terminal_error_mean"] for r in per_seed])),
+            "success_rate": float(np.mean([r["success_rate"] for r in per_seed])), "episodes": int(R.size)}
+
+
+def run(args) -> list[dict]:
+    from planners.rollouts import progress
+
+    jobs = train_jobs(args)
+    print(f"training {len(jobs)} learner runs (finished ones are skipped)")
+    if args.workers > 1:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            list(pool.map(rl_vs_ddp.run_one, jobs))
+    else:
+        for j in jobs:
+            rl_vs_ddp.run_one(j)
+    env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
+    base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
+    seeds = list(range(EVAL_SEED, EVAL_SEED + args.episodes))
+    rows, todo = [], plants(args.quick)
+    total, done = len(todo) * (len(PLANNERS) + len(LEARNERS)), 0
+    for plant_name, plant_kw in todo:
+        for name in PLANNERS + LEARNERS:
+            if name in PLANNERS:
+                res = evaluate_planner(name.split("-", 2)[2], env_id, base | plant_kw, seeds, args.tol, args.mpc_iter)
+            else:
+                dirs = [j["dir"] for j in jobs if j["contender"] == name]
+                res = evaluate_learner(dirs, plant_kw, seeds, args.tol)
+            rows.append({"system": args.system, "ratio": args.ratio, "plant": plant_name, "contender": name, **res})
+            done += 1
+            progress(done, total, "rl robustness")
+    for r in rows:  # the gap to BO-DDP feedback on the same plant
+        ref = next(x for x in rows if x["plant"] == r["plant"] and x["contender"] == "bo-ddp-feedback")
+        r["J_over_feedback_minus_1"] = r["return_mean"] / ref["return_mean"] - 1.0
+    return rows
+
+
+def write(rows: list[dict], args) -> None:
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "rl_robustness.json").write_text(json.dumps(rows, indent=2))
+    lines = [f"| plant | contender | return (mean ± std) | J / J_feedback − 1 | terminal error | success (< {args.tol:g}) |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['plant']} | {r['contender']} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
+                     f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
+                     f"{100 * r['success_rate']:.0f}% |")
+    (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
+    from planners.plotting import pyplot, save_figure
+
+    plt = pyplot()
+    plant_names = list(dict.fromkeys(r["plant"] for r in rows))
+    names = PLANNERS + LEARNERS
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
+    width = 0.8 / len(names)
+    for i, name in enumerate(names):
+        sub = [next(r for r in rows if r["plant"] == p and r["contender"] == name) for p in plant_names]
+        x = np.arange(len(plant_names)) + (i - (len(names) - 1) / 2) * width
+        axes[0].bar(x, [-s["return_mean"] for s in sub], width, label=name)
+        axes[1].bar(x, [s["terminal_error_mean"] for s in sub], width, yerr=[s["terminal_error_std"] for s in sub],
+                    capsize=2, label=name)
+    for ax, ylabel in zip(axes, ("cost J = −return (mean)", "terminal error |x_N − x_target|")):
+        ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8)
+        ax.set_yscale("log")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, axis="y")
+    axes[1].axhline(args.tol, color="k", ls="--", lw=1, label=f"success tolerance {args.tol:g}")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{args.system}, w_t/w_e = {args.ratio:g}: planned vs learned policies off the nominal plant")
+    save_figure(fig, out / "rl_robustness.png")
+    print("\n".join(lines))
+
+
+def main(argv=None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", choices=list(rl_vs_ddp.SYSTEMS), default="car")
+    parser.add_argument("--ratio", type=float, default=1.0)
+    parser.add_argument("--seeds", type=int, default=5, help="training seeds per learner")
+    parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes (seeds) per policy and plant")
+    parser.add_argument("--ppo-steps", type=int, default=100_000)
+    parser.add_argument("--mpc-iter", type=int, default=10)
+    parser.add_argument("--tol", type=float, default=0.1)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--quick", action="store_true", help="N = 30, one seed, two episodes, two noise levels")
+    parser.add_argument("--out", type=Path, default=Path("results/rl_robustness"))
+    args = parser.parse_args(argv)
+    if math.isnan(args.ratio) or args.ratio < 0:
+        parser.error(f"--ratio must be >= 0, got {args.ratio}")
+    if args.quick:
+        args.seeds, args.episodes = 1, 2
+    rows = run(args)
+    write(rows, args)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
