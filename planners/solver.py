@@ -18,6 +18,7 @@ import numpy as np
 
 from planners.backward import BackwardResult, backward_pass
 from planners.forward import forward_pass
+from planners.optimality import kkt_residual
 from planners.problem import Problem
 
 
@@ -82,12 +83,14 @@ class SolveResult:
     solve_time_s: float
     history: list
     warm_start: "SolveResult | None" = None
+    kkt_residual: float = math.nan  # planners.optimality.kkt_residual of the returned plan (0 at a KKT point)
 
     def summary(self) -> str:
         ws = f", warm start {self.warm_start.iterations} it" if self.warm_start is not None else ""
         return (f"J = {self.cost:.6g}  energy = {self.energy:.6g}  time = {self.time:.4g} s  "
-                f"|x_N − x_target| = {self.terminal_error:.3g}  {self.iterations} iterations{ws}  "
-                f"{self.solve_time_s:.3g} s  {'converged' if self.converged else 'NOT converged'} ({self.reason})")
+                f"|x_N − x_target| = {self.terminal_error:.3g}  KKT residual = {self.kkt_residual:.2g}  "
+                f"{self.iterations} iterations{ws}  {self.solve_time_s:.3g} s  "
+                f"{'converged' if self.converged else 'NOT converged'} ({self.reason})")
 
 
 def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
@@ -248,7 +251,8 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     d = X[-1] - task.x_target
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
-                       reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history)
+                       reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history,
+                       kkt_residual=kkt_residual(problem, U, T, X))
 
 
 def _step_bounds(task, U, T, fixed_tau: bool):

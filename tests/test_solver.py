@@ -179,3 +179,55 @@ def test_cost_derivatives_match_finite_differences(warm):
     w = 100.0 if warm else task.w_f
     np.testing.assert_allclose(Vx, 2 * w * (x - task.x_target))
     np.testing.assert_allclose(Vxx, 2 * w * np.eye(n))
+
+
+@pytest.mark.parametrize("system", ["car", "quadcopter"])
+def test_adjoint_cost_gradient_matches_finite_differences(system):
+    from planners.optimality import cost_gradient
+    from planners.problem import quadcopter_problem
+
+    problem = car_problem(1.0, horizon=6) if system == "car" else quadcopter_problem(9.0, horizon=6)
+    task = problem.task
+    rng = np.random.default_rng(5)
+    U = rng.uniform(task.u_lower, task.u_upper, (6, task.m))
+    T = rng.uniform(0.02, 0.08, 6)
+    G = cost_gradient(problem, U, T)
+
+    def J(U, T):
+        return problem.cost(problem.flow.rollout(task.x_start, U, T), U, T)
+
+    for t in range(6):
+        for j in range(task.m + 1):
+            h = 1e-6 * (1.0 if j == task.m else max(1.0, abs(U[t, j])))
+            Up, Um, Tp, Tm = U.copy(), U.copy(), T.copy(), T.copy()
+            if j < task.m:
+                Up[t, j] += h
+                Um[t, j] -= h
+            else:
+                Tp[t] += h
+                Tm[t] -= h
+            fd = (J(Up, Tp) - J(Um, Tm)) / (2 * h)
+            assert G[t, j] == pytest.approx(fd, rel=1e-5, abs=1e-6 * max(1.0, abs(fd)))
+
+
+def test_kkt_residual_vanishes_at_the_lq_optimum_and_not_before():
+    from planners.optimality import kkt_residual
+
+    problem = lq_problem()
+    res = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0))
+    assert res.kkt_residual < 1e-9
+    start = np.zeros((problem.task.horizon, 2))
+    assert kkt_residual(problem, start, res.T) > 1e-3
+
+
+def test_kkt_residual_ignores_gradients_that_push_against_an_active_bound():
+    from planners.optimality import cost_gradient, kkt_residual
+
+    # pure minimum time (J = Στ): every τ wants to shrink, ∂J/∂τ = 1. With τ at its upper bound the
+    # residual is 1·τ_max/J; with every τ at 0 (its lower bound) the gradient pushes against the bound
+    problem = car_problem(float("inf"), horizon=5, w_f=0.0)
+    U = np.zeros((5, 2))
+    np.testing.assert_allclose(cost_gradient(problem, U, np.full(5, 0.1))[:, -1], 1.0)
+    assert kkt_residual(problem, U, np.full(5, 0.1)) == pytest.approx(0.1 / 0.5)
+    assert kkt_residual(problem, U, np.full(5, 1e-9)) == pytest.approx(0.1 / 5e-9)  # near, not on, the bound
+    assert kkt_residual(problem, U, np.zeros(5)) == 0.0
