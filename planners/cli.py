@@ -58,6 +58,7 @@ def _plan(args) -> int:
     print(f"  energy          {res.energy:.6g}")
     print(f"  time Σ τ        {res.time:.4f} s   ({int(np.sum(res.T == 0))} steps at τ = 0)")
     print(f"  |x_N − target|  {res.terminal_error:.3g}")
+    print(f"  KKT residual    {res.kkt_residual:.2g}   (relative first-order gap; 0 at a constrained optimum)")
     ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
     print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
     print(f"  solve time      {res.solve_time_s:.3f} s (wall {time.perf_counter() - t0:.3f} s)")
@@ -65,7 +66,7 @@ def _plan(args) -> int:
         out = {"system": args.system, "w_e": task.w_e, "w_t": task.w_t, "w_f": task.w_f, "cost": res.cost,
                "energy": res.energy, "time": res.time, "terminal_error": res.terminal_error,
                "iterations": res.iterations, "converged": res.converged, "reason": res.reason,
-               "solve_time_s": res.solve_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
+               "kkt_residual": res.kkt_residual, "solve_time_s": res.solve_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)
         print(f"  wrote {args.json}")
