@@ -4,7 +4,7 @@ Car: w_t/w_e ∈ {0, 0.33, 1, 3, ∞}, cold start (U₀ = 0, τ₀ = 50 ms, N = 
 {0, 9, 199, 999, ∞} with the warm start of eq. (10). The NLP (CasADi/IPOPT, `nlp` extra) solves exactly
 the same discretized problem from two initial guesses (the default one and the BO-DDP plan) and keeps
 the better. Times are medians of --reps solves (one thread). Writes results/solve.json and .md.
-Usage: python benchmarks/solve.py [--systems car quadcopter] [--reps 3] [--max-iter 1000]
+Usage: python benchmarks/solve.py [--systems car quadcopter] [--reps 3] [--max-iter 1000] [--reuse-nlp JSON]
 """
 from __future__ import annotations
 
@@ -30,7 +30,8 @@ PAPER = {  # Tables II and III: (energy, time)
 }
 
 
-def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool, nlp_wall: float = 60.0) -> dict:
+def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool, nlp_wall: float = 60.0,
+             reuse_nlp: dict | None = None) -> dict:
     problem = (car_problem if system == "car" else quadcopter_problem)(ratio)
     kw = {"warm_start": system == "quadcopter", "max_iter": max_iter}
     if system == "car":
@@ -42,11 +43,16 @@ def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool
            "bo_ddp": {"J": best.cost, "energy": best.energy, "time": best.time, "iterations": best.iterations,
                       "solve_time_s": float(np.median([r.solve_time_s for r in runs])), "converged": best.converged,
                       "reason": best.reason, "terminal_error": best.terminal_error,
+                      "kkt_residual": best.kkt_residual,
                       "zero_steps": int(np.sum(best.T == 0))},
            "ilqr": {"J": ilqr.cost, "energy": ilqr.energy, "time": ilqr.time, "iterations": ilqr.iterations,
                     "solve_time_s": ilqr.solve_time_s, "converged": ilqr.converged},
            "paper": dict(zip(("energy", "time"), PAPER[system][ratio]))}
-    if with_nlp:
+    if reuse_nlp is not None:  # the NLP optimum of this same problem from an earlier run
+        row["nlp"] = dict(reuse_nlp, reused=True)
+        for key in ("bo_ddp", "ilqr"):
+            row[key]["gap"] = row[key]["J"] / reuse_nlp["J"] - 1.0
+    elif with_nlp:
         from planners.nlp import solve_nlp
 
         tries = [solve_nlp(problem.task, order=problem.flow.order, max_wall_time=nlp_wall),
@@ -71,8 +77,8 @@ def markdown(rows: list[dict]) -> str:
         if not sub:
             continue
         lines += [f"**{system}**", "",
-                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | it | time [s] | iLQR J | gap | it | time [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | KKT | it | time [s] | iLQR J | gap | it | time [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sub:
             b, i, p, n = r["bo_ddp"], r["ilqr"], r["paper"], r.get("nlp")
             nlp = f"{n['J']:.5f} ({n['energy']:.4g} / {n['time']:.3f})" if n else "casadi not installed"
@@ -80,6 +86,7 @@ def markdown(rows: list[dict]) -> str:
             gi = f"{i['gap']:.1e}" if n else "-"
             conv = "" if b["converged"] else " (cap)"
             lines.append(f"| {fmt_ratio(r['ratio'])} | {p['energy']} / {p['time']} | {nlp} | {b['J']:.5f} | {gb} | "
+                         f"{b.get('kkt_residual', math.nan):.1e} | "
                          f"{b['iterations']}{conv} | {b['solve_time_s']:.3f} | {i['J']:.5f} | {gi} | "
                          f"{i['iterations']} | {i['solve_time_s']:.2f} |")
         lines.append("")
@@ -93,8 +100,13 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--max-iter", type=int, default=1000)
     parser.add_argument("--no-nlp", action="store_true")
     parser.add_argument("--nlp-wall", type=float, default=60.0, help="IPOPT wall-time limit per solve [s]")
+    parser.add_argument("--reuse-nlp", type=Path, metavar="SOLVE_JSON",
+                        help="take the NLP optima from an earlier run's solve.json instead of re-solving")
     parser.add_argument("--out", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
+    reused = {}
+    if args.reuse_nlp is not None:
+        reused = {(r["system"], r["ratio"]): r["nlp"] for r in json.loads(args.reuse_nlp.read_text()) if "nlp" in r}
     try:
         import casadi  # noqa: F401
 
@@ -105,7 +117,8 @@ def main(argv=None) -> list[dict]:
     rows = []
     for system in args.systems:
         for ratio in RATIOS[system]:
-            row = run_case(system, ratio, args.reps, args.max_iter, with_nlp, args.nlp_wall)
+            row = run_case(system, ratio, args.reps, args.max_iter, with_nlp, args.nlp_wall,
+                           reuse_nlp=reused.get((system, ratio)))
             rows.append(row)
             b = row["bo_ddp"]
             gap = f" gap {b['gap']:+.1e}" if "gap" in b else ""
