@@ -31,8 +31,8 @@ def _cholesky(A, idx, L):
 
 
 @njit(cache=True)
-def _chol_solve(L, f, b):
-    y = np.empty(f)
+def _chol_solve_into(L, f, b, y):
+    """y[:f] = (L Lᵀ)⁻¹ b[:f]; y may be b."""
     for i in range(f):
         s = b[i]
         for p in range(i):
@@ -43,23 +43,44 @@ def _chol_solve(L, f, b):
         for p in range(i + 1, f):
             s -= L[p, i] * y[p]
         y[i] = s / L[i, i]
-    return y
 
 
 @njit(cache=True)
-def _qp_value(H, g, x):
-    return x @ g + 0.5 * (x @ (H @ x))
-
-
-@njit(cache=True)
-def box_qp_nb(H, g, lower, upper, x0):
-    """Returns (x, free mask, L (lower factor of the free block, top-left), n_free, status, iterations)."""
+def _qp_value(H, g, x, hx):
+    """xᵀg + ½ xᵀHx (hx is scratch)."""
     n = g.size
-    x = np.minimum(np.maximum(x0, lower), upper)
-    value = _qp_value(H, g, x)
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += H[i, j] * x[j]
+        hx[i] = s
+    a = 0.0
+    b = 0.0
+    for i in range(n):
+        a += x[i] * g[i]
+        b += x[i] * hx[i]
+    return a + 0.5 * b
+
+
+@njit(cache=True)
+def _clip_step(x, step, search, lower, upper, out):
+    for i in range(x.size):
+        v = x[i] + step * search[i]
+        out[i] = min(max(v, lower[i]), upper[i])
+
+
+@njit(cache=True)
+def _box_qp_core(H, g, lower, upper, x, free, L, idx, ws, newfree):
+    """The projected-Newton box QP on preallocated arrays (no allocation per call): x holds the warm
+    start on entry and the solution on exit, free the free set, L[:nf, :nf] the factor of its block,
+    idx[:nf] its indices; ws is (5, n) scratch. Returns (n_free, status, iterations)."""
+    n = g.size
+    grad, xc, search, hx, rhs = ws[0], ws[1], ws[2], ws[3], ws[4]
+    for i in range(n):
+        x[i] = min(max(x[i], lower[i]), upper[i])
+        free[i] = True
+    value = _qp_value(H, g, x, hx)
     old_value = 0.0
-    free = np.ones(n, dtype=np.bool_)
-    L = np.zeros((n, n))
     have_chol = False
     status = 1
     it = 0
@@ -69,69 +90,106 @@ def box_qp_nb(H, g, lower, upper, x0):
             status = 4
             break
         old_value = value
-        grad = g + H @ x
-        new_free = np.empty(n, dtype=np.bool_)
         for i in range(n):
-            new_free[i] = not ((x[i] <= lower[i] and grad[i] > 0) or (x[i] >= upper[i] and grad[i] < 0))
-        if not new_free.any():
-            free[:] = new_free
+            s = 0.0
+            for j in range(n):
+                s += H[i, j] * x[j]
+            grad[i] = g[i] + s
+        any_free = False
+        changed = not have_chol
+        for i in range(n):
+            newfree[i] = not ((x[i] <= lower[i] and grad[i] > 0) or (x[i] >= upper[i] and grad[i] < 0))
+            any_free = any_free or newfree[i]
+            if newfree[i] != free[i]:
+                changed = True
+        if not any_free:
+            for i in range(n):
+                free[i] = False
             nf = 0
             status = 6
             break
-        changed = not have_chol
-        for i in range(n):
-            if new_free[i] != free[i]:
-                changed = True
         if changed:
-            idx = np.nonzero(new_free)[0]
+            f = 0
+            for i in range(n):
+                if newfree[i]:
+                    idx[f] = i
+                    f += 1
             L[:, :] = 0.0
-            if not _cholesky(H, idx, L):
-                return x, new_free, L, idx.size, -1, it
+            if not _cholesky(H, idx[:f], L):
+                for i in range(n):
+                    free[i] = newfree[i]
+                return f, -1, it
             have_chol = True
-        free[:] = new_free
-        idx = np.nonzero(free)[0]
-        nf = idx.size
+        nf = 0
+        for i in range(n):
+            free[i] = newfree[i]
+            if free[i]:
+                idx[nf] = i
+                nf += 1
         gn = 0.0
-        for i in idx:
-            gn += grad[i] * grad[i]
+        for a in range(nf):
+            gn += grad[idx[a]] * grad[idx[a]]
         if np.sqrt(gn) < _MIN_GRAD:
             status = 5
             break
-        xc0 = x.copy()
-        for i in range(n):
-            if free[i]:
-                xc0[i] = 0.0
-        grad_clamped = g + H @ xc0
-        sol = _chol_solve(L, nf, grad_clamped[idx])
-        search = np.zeros(n)
+        # Newton step on the free set with the clamped dims held: H_ff·x_f = −(g + H·x_clamped)_f
         for a in range(nf):
-            search[idx[a]] = -sol[a] - x[idx[a]]
-        sdotg = search @ grad
+            i = idx[a]
+            s = 0.0
+            for j in range(n):
+                if not free[j]:
+                    s += H[i, j] * x[j]
+            rhs[a] = g[i] + s
+        _chol_solve_into(L, nf, rhs, rhs)
+        for i in range(n):
+            search[i] = 0.0
+        for a in range(nf):
+            search[idx[a]] = -rhs[a] - x[idx[a]]
+        sdotg = 0.0
+        for i in range(n):
+            sdotg += search[i] * grad[i]
         if sdotg >= 0:
             status = 0
             break
         step = 1.0
-        xc = np.minimum(np.maximum(x + step * search, lower), upper)
-        vc = _qp_value(H, g, xc)
+        _clip_step(x, step, search, lower, upper, xc)
+        vc = _qp_value(H, g, xc, hx)
         small = False
         while (vc - value) / (step * sdotg) < _ARMIJO:
             step *= _STEP_DEC
-            xc = np.minimum(np.maximum(x + step * search, lower), upper)
-            vc = _qp_value(H, g, xc)
+            _clip_step(x, step, search, lower, upper, xc)
+            vc = _qp_value(H, g, xc, hx)
             if step < _MIN_STEP:
                 small = True
                 break
         if small:
             status = 2
             break
-        x = xc
+        for i in range(n):
+            x[i] = xc[i]
         value = vc
+    return nf, status, it
+
+
+@njit(cache=True)
+def box_qp_nb(H, g, lower, upper, x0):
+    """Returns (x, free mask, L (lower factor of the free block, top-left), n_free, status, iterations)."""
+    n = g.size
+    x = x0.copy()
+    free = np.ones(n, dtype=np.bool_)
+    L = np.zeros((n, n))
+    idx = np.zeros(n, dtype=np.int64)
+    nf, status, it = _box_qp_core(H, g, lower, upper, x, free, L, idx, np.empty((5, n)), np.empty(n, dtype=np.bool_))
     return x, free, L, nf, status, it
 
 
 @njit(cache=True)
 def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg_u):
-    """Returns (ok, k, K, dV, qp_iterations, failed_at, Vx_all); see planners.backward.backward_pass."""
+    """Returns (ok, k, K, dV, qp_iterations, failed_at, Vx_all); see planners.backward.backward_pass.
+
+    Explicit loops on arrays allocated once per pass: for these tiny blocks (n ≤ 12, m+1 ≤ 5) calls
+    into BLAS and temporary arrays cost more than the arithmetic. Q_zz and V_xx are built as upper
+    triangles and mirrored (both are symmetric: l_zz, V_xx and every F_zz[i] are)."""
     N, n, nz = Fz.shape
     nu = nz - n
     k_all = np.zeros((N, nu))
@@ -141,46 +199,99 @@ def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_ord
     Vxx = Vxx_N.copy()
     Vx_all = np.zeros((N + 1, n))
     Vx_all[N] = Vx
+    Qz = np.empty(nz)
+    Qzz = np.empty((nz, nz))
+    W = np.empty((n, nz))
+    Qu = np.empty(nu)
+    Quu_reg = np.empty((nu, nu))
+    x = np.zeros(nu)
+    free = np.ones(nu, dtype=np.bool_)
+    newfree = np.ones(nu, dtype=np.bool_)
+    L = np.zeros((nu, nu))
+    idx = np.zeros(nu, dtype=np.int64)
+    ws = np.empty((5, nu))
+    col = np.empty(nu)
+    K = np.zeros((nu, n))
+    Quuk = np.empty(nu)
+    QuuK = np.empty((nu, n))
     qp_iters = 0
     for t in range(N - 1, -1, -1):
-        Ft = Fz[t]
-        Qz = lz[t] + Ft.T @ Vx
-        Qzz = lzz[t] + Ft.T @ (Vxx @ Ft)
-        if second_order:
+        for a in range(nz):
+            s = 0.0
             for i in range(n):
-                vi = Vx[i]
-                if vi != 0.0:
-                    Qzz += vi * Fzz[t, i]
-        Qx = Qz[:n].copy()
-        Qu = Qz[n:].copy()
-        Qxx = Qzz[:n, :n].copy()
-        Qux = Qzz[n:, :n].copy()
-        Quu = Qzz[n:, n:].copy()
-        Quu_reg = Quu.copy()
+                s += Fz[t, i, a] * Vx[i]
+            Qz[a] = lz[t, a] + s
+        for i in range(n):
+            for b in range(nz):
+                s = 0.0
+                for j in range(n):
+                    s += Vxx[i, j] * Fz[t, j, b]
+                W[i, b] = s
+        for a in range(nz):
+            for b in range(a, nz):
+                s = 0.0
+                for i in range(n):
+                    s += Fz[t, i, a] * W[i, b]
+                if second_order:
+                    for i in range(n):
+                        s += Vx[i] * Fzz[t, i, a, b]
+                Qzz[a, b] = lzz[t, a, b] + s
+                Qzz[b, a] = Qzz[a, b]
+        for j in range(nu):
+            Qu[j] = Qz[n + j]
+            for l_ in range(nu):
+                Quu_reg[j, l_] = Qzz[n + j, n + l_]
         for j in range(nu - 1):
             Quu_reg[j, j] += mu * reg_u
         Quu_reg[nu - 1, nu - 1] += mu
-        x0 = k_all[t + 1].copy() if t + 1 < N else np.zeros(nu)
-        kk, free, L, nf, status, iters = box_qp_nb(Quu_reg, Qu, lower[t], upper[t], x0)
+        for j in range(nu):  # warm start from the later step's solution
+            x[j] = k_all[t + 1, j] if t + 1 < N else 0.0
+        nf, status, iters = _box_qp_core(Quu_reg, Qu, lower[t], upper[t], x, free, L, idx, ws, newfree)
         qp_iters += iters
         if status == -1:
             return False, k_all, K_all, dV, qp_iters, t, Vx_all
-        K = np.zeros((nu, n))
-        if nf > 0:
-            idx = np.nonzero(free)[0]
+        for j in range(nu):
             for c in range(n):
-                col = np.empty(nf)
-                for a in range(nf):
-                    col[a] = Qux[idx[a], c]
-                sol = _chol_solve(L, nf, col)
-                for a in range(nf):
-                    K[idx[a], c] = -sol[a]
-        k_all[t] = kk
-        K_all[t] = K
-        dV[0] += kk @ Qu
-        dV[1] += 0.5 * (kk @ (Quu @ kk))
-        Vx = Qx + K.T @ (Quu @ kk) + K.T @ Qu + Qux.T @ kk
-        Vxx = Qxx + K.T @ (Quu @ K) + K.T @ Qux + Qux.T @ K
-        Vxx = 0.5 * (Vxx + Vxx.T)
+                K[j, c] = 0.0
+        for c in range(n):  # K_free = −Q_ff⁻¹ Q_ux,f; clamped rows stay zero
+            for a in range(nf):
+                col[a] = Qzz[n + idx[a], c]
+            _chol_solve_into(L, nf, col, col)
+            for a in range(nf):
+                K[idx[a], c] = -col[a]
+        for j in range(nu):
+            k_all[t, j] = x[j]
+            for c in range(n):
+                K_all[t, j, c] = K[j, c]
+        # expected reduction and eq. (7), all four terms, with the unregularized Q_uu
+        for j in range(nu):
+            s = 0.0
+            for l_ in range(nu):
+                s += Qzz[n + j, n + l_] * x[l_]
+            Quuk[j] = s
+            for c in range(n):
+                s = 0.0
+                for l_ in range(nu):
+                    s += Qzz[n + j, n + l_] * K[l_, c]
+                QuuK[j, c] = s
+        a0 = 0.0
+        a1 = 0.0
+        for j in range(nu):
+            a0 += x[j] * Qu[j]
+            a1 += x[j] * Quuk[j]
+        dV[0] += a0
+        dV[1] += 0.5 * a1
+        for i in range(n):
+            s = 0.0
+            for j in range(nu):
+                s += K[j, i] * (Quuk[j] + Qu[j]) + Qzz[n + j, i] * x[j]
+            Vx[i] = Qz[i] + s
+        for i in range(n):
+            for c in range(i, n):
+                s = 0.0
+                for j in range(nu):
+                    s += K[j, i] * (QuuK[j, c] + Qzz[n + j, c]) + Qzz[n + j, i] * K[j, c]
+                Vxx[i, c] = Qzz[i, c] + s
+                Vxx[c, i] = Vxx[i, c]
         Vx_all[t] = Vx
     return True, k_all, K_all, dV, qp_iters, -1, Vx_all
