@@ -77,8 +77,8 @@ def markdown(rows: list[dict]) -> str:
         if not sub:
             continue
         lines += [f"**{system}**", "",
-                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | KKT | it | time [s] | iLQR J | gap | it | time [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | it | time [s] | iLQR J | gap | it | time [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sub:
             b, i, p, n = r["bo_ddp"], r["ilqr"], r["paper"], r.get("nlp")
             nlp = f"{n['J']:.5f} ({n['energy']:.4g} / {n['time']:.3f})" if n else "casadi not installed"
@@ -86,7 +86,6 @@ def markdown(rows: list[dict]) -> str:
             gi = f"{i['gap']:.1e}" if n else "-"
             conv = "" if b["converged"] else " (cap)"
             lines.append(f"| {fmt_ratio(r['ratio'])} | {p['energy']} / {p['time']} | {nlp} | {b['J']:.5f} | {gb} | "
-                         f"{b.get('kkt_residual', math.nan):.1e} | "
                          f"{b['iterations']}{conv} | {b['solve_time_s']:.3f} | {i['J']:.5f} | {gi} | "
                          f"{i['iterations']} | {i['solve_time_s']:.2f} |")
         lines.append("")
