@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import sympy
 
-from bo_ddp_gym import TaylorFlow
 from bo_ddp_gym.models.base import DynamicsModel
 from bo_ddp_gym.tasks import Task, car_task
 from planners.problem import Problem, car_problem

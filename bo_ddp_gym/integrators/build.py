@@ -194,7 +194,6 @@ def _chain_rule(terms, fz: dict, fzz: dict) -> list:
 
 def _c_source(model: DynamicsModel, order: int, terms, deriv_outputs: list) -> str:
     n, m, p, mv = terms.n, terms.m, order, terms.mv
-    nz, nzf = n + m + 1, n + mv + 1
     feat = terms.features
     flow_exprs = [e for q in terms.psi for e in q]
     src = [
