@@ -46,25 +46,21 @@ def train_jobs(args) -> list[dict]:
     return jobs
 
 
-def _summary(trajs: list, tol: float) -> dict:
-    R = np.array([t.episode_return for t in trajs])
-    E = np.array([t.terminal_error for t in trajs])
-    return {"return_mean": float(R.mean()), "return_std": float(R.std()), "terminal_error_mean": float(E.mean()),
-            "terminal_error_std": float(E.std()), "success_rate": float(np.mean(E < tol)), "episodes": len(trajs)}
-
-
 def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int], tol: float, mpc_iter: int) -> dict:
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
     from planners.policy import BODDPPolicy
+    from planners.rl.evaluate import summarize
     from planners.rollouts import rollout
 
     env = gym.make(env_id, **env_kwargs)
     policy = BODDPPolicy(env, mode=mode, mpc_max_iter=mpc_iter)
     t0 = time.perf_counter()
     trajs = [rollout(env, policy, seed=s) for s in seeds]
-    return _summary(trajs, tol) | {"wall_s": time.perf_counter() - t0}
+    keys = ("return_mean", "return_std", "terminal_error_mean", "terminal_error_std", "success_rate", "episodes")
+    stats = summarize(trajs, tol)
+    return {k: stats[k] for k in keys} | {"wall_s": time.perf_counter() - t0}
 
 
 def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:

@@ -10,6 +10,7 @@ line-search forward pass accepted on actual vs expected reduction, rule (11) app
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from typing import Callable
@@ -83,7 +84,13 @@ class SolveResult:
     solve_time_s: float
     history: list
     warm_start: "SolveResult | None" = None
-    kkt_residual: float = math.nan  # planners.optimality.kkt_residual of the returned plan (0 at a KKT point)
+    problem: Problem | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def kkt_residual(self) -> float:
+        """planners.optimality.kkt_residual of the returned plan (0 at a KKT point); computed on first
+        use, so solves that never ask (MPC re-plans every step) do not pay for its adjoint pass."""
+        return math.nan if self.problem is None else kkt_residual(self.problem, self.U, self.T, self.X)
 
     def summary(self) -> str:
         ws = f", warm start {self.warm_start.iterations} it" if self.warm_start is not None else ""
@@ -252,7 +259,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history,
-                       kkt_residual=kkt_residual(problem, U, T, X))
+                       problem=problem)
 
 
 def _step_bounds(task, U, T, fixed_tau: bool):

@@ -326,9 +326,9 @@ def _c_derivatives(terms, deriv_outputs: list) -> list[str]:
         f"  double xi[{n + mv}], padF[{n}], padZ[{n * nz}], padH[{n * nz * nz}];",
     ]
     if feat:
-        nd = len(feat.jac) + len(feat.hess)
-        src += [f"  vd g1[{n * nzf}], g2[{n * nzf * nzf}], dd[{max(nd, 1)}];",
-                f"  double tdv[FEATURE_DERIVS_NT], ddl[{max(nd, 1)}];",
+        nd = max(len(feat.jac) + len(feat.hess), 1)
+        src += [f"  vd g1[{n * nzf}], g2[{n * nzf * nzf}], dd[{nd}];",
+                f"  double tdv[FEATURE_DERIVS_NT], ddl[{nd}];",
                 f"  const vd* dv = dd; const vd* d2v = dd + {len(feat.jac)};"]
     src += [
         "  for (int k0 = 0; k0 < K; k0 += LANES) {",
@@ -343,7 +343,7 @@ def _c_derivatives(terms, deriv_outputs: list) -> list[str]:
         ]
         if feat:
             src += [f"      feature_derivs(us + {m}*k, tdv, ddl);",
-                    f"      for (int i = 0; i < {max(len(feat.jac) + len(feat.hess), 1)}; ++i) dd[i][{l}] = ddl[i];"]
+                    f"      for (int i = 0; i < {nd}; ++i) dd[i][{l}] = ddl[i];"]
         src += [
             f"      const int real = k0 + {l} < K;",
             f"      F{l} = real ? F + {n}*k : padF; Z{l} = real ? Fz + {n * nz}*k : padZ;"

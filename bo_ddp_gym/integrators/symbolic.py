@@ -55,40 +55,58 @@ class ControlFeatures:
     hess: dict
 
 
+def _renamed(exprs, symbols, names: list[str]) -> list:
+    """sympy expressions in the model's `symbols` rewritten in plain symbols `names`, as symengine."""
+    subs = {sympy.Symbol(s.name, real=True): sympy.Symbol(name) for s, name in zip(symbols, names)}
+    return [se.sympify(sympy.sympify(e).xreplace(subs)) for e in exprs]
+
+
+def _nonzero_derivatives(e, syms: list, with_hessians: bool = True):
+    """Yield (a, ∂e/∂s_a, {b: ∂²e/∂s_a∂s_b for b ≥ a}) for the structurally non-zero entries only."""
+    free = e.free_symbols
+    for a, sa in enumerate(syms):
+        if sa not in free:
+            continue
+        da = se.diff(e, sa)
+        if da == 0:
+            continue
+        second = {}
+        if with_hessians:
+            free_a = da.free_symbols
+            for b in range(a, len(syms)):
+                if syms[b] in free_a:
+                    dab = se.diff(da, syms[b])
+                    if dab != 0:
+                        second[b] = dab
+        yield a, da, second
+
+
 def augmented_symbols(model: DynamicsModel) -> tuple[list, list]:
     """Canonical symbols ξ_0..ξ_{n+m-1} and the vector field f rewritten in them (symengine)."""
-    xi = [se.Symbol(f"xi_{i}") for i in range(model.n + model.m)]
-    subs = {sympy.Symbol(s.name, real=True): sympy.Symbol(f"xi_{i}") for i, s in enumerate(model.x_sym + model.u_sym)}
-    f = [se.sympify(fi.xreplace(subs)) for fi in model.vector_field()]
-    return xi, f
+    names = [f"xi_{i}" for i in range(model.n + model.m)]
+    return [se.Symbol(name) for name in names], _renamed(model.vector_field(), model.x_sym + model.u_sym, names)
 
 
 def feature_symbols(model: DynamicsModel) -> tuple[list, list, ControlFeatures] | None:
     """ξ = [x, v] symbols, g(x, v) in them and the features v(u), or None when the model has none."""
-    u = [se.Symbol(f"u_{j}") for j in range(model.m)]
-    usubs = {sympy.Symbol(s.name, real=True): sympy.Symbol(f"u_{j}") for j, s in enumerate(model.u_sym)}
     v_exprs = model.control_features(model.u_sym)
     if v_exprs is None:
         return None
-    v_exprs = [se.sympify(sympy.sympify(e).xreplace(usubs)) for e in v_exprs]
+    u_names = [f"u_{j}" for j in range(model.m)]
+    u = [se.Symbol(name) for name in u_names]
+    v_exprs = _renamed(v_exprs, model.u_sym, u_names)
     mv = len(v_exprs)
     xi = [se.Symbol(f"xi_{i}") for i in range(model.n + mv)]
     v_sym = [sympy.Symbol(f"xi_{model.n + k}") for k in range(mv)]
-    xsubs = {sympy.Symbol(s.name, real=True): sympy.Symbol(f"xi_{i}") for i, s in enumerate(model.x_sym)}
-    g = [se.sympify(sympy.sympify(gi).xreplace(xsubs)) for gi in model._vector_field_of_features(model.x_sym, v_sym)]
+    g = _renamed(model._vector_field_of_features(model.x_sym, v_sym), model.x_sym,
+                 [f"xi_{i}" for i in range(model.n)])
     if len(g) != model.n:
         raise RuntimeError(f"{model.name}: _vector_field_of_features has {len(g)} entries, expected {model.n}")
     jac, hess = {}, {}
     for k, e in enumerate(v_exprs):
-        for j in range(model.m):
-            d = se.diff(e, u[j])
-            if d == 0:
-                continue
+        for j, d, second in _nonzero_derivatives(e, u):
             jac[(k, j)] = d
-            for l_ in range(j, model.m):
-                dd = se.diff(d, u[l_])
-                if dd != 0:
-                    hess[(k, j, l_)] = dd
+            hess.update({(k, j, l_): dd for l_, dd in second.items()})
     return xi, g, ControlFeatures(u=u, v=v_exprs, jac=jac, hess=hess)
 
 
@@ -116,21 +134,8 @@ def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True,
             cur.append(se.Add(*terms) if terms else se.Integer(0))
         psi.append(cur)
         for i, e in enumerate(cur):
-            free = e.free_symbols
-            for a in range(len(xi)):
-                if xi[a] not in free:
-                    continue
-                da = se.diff(e, xi[a])
-                if da == 0:
-                    continue
+            for a, da, second in _nonzero_derivatives(e, xi, with_hessians):
                 jac[(q, i, a)] = da
-                if not with_hessians:
-                    continue
-                free_a = da.free_symbols
-                for b in range(a, len(xi)):
-                    if xi[b] in free_a:
-                        dab = se.diff(da, xi[b])
-                        if dab != 0:
-                            hess[(q, i, a, b)] = dab
+                hess.update({(q, i, a, b): dab for b, dab in second.items()})
         prev = cur
     return TaylorTerms(n=n, m=m, order=order, xi=xi, f=f, psi=psi, jac=jac, hess=hess, features=features)

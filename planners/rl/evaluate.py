@@ -62,5 +62,6 @@ def summarize(trajs: list, tol: float = 0.1) -> dict:
     steps = sum(t.length for t in trajs)
     return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
             "energy_mean": float(np.mean([t.energy for t in trajs])), "time_mean": float(np.mean([t.time for t in trajs])),
-            "terminal_error_mean": float(E.mean()), "success_rate": float(np.mean(E < tol)),
+            "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()),
+            "success_rate": float(np.mean(E < tol)),
             "inference_ms_per_step": 1000 * sum(t.inference_time_s for t in trajs) / steps, "episodes": len(trajs)}
