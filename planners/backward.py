@@ -30,11 +30,11 @@ class BackwardResult:
 
 def backward_pass(Fz: np.ndarray, Fzz: np.ndarray, lz: np.ndarray, lzz: np.ndarray, Vx_N: np.ndarray,
                   Vxx_N: np.ndarray, lower: np.ndarray, upper: np.ndarray, mu: float,
-                  second_order: bool = True, reg_u: float = 1.0) -> BackwardResult:
+                  second_order: bool = True, reg: np.ndarray | None = None, scaled: bool = False) -> BackwardResult:
     """Shapes: Fz (N, n, nz), Fzz (N, n, nz, nz), lz (N, nz), lzz (N, nz, nz), lower/upper (N, nu).
 
     second_order=False drops V_x·F_zz (iLQR / Gauss-Newton). The regularization added to Q_ûû is
-    μ·diag(reg_u, …, reg_u, 1): reg_u < 1 damps τ more than u.
+    μ·diag(reg) (default: ones), plus μ·|diag Q_ûû| if `scaled` (Marquardt's scaling).
     """
     N, n, nz = Fz.shape
     nu = nz - n
@@ -45,7 +45,7 @@ def backward_pass(Fz: np.ndarray, Fzz: np.ndarray, lz: np.ndarray, lzz: np.ndarr
     Vx_all = np.zeros((N + 1, n))
     Vx_all[N] = Vx
     qp_iters = 0
-    reg = np.diag(np.r_[np.full(nu - 1, reg_u), 1.0])
+    reg = np.ones(nu) if reg is None else np.asarray(reg, dtype=np.float64)
     for t in range(N - 1, -1, -1):
         Fzt = Fz[t]
         Qz = lz[t] + Fzt.T @ Vx
@@ -54,7 +54,7 @@ def backward_pass(Fz: np.ndarray, Fzz: np.ndarray, lz: np.ndarray, lzz: np.ndarr
             Qzz = Qzz + np.tensordot(Vx, Fzz[t], axes=1)
         Qx, Qu = Qz[:n], Qz[n:]
         Qxx, Qux, Quu = Qzz[:n, :n], Qzz[n:, :n], Qzz[n:, n:]
-        Quu_reg = Quu + mu * reg
+        Quu_reg = Quu + mu * np.diag(reg + (np.abs(np.diag(Quu)) if scaled else 0.0))
         x0 = k_all[t + 1] if t + 1 < N else np.zeros(nu)
         res = box_qp(Quu_reg, Qu, lower[t], upper[t], x0=x0)
         qp_iters += res.iterations

@@ -184,7 +184,7 @@ def box_qp_nb(H, g, lower, upper, x0):
 
 
 @njit(cache=True)
-def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg_u):
+def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg, scaled):
     """Returns (ok, k, K, dV, qp_iterations, failed_at, Vx_all); see planners.backward.backward_pass.
 
     Explicit loops on arrays allocated once per pass: for these tiny blocks (n ≤ 12, m+1 ≤ 5) calls
@@ -241,9 +241,8 @@ def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_ord
             Qu[j] = Qz[n + j]
             for l_ in range(nu):
                 Quu_reg[j, l_] = Qzz[n + j, n + l_]
-        for j in range(nu - 1):
-            Quu_reg[j, j] += mu * reg_u
-        Quu_reg[nu - 1, nu - 1] += mu
+        for j in range(nu):  # μ·(reg + |diag Q_ûû| if scaled)
+            Quu_reg[j, j] += mu * (reg[j] + (abs(Qzz[n + j, n + j]) if scaled else 0.0))
         for j in range(nu):  # warm start from the later step's solution
             x[j] = k_all[t + 1, j] if t + 1 < N else 0.0
         nf, status, iters = _box_qp_core(Quu_reg, Qu, lower[t], upper[t], x, free, L, idx, ws, newfree)

@@ -38,8 +38,13 @@ class SolverOptions:
     mu_converge_max: float = 1e-2      # guard: never declare convergence with μ above this
     alphas: tuple = tuple(10.0 ** np.linspace(0, -3, 11))
     z_min: float = 0.0                 # accept if actual/expected reduction > z_min
-    reg_u: float = 1e-3                # μ·reg_u on the u block, μ on τ: the u–τ coupling of w_e·uᵀu·τ
-                                       # makes Q_ûû indefinite along τ; damping τ alone keeps u Newton
+    # Levenberg-Marquardt term μ·D added to Q_ûû. "normalized": D = diag((τ_max/(u_max − u_min))², 1), the
+    # identity in the box-normalized controls δu/(u_max − u_min), δτ/τ_max, so a model's units do not set
+    # the damping (the quadcopter's rotor speeds span 50 rad/s, the car's steering π rad/s); "fixed":
+    # D = diag(reg_u, …, reg_u, 1); "scaled": D = reg_floor + |diag Q_ûû| (Marquardt's scaling)
+    regularization: str = "normalized"
+    reg_u: float = 1e-3
+    reg_floor: float = 1e-2
     reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
     warm_start: bool = False           # Algorithm 1 step 1: DDP on eq. (10) with τ fixed first
     w_e1: float = 1e-2
@@ -147,10 +152,10 @@ def _passes(backend: str, flow):
         return backward_pass, forward_pass
     from planners.kernels import backward_pass_nb
 
-    def backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg_u):
+    def backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_order, reg, scaled):
         ok, k, K, dV, qp, failed, Vx = backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, np.ascontiguousarray(lower),
                                                         np.ascontiguousarray(upper), float(mu), bool(second_order),
-                                                        float(reg_u))
+                                                        np.ascontiguousarray(reg, dtype=np.float64), bool(scaled))
         return BackwardResult(ok, k, K, dV, qp, failed, Vx)
 
     def forward(flow, *args):
@@ -168,6 +173,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     task, flow = problem.task, problem.flow
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
+    reg, scaled = _regularization(opt, task)
     X = flow.rollout(task.x_start, U, T)
     J = problem.cost(X, U, T)
     mu, dmu = opt.mu_init, 1.0
@@ -191,7 +197,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         # backward pass, raising μ until every free block is positive definite
         failures = 0
         while True:
-            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
+            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
             if bp.ok:
                 break
             failures += 1
@@ -262,6 +268,19 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
                        problem=problem)
 
 
+def _regularization(opt: SolverOptions, task) -> tuple[np.ndarray, bool]:
+    """The diagonal D of the regularization μ·D (see SolverOptions.regularization) and whether
+    |diag Q_ûû| is added to it at every step."""
+    m = task.m
+    if opt.regularization == "normalized":
+        return np.r_[(task.tau_max / (task.u_upper - task.u_lower)) ** 2, 1.0], False
+    if opt.regularization == "fixed":
+        return np.r_[np.full(m, opt.reg_u), 1.0], False
+    if opt.regularization == "scaled":
+        return np.full(m + 1, opt.reg_floor), True
+    raise ValueError(f"regularization must be 'normalized', 'fixed' or 'scaled', got {opt.regularization!r}")
+
+
 def _step_bounds(task, U, T, fixed_tau: bool):
     """Per-step τ bounds (trust region ∩ [0, τ_max], or τ fixed) and the box of δû = [δu, δτ] for the QP."""
     if fixed_tau:
@@ -282,9 +301,10 @@ def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     lz, lzz = problem.stage_derivatives(U, T)
     Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
     _, _, lower, upper = _step_bounds(task, U, T, fixed_tau)
+    reg, scaled = _regularization(opt, task)
     mu = max(mu, opt.mu_min)
     for _ in range(60):
-        bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, opt.reg_u)
+        bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
         if bp.ok:
             return bp.k, bp.K
         mu = max(mu * opt.mu_factor**2, 1e-6)

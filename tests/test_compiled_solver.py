@@ -31,14 +31,17 @@ def pass_inputs(problem, rng):
 
 @pytest.mark.parametrize("make", [lambda: car_problem(1.0, horizon=30), lambda: quadcopter_problem(199.0, horizon=30)])
 @pytest.mark.parametrize("second_order", [True, False])
-def test_compiled_backward_pass_matches_reference(make, second_order):
+@pytest.mark.parametrize("scaled", [False, True])
+def test_compiled_backward_pass_matches_reference(make, second_order, scaled):
     problem = make()
+    reg = np.ones(problem.m + 1)
     rng = np.random.default_rng(0)
     X, U, T, Fz, Fzz, lz, lzz, Vx, Vxx, lower, upper, *_ = pass_inputs(problem, rng)
     compared = 0
     for mu in (1e-2, 1.0, 100.0, 1e4, 1e6, 1e8):
-        ref = backward_pass(Fz, Fzz, lz, lzz, Vx, Vxx, lower, upper, mu, second_order, 1.0)
-        ok, k, K, dV, qp, failed, Vx_all = backward_pass_nb(Fz, Fzz, lz, lzz, Vx, Vxx, lower, upper, mu, second_order, 1.0)
+        ref = backward_pass(Fz, Fzz, lz, lzz, Vx, Vxx, lower, upper, mu, second_order, reg, scaled)
+        ok, k, K, dV, qp, failed, Vx_all = backward_pass_nb(Fz, Fzz, lz, lzz, Vx, Vxx, lower, upper, mu, second_order,
+                                                            reg, scaled)
         # a borderline free block may fail one Cholesky and not the other; a clear success must agree
         if ref.ok:
             assert ok

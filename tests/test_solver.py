@@ -230,3 +230,45 @@ def test_kkt_residual_ignores_gradients_that_push_against_an_active_bound():
     assert kkt_residual(problem, U, np.full(5, 0.1)) == pytest.approx(0.1 / 0.5)
     assert kkt_residual(problem, U, np.full(5, 1e-9)) == pytest.approx(0.1 / 5e-9)  # near, not on, the bound
     assert kkt_residual(problem, U, np.zeros(5)) == 0.0
+
+
+class RescaledIntegrator(DampedDoubleIntegrator):
+    """The same system with controls in other units: u' = 40·u (the bounds scale with them)."""
+
+    name = "linear_test_rescaled"
+    scale = 40.0
+
+    def _vector_field(self, x, u):
+        return super()._vector_field(x, [ui / self.scale for ui in u])
+
+    u_lower = property(lambda self: np.full(2, -2.0 * self.scale))
+    u_upper = property(lambda self: np.full(2, 2.0 * self.scale))
+
+
+def _minimum_time_lq(model, w_e):
+    task = Task(model=model, horizon=20, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=1.0, w_f=50.0,
+                u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.2, tau_min=1e-4, tau_trust=0.01,
+                tau_init=0.1, u_ref=np.zeros(2), start_spread=np.zeros(4))
+    return Problem.from_task(task, backend="numpy")
+
+
+@pytest.mark.parametrize("regularization, invariant", [("normalized", True), ("fixed", False)])
+def test_normalized_regularization_does_not_depend_on_control_units(regularization, invariant):
+    class Original(RescaledIntegrator):
+        name = "linear_test_unit_scale"
+        scale = 1.0
+
+    runs = []
+    for model in (Original(), RescaledIntegrator()):
+        problem = _minimum_time_lq(model, w_e=0.05 / model.scale**2)  # the same cost in both units
+        runs.append(solve(problem, max_iter=15, regularization=regularization, mu_init=10.0))
+    costs = [np.array([h.cost for h in r.history]) for r in runs]
+    same = len(costs[0]) == len(costs[1]) and np.allclose(costs[0], costs[1], rtol=1e-9)
+    assert same == invariant
+    if invariant:
+        np.testing.assert_allclose(runs[1].U / RescaledIntegrator.scale, runs[0].U, rtol=1e-7, atol=1e-9)
+
+
+def test_unknown_regularization_is_rejected():
+    with pytest.raises(ValueError, match="regularization must be"):
+        solve(car_problem(1.0, horizon=5), max_iter=1, regularization="diagonal")
