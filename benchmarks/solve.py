@@ -3,8 +3,11 @@
 Car: w_t/w_e ∈ {0, 0.33, 1, 3, ∞}, cold start (U₀ = 0, τ₀ = 50 ms, N = 100). Quadcopter:
 {0, 9, 199, 999, ∞} with the warm start of eq. (10). The NLP (CasADi/IPOPT, `nlp` extra) solves exactly
 the same discretized problem from two initial guesses (the default one and the BO-DDP plan) and keeps
-the better. Times are medians of --reps solves (one thread). Writes results/solve.json and .md.
-Usage: python benchmarks/solve.py [--systems car quadcopter] [--reps 3] [--max-iter 1000] [--reuse-nlp JSON]
+the better. Times are medians of --reps solves (one thread). Because the w_e = 0 cases are chaotic in
+the start, every case is also solved from --starts initial steps τ₀ spread over 40-60 ms (50 ms, the
+paper's, included) and the median and worst gap over them are reported. Writes results/solve.json and .md.
+Usage: python benchmarks/solve.py [--systems car quadcopter] [--reps 3] [--starts 5] [--max-iter 1000]
+       [--reuse-nlp JSON]
 """
 from __future__ import annotations
 
@@ -30,8 +33,14 @@ PAPER = {  # Tables II and III: (energy, time)
 }
 
 
+def start_spread(starts: int) -> list[float]:
+    """τ₀ values for the robustness columns: `starts` points over 40-60 ms, always including 50 ms."""
+    taus = set(np.round(np.linspace(0.04, 0.06, starts), 6)) if starts > 1 else set()
+    return sorted(taus | {0.05})
+
+
 def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool, nlp_wall: float = 60.0,
-             reuse_nlp: dict | None = None) -> dict:
+             reuse_nlp: dict | None = None, starts: int = 5) -> dict:
     problem = (car_problem if system == "car" else quadcopter_problem)(ratio)
     kw = {"warm_start": system == "quadcopter", "max_iter": max_iter}
     if system == "car":
@@ -39,19 +48,24 @@ def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool
     runs = [solve(problem, **kw) for _ in range(reps)]
     best = runs[-1]
     ilqr = solve(problem, second_order=False, **kw)
+    N = problem.task.horizon
+    spread = {t0: (best if t0 == problem.task.tau_init else solve(problem, T0=np.full(N, t0), **kw))
+              for t0 in start_spread(starts)}
     row = {"system": system, "ratio": ratio,
            "bo_ddp": {"J": best.cost, "energy": best.energy, "time": best.time, "iterations": best.iterations,
                       "solve_time_s": float(np.median([r.solve_time_s for r in runs])), "converged": best.converged,
                       "reason": best.reason, "terminal_error": best.terminal_error,
                       "kkt_residual": best.kkt_residual,
-                      "zero_steps": int(np.sum(best.T == 0))},
+                      "zero_steps": int(np.sum(best.T == 0)),
+                      "spread": {"tau0": list(spread), "J": [r.cost for r in spread.values()],
+                                 "iterations": [r.iterations for r in spread.values()],
+                                 "solve_time_s": [r.solve_time_s for r in spread.values()]}},
            "ilqr": {"J": ilqr.cost, "energy": ilqr.energy, "time": ilqr.time, "iterations": ilqr.iterations,
                     "solve_time_s": ilqr.solve_time_s, "converged": ilqr.converged},
            "paper": dict(zip(("energy", "time"), PAPER[system][ratio]))}
     if reuse_nlp is not None:  # the NLP optimum of this same problem from an earlier run
         row["nlp"] = dict(reuse_nlp, reused=True)
-        for key in ("bo_ddp", "ilqr"):
-            row[key]["gap"] = row[key]["J"] / reuse_nlp["J"] - 1.0
+        _gaps(row, reuse_nlp["J"])
     elif with_nlp:
         from planners.nlp import solve_nlp
 
@@ -61,9 +75,15 @@ def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool
         row["nlp"] = {"J": nlp.cost, "energy": nlp.energy, "time": nlp.time, "iterations": nlp.iterations,
                       "solve_time_s": nlp.solve_time_s, "status": nlp.status,
                       "J_from_default_start": tries[0].cost, "J_from_bo_ddp": tries[1].cost}
-        for key in ("bo_ddp", "ilqr"):
-            row[key]["gap"] = row[key]["J"] / nlp.cost - 1.0
+        _gaps(row, nlp.cost)
     return row
+
+
+def _gaps(row: dict, J_nlp: float) -> None:
+    for key in ("bo_ddp", "ilqr"):
+        row[key]["gap"] = row[key]["J"] / J_nlp - 1.0
+    spread = row["bo_ddp"]["spread"]
+    spread["gap"] = [J / J_nlp - 1.0 for J in spread["J"]]
 
 
 def fmt_ratio(r: float) -> str:
@@ -77,16 +97,19 @@ def markdown(rows: list[dict]) -> str:
         if not sub:
             continue
         lines += [f"**{system}**", "",
-                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | it | time [s] | iLQR J | gap | it | time [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| w_t/w_e | paper E / T | NLP J (E / T) | BO-DDP J | gap | it | time [s] | "
+                  "gap over τ₀ 40-60 ms: median / worst | iLQR J | gap | it | time [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sub:
             b, i, p, n = r["bo_ddp"], r["ilqr"], r["paper"], r.get("nlp")
             nlp = f"{n['J']:.5f} ({n['energy']:.4g} / {n['time']:.3f})" if n else "casadi not installed"
             gb = f"{b['gap']:.1e}" if n else "-"
             gi = f"{i['gap']:.1e}" if n else "-"
             conv = "" if b["converged"] else " (cap)"
+            spread = b.get("spread", {}).get("gap")
+            sp = f"{np.median(spread):.1e} / {max(spread):.1e} ({len(spread)})" if n and spread else "-"
             lines.append(f"| {fmt_ratio(r['ratio'])} | {p['energy']} / {p['time']} | {nlp} | {b['J']:.5f} | {gb} | "
-                         f"{b['iterations']}{conv} | {b['solve_time_s']:.3f} | {i['J']:.5f} | {gi} | "
+                         f"{b['iterations']}{conv} | {b['solve_time_s']:.3f} | {sp} | {i['J']:.5f} | {gi} | "
                          f"{i['iterations']} | {i['solve_time_s']:.2f} |")
         lines.append("")
     return "\n".join(lines)
@@ -96,6 +119,7 @@ def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", default=["car", "quadcopter"], choices=["car", "quadcopter"])
     parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--starts", type=int, default=5, help="initial steps τ₀ over 40-60 ms for the spread columns")
     parser.add_argument("--max-iter", type=int, default=1000)
     parser.add_argument("--no-nlp", action="store_true")
     parser.add_argument("--nlp-wall", type=float, default=60.0, help="IPOPT wall-time limit per solve [s]")
@@ -117,7 +141,7 @@ def main(argv=None) -> list[dict]:
     for system in args.systems:
         for ratio in RATIOS[system]:
             row = run_case(system, ratio, args.reps, args.max_iter, with_nlp, args.nlp_wall,
-                           reuse_nlp=reused.get((system, ratio)))
+                           reuse_nlp=reused.get((system, ratio)), starts=args.starts)
             rows.append(row)
             b = row["bo_ddp"]
             gap = f" gap {b['gap']:+.1e}" if "gap" in b else ""

@@ -11,6 +11,8 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from experiments import beyond_paper, paper_figures
 
 TARGETS = ("table1", "table2", "table3", "fig2", "fig3", "fig4", "pareto", "beyond")
@@ -26,6 +28,11 @@ def _has_casadi() -> bool:
 
 def _fmt(r: float) -> str:
     return "∞" if math.isinf(r) else f"{r:g}"
+
+
+def _spread_cell(row: dict) -> str:
+    gaps = row["bo_ddp"].get("spread", {}).get("gap")
+    return f"{np.median(gaps):.1e} / {max(gaps):.1e}" if gaps and len(gaps) > 1 else "-"
 
 
 def table_md(rows: list[dict], system: str) -> str:
@@ -45,6 +52,7 @@ def table_md(rows: list[dict], system: str) -> str:
     line("J, BO-DDP", lambda r: f"{r['bo_ddp']['J']:.6g}")
     line("J, NLP", lambda r: f"{r['nlp']['J']:.6g}" if "nlp" in r else "not run")
     line("gap BO-DDP/NLP − 1", lambda r: f"{r['bo_ddp']['gap']:+.1e}" if "gap" in r["bo_ddp"] else "-")
+    line("gap over τ₀ 40-60 ms: median / worst", _spread_cell)
     line("J, iLQR variant", lambda r: f"{r['ilqr']['J']:.6g}")
     line("iterations BO-DDP / iLQR", lambda r: f"{r['bo_ddp']['iterations']} / {r['ilqr']['iterations']}")
     line("solve time [s] BO-DDP", lambda r: f"{r['bo_ddp']['solve_time_s']:.3f}")
@@ -61,7 +69,8 @@ def _table(system: str, out: Path, quick: bool) -> dict:
     for ratio in solve_bench.RATIOS[system]:
         with_nlp = _has_casadi() and (system == "car" or not quick)
         rows.append(solve_bench.run_case(system, ratio, reps=1 if quick else 3, max_iter=200 if quick else 1000,
-                                         with_nlp=with_nlp, nlp_wall=20 if quick else 90))
+                                         with_nlp=with_nlp, nlp_wall=20 if quick else 90,
+                                         starts=1 if quick else 5))
     (out / f"{'table2' if system == 'car' else 'table3'}.md").write_text(table_md(rows, system))
     return {"rows": rows}
 
