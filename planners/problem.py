@@ -7,6 +7,7 @@ functions the environment's reward uses.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -16,13 +17,17 @@ from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Problem:
-    """A Task with its flow. `warm_start` selects the cost of eq. (10) with τ fixed (Algorithm 1, step 1)."""
+    """A Task with its flow. `warm_start` selects the cost of eq. (10) with τ fixed (Algorithm 1, step 1);
+    `barrier` > 0 adds the log-barrier −barrier·Σ log(slack / width) of the box u_lower < u < u_upper,
+    0 < τ < τ_max (the solver's interior-point stages; the slack is normalized by the box width so one
+    barrier weight suits every model's units)."""
 
     task: Task
     flow: TaylorFlow
     warm_start: bool = False
     w_e1: float = 1.0
     w_f1: float = 5000.0
+    barrier: float = 0.0
 
     @classmethod
     def from_task(cls, task: Task, order: int = 4, backend: str = "auto") -> "Problem":
@@ -43,12 +48,30 @@ class Problem:
     def for_warm_start(self, w_e1: float, w_f1: float) -> "Problem":
         return dataclasses.replace(self, warm_start=True, w_e1=float(w_e1), w_f1=float(w_f1))
 
+    def with_barrier(self, barrier: float) -> "Problem":
+        return dataclasses.replace(self, barrier=float(barrier))
+
+    def _slacks(self, U: np.ndarray, T: np.ndarray):
+        """(slack, width) of the four sides of the box: u − u_lower, u_upper − u, τ, τ_max − τ."""
+        t = self.task
+        width_u = t.u_upper - t.u_lower
+        return ((U - t.u_lower, width_u), (t.u_upper - U, width_u), (T, t.tau_max), (t.tau_max - T, t.tau_max))
+
+    def barrier_cost(self, U: np.ndarray, T: np.ndarray) -> float:
+        """−barrier·Σ log(slack / width); +inf outside the open box, 0 when barrier = 0."""
+        if self.barrier == 0.0:
+            return 0.0
+        sides = self._slacks(U, T)
+        if any(np.any(s <= 0) for s, _ in sides):
+            return math.inf
+        return -self.barrier * float(sum(np.sum(np.log(s / w)) for s, w in sides))
+
     # --- costs ---------------------------------------------------------------------------
     def cost(self, X: np.ndarray, U: np.ndarray, T: np.ndarray) -> float:
         """The objective being minimized: eq. (9), or eq. (10) for a warm-start problem."""
         t = self.task
         if not self.warm_start:
-            return t.total_cost(X, U, T)
+            return t.total_cost(X, U, T) + self.barrier_cost(U, T)
         d = U - t.u_ref
         e = X[-1] - t.x_target
         return float(self.w_e1 * np.sum(d * d) + self.w_f1 * e @ e)
@@ -70,6 +93,13 @@ class Problem:
         lz[:, -1] = t.w_e * np.sum(d * d, axis=1) + t.w_t
         lzz[:, iu, iu] = 2 * t.w_e * T[:, None]
         lzz[:, n:n + m, -1] = lzz[:, -1, n:n + m] = 2 * t.w_e * d
+        if self.barrier > 0.0:
+            (a, _), (b, _), (c, _), (e, _) = self._slacks(U, T)
+            mu = self.barrier
+            lz[:, n:n + m] += mu * (1.0 / b - 1.0 / a)
+            lz[:, -1] += mu * (1.0 / e - 1.0 / c)
+            lzz[:, iu, iu] += mu * (1.0 / a**2 + 1.0 / b**2)
+            lzz[:, -1, -1] += mu * (1.0 / c**2 + 1.0 / e**2)
         return lz, lzz
 
     def terminal_derivatives(self, x_N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

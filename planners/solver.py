@@ -45,6 +45,12 @@ class SolverOptions:
     regularization: str = "normalized"
     reg_u: float = 1e-3
     reg_floor: float = 1e-2
+    # Interior-point stages (log-barrier on the box of [u, τ], see Problem.barrier) before the box-QP
+    # BO-DDP: "auto" uses them when w_e = 0, where the active-set iterations stall (README, solver status)
+    barrier: str = "auto"              # "auto", "on" or "off"
+    barrier_schedule: tuple = (3e-2, 3e-3, 3e-4, 3e-5, 3e-6)
+    barrier_max_iter: int = 100        # per barrier stage
+    barrier_polish_iter: int = 50      # box-QP BO-DDP iterations after the last stage (rule 11 applied)
     reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
     warm_start: bool = False           # Algorithm 1 step 1: DDP on eq. (10) with τ fixed first
     w_e1: float = 1e-2
@@ -68,6 +74,7 @@ class IterationRecord:
     backward_failures: int
     accepted: bool
     time_s: float
+    barrier: float = 0.0               # the stage's barrier weight (0: the problem itself)
 
 
 @dataclasses.dataclass
@@ -89,6 +96,7 @@ class SolveResult:
     solve_time_s: float
     history: list
     warm_start: "SolveResult | None" = None
+    stages: list = dataclasses.field(default_factory=list)  # interior-point stages: barrier, iterations, cost, reason
     problem: Problem | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @functools.cached_property
@@ -138,9 +146,50 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
         ws_problem = problem.for_warm_start(options.w_e1, options.w_f1)
         warm = _ddp(ws_problem, U, T, dataclasses.replace(options, max_iter=options.warm_start_max_iter), fixed_tau=True)
         U = warm.U
-    result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start)
+    if _use_barrier(options, problem):
+        result = _interior_point(problem, U, T, options)
+    else:
+        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start)
     result.warm_start = warm
     result.solve_time_s = time.perf_counter() - start
+    return result
+
+
+def _use_barrier(opt: SolverOptions, problem: Problem) -> bool:
+    if opt.barrier not in ("auto", "on", "off"):
+        raise ValueError(f"barrier must be 'auto', 'on' or 'off', got {opt.barrier!r}")
+    if problem.warm_start or problem.barrier > 0 or opt.barrier == "off" or not opt.barrier_schedule:
+        return False
+    return opt.barrier == "on" or problem.task.w_e == 0.0
+
+
+def _interior_point(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions) -> SolveResult:
+    """BO-DDP on the barrier problems of opt.barrier_schedule (each from the previous plan), then rule (11)
+    and at most opt.barrier_polish_iter box-QP iterations on the problem itself. Inside the open box the
+    feedback of a control near its bound is tempered by the barrier's curvature instead of being clipped
+    by the forward pass, which is what breaks the active-set iterations at w_e = 0 (README)."""
+    task = problem.task
+    width = task.u_upper - task.u_lower
+    U = np.clip(U, task.u_lower + 1e-3 * width, task.u_upper - 1e-3 * width)
+    T = np.clip(T, 1e-3 * task.tau_max, (1 - 1e-3) * task.tau_max)
+    budget, history, stages = opt.max_iter, [], []
+    stage_opt = dataclasses.replace(opt, mu_converge_max=math.inf)
+    for weight in opt.barrier_schedule:
+        if budget <= 1:
+            break
+        r = _ddp(problem.with_barrier(weight), U, T,
+                 dataclasses.replace(stage_opt, max_iter=min(opt.barrier_max_iter, budget - 1)), fixed_tau=False)
+        budget -= r.iterations
+        history += r.history
+        stages.append({"barrier": weight, "iterations": r.iterations, "cost": r.cost, "reason": r.reason})
+        U, T = r.U, r.T
+    polish_cap = max(1, min(opt.barrier_polish_iter, budget))
+    result = _ddp(problem, U, task.apply_tau_rule(T), dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False)
+    if not result.converged and result.iterations == polish_cap:
+        result.reason = f"polish iteration limit ({polish_cap}) after {len(stages)} interior-point stages"
+    result.iterations += sum(st["iterations"] for st in stages)
+    result.history = history + result.history
+    result.stages = stages
     return result
 
 
@@ -174,6 +223,12 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
     reg, scaled = _regularization(opt, task)
+    interior = problem.barrier > 0  # stay strictly inside the box; no rule (11) (τ > 0 throughout)
+    if interior:
+        shrink = 1e-9 * (task.u_upper - task.u_lower)
+        u_lo, u_hi, tau_min = task.u_lower + shrink, task.u_upper - shrink, 0.0
+    else:
+        u_lo, u_hi, tau_min = task.u_lower, task.u_upper, (0.0 if fixed_tau else task.tau_min)
     X = flow.rollout(task.x_start, U, T)
     J = problem.cost(X, U, T)
     mu, dmu = opt.mu_init, 1.0
@@ -192,7 +247,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
             lz, lzz = problem.stage_derivatives(U, T)
             Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
-            tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, fixed_tau)
+            tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, fixed_tau, interior)
             derivatives_stale = False
         # backward pass, raising μ until every free block is positive definite
         failures = 0
@@ -213,12 +268,11 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             k_ff, K_fb = bp.k, bp.K
             converged, reason = True, "small gradient"
             history.append(IterationRecord(it, J, mu, 0.0, 0.0, 0.0, grad, bp.qp_iterations, failures, False,
-                                           time.perf_counter() - t_iter))
+                                           time.perf_counter() - t_iter, problem.barrier))
             break
         accepted, expected, actual = False, 0.0, 0.0
         for alpha in opt.alphas:
-            Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, task.u_lower, task.u_upper,
-                                     tau_lo, tau_hi, 0.0 if fixed_tau else task.tau_min)
+            Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, u_lo, u_hi, tau_lo, tau_hi, tau_min)
             if not np.all(np.isfinite(Xn)):
                 continue
             Jn = problem.cost(Xn, Un, Tn)
@@ -229,7 +283,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
                 accepted = True
                 break
         rec = IterationRecord(it, J, mu, alpha if accepted else 0.0, expected, actual if accepted else 0.0, grad,
-                              bp.qp_iterations, failures, accepted, 0.0)
+                              bp.qp_iterations, failures, accepted, 0.0, problem.barrier)
         if accepted:
             dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
             mu = mu * dmu if mu * dmu > opt.mu_min else 0.0
@@ -241,7 +295,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         else:
             dmu = max(dmu * opt.mu_factor, opt.mu_factor)
             mu = max(mu * dmu, opt.mu_min)
-        if opt.reseed_zero_steps and not fixed_tau and _reseed_zero_steps(problem, X, U, T, bp.Vx):
+        if opt.reseed_zero_steps and not fixed_tau and not interior and _reseed_zero_steps(problem, X, U, T, bp.Vx):
             derivatives_stale = True  # u changed on τ = 0 steps only: X and J are unchanged
         rec.time_s = time.perf_counter() - t_iter
         history.append(rec)
@@ -281,15 +335,19 @@ def _regularization(opt: SolverOptions, task) -> tuple[np.ndarray, bool]:
     raise ValueError(f"regularization must be 'normalized', 'fixed' or 'scaled', got {opt.regularization!r}")
 
 
-def _step_bounds(task, U, T, fixed_tau: bool):
-    """Per-step τ bounds (trust region ∩ [0, τ_max], or τ fixed) and the box of δû = [δu, δτ] for the QP."""
+def _step_bounds(task, U, T, fixed_tau: bool, interior: bool = False, keep: float = 0.01):
+    """Per-step τ bounds (trust region ∩ [0, τ_max], or τ fixed) and the box of δû = [δu, δτ] for the QP.
+    interior: a step may close at most 1 − keep of the distance to any bound (fraction to the boundary)."""
     if fixed_tau:
         tau_lo, tau_hi = T.copy(), T.copy()
     else:
-        tau_lo = np.maximum(T - task.tau_trust, 0.0)
-        tau_hi = np.minimum(T + task.tau_trust, task.tau_max)
-    lower = np.concatenate([task.u_lower - U, (tau_lo - T)[:, None]], axis=1)
-    upper = np.concatenate([task.u_upper - U, (tau_hi - T)[:, None]], axis=1)
+        tau_lo = np.maximum(T - task.tau_trust, keep * T if interior else 0.0)
+        tau_hi = np.minimum(T + task.tau_trust, task.tau_max - keep * (task.tau_max - T) if interior else task.tau_max)
+    u_lo, u_hi = task.u_lower, task.u_upper
+    if interior:
+        u_lo, u_hi = u_lo + keep * (U - u_lo), u_hi - keep * (u_hi - U)
+    lower = np.concatenate([u_lo - U, (tau_lo - T)[:, None]], axis=1)
+    upper = np.concatenate([u_hi - U, (tau_hi - T)[:, None]], axis=1)
     return tau_lo, tau_hi, lower, upper
 
 
@@ -300,7 +358,7 @@ def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     _, Fz, Fzz = problem.flow.derivatives(X[:-1], U, T)
     lz, lzz = problem.stage_derivatives(U, T)
     Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
-    _, _, lower, upper = _step_bounds(task, U, T, fixed_tau)
+    _, _, lower, upper = _step_bounds(task, U, T, fixed_tau, problem.barrier > 0)
     reg, scaled = _regularization(opt, task)
     mu = max(mu, opt.mu_min)
     for _ in range(60):

@@ -1,5 +1,6 @@
 """BO-DDP solver: one-iteration LQ solution, bounds, monotone cost, bad input, env replay."""
 import dataclasses
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -147,24 +148,26 @@ def test_bad_input_raises_value_error():
         solve(problem, U0=np.full((10, 2), np.nan))
 
 
-@pytest.mark.parametrize("warm", [False, True])
-def test_cost_derivatives_match_finite_differences(warm):
+@pytest.mark.parametrize("warm, barrier", [(False, 0.0), (True, 0.0), (False, 0.03)])
+def test_cost_derivatives_match_finite_differences(warm, barrier):
     from planners.problem import quadcopter_problem
 
-    problem = quadcopter_problem(9.0, horizon=3)
+    problem = quadcopter_problem(9.0, horizon=3).with_barrier(barrier)
     if warm:
         problem = problem.for_warm_start(0.3, 100.0)
     task, n, m = problem.task, problem.n, problem.m
     rng = np.random.default_rng(4)
-    U, T = rng.uniform(600, 650, (3, 4)), rng.uniform(0, 0.1, 3)
+    U, T = rng.uniform(601, 649, (3, 4)), rng.uniform(0.01 if barrier else 0.0, 0.09, 3)
     lz, lzz = problem.stage_derivatives(U, T)
 
     def stage(z):  # the stage cost as a function of z = [x, u, τ]
         u, tau = z[n:n + m], z[-1]
         d = u - task.u_ref
-        return problem.w_e1 * d @ d if warm else float(task.stage_cost(u, tau))
+        if warm:
+            return problem.w_e1 * d @ d
+        return float(task.stage_cost(u, tau)) + problem.barrier_cost(u[None], np.array([tau]))
 
-    h = 1e-4
+    h = 1e-5 if barrier else 1e-4  # the barrier's curvature changes on the scale of τ ≥ 0.01
     for k in range(3):
         z = np.concatenate([np.zeros(n), U[k], [T[k]]])
         E = np.eye(z.size) * h
@@ -172,7 +175,7 @@ def test_cost_derivatives_match_finite_differences(warm):
         Hs = np.array([[(stage(z + a + b) - stage(z + a - b) - stage(z - a + b) + stage(z - a - b)) / (4 * h * h)
                         for b in E] for a in E])
         np.testing.assert_allclose(lz[k], g, rtol=1e-7, atol=1e-6)
-        np.testing.assert_allclose(lzz[k], Hs, rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(lzz[k], Hs, rtol=1e-5, atol=1e-4 if not barrier else 1e-3)
     x = rng.normal(size=n)
     Vx, Vxx = problem.terminal_derivatives(x)
     w = 100.0 if warm else task.w_f
@@ -272,3 +275,67 @@ def test_normalized_regularization_does_not_depend_on_control_units(regularizati
 def test_unknown_regularization_is_rejected():
     with pytest.raises(ValueError, match="regularization must be"):
         solve(car_problem(1.0, horizon=5), max_iter=1, regularization="diagonal")
+
+
+def test_barrier_cost_is_infinite_outside_the_open_box_and_zero_when_off():
+    problem = car_problem(math.inf, horizon=2)
+    U, T = np.zeros((2, 2)), np.full(2, 0.05)
+    assert problem.barrier_cost(U, T) == 0.0
+    barred = problem.with_barrier(1e-3)
+    assert np.isfinite(barred.barrier_cost(U, T)) and barred.barrier_cost(U, T) > 0  # slacks below the widths
+    assert barred.barrier_cost(U, np.array([0.05, 0.0])) == math.inf                 # τ = 0 is on the boundary
+    assert barred.barrier_cost(np.array([[0.0, 2.0], [0.0, 0.0]]), T) == math.inf     # u_v at its bound
+
+
+class DoubleIntegrator(DynamicsModel):
+    """p̈ = a, |a| ≤ 1: from rest at 0 to rest at 1 takes at least 2 s (accelerate 1 s, brake 1 s)."""
+
+    name = "double_integrator_test"
+    state_names = ("p", "v")
+    control_names = ("a",)
+    Params = LinearParams
+
+    def _vector_field(self, x, u):
+        return [x[1], u[0]]
+
+    x_start = property(lambda self: np.zeros(2))
+    x_target = property(lambda self: np.array([1.0, 0.0]))
+    u_lower = property(lambda self: np.array([-1.0]))
+    u_upper = property(lambda self: np.array([1.0]))
+
+
+@pytest.mark.parametrize("barrier", ["on", "off"])
+def test_minimum_time_problem_reaches_the_bang_bang_optimum(barrier):
+    model = DoubleIntegrator()
+    task = Task(model=model, horizon=20, x_start=model.x_start, x_target=model.x_target, w_e=0.0, w_t=1.0,
+                w_f=1e4, u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.2, tau_min=1e-4, tau_trust=0.01,
+                tau_init=0.15, u_ref=np.zeros(1), start_spread=np.zeros(2))
+    problem = Problem.from_task(task, order=2, backend="numpy")  # order 2 is exact for this model
+    res = solve(problem, max_iter=1000, barrier=barrier)
+    assert abs(res.cost - 2.0) < 1e-4 and abs(res.time - 2.0) < 2e-4 and res.terminal_error < 1e-3
+    moving = res.T > 0.02  # the steps that carry the motion: full thrust, then full braking
+    a = res.U[moving, 0]
+    assert np.all(np.abs(np.abs(a) - 1.0) < 1e-6) and np.all(np.diff(a) <= 0)
+    assert res.cost == pytest.approx(task.total_cost(res.X, res.U, res.T), rel=1e-12)  # the barrier is gone
+    assert bool(res.stages) == (barrier == "on")
+
+
+def test_interior_point_stages_keep_the_plan_inside_the_box_and_lower_each_barrier_problem():
+    problem = car_problem(math.inf, horizon=30)
+    res = solve(problem, max_iter=400)  # w_e = 0: barrier "auto" is on
+    weights = [st["barrier"] for st in res.stages]
+    assert weights == sorted(weights, reverse=True) and len(weights) == 5
+    assert res.iterations == sum(st["iterations"] for st in res.stages) + sum(h.barrier == 0 for h in res.history)
+    for w in weights:
+        costs = [h.cost for h in res.history if h.barrier == w and h.accepted]
+        assert costs and np.all(np.diff(costs) <= 1e-12 * abs(costs[0]))
+    t = problem.task
+    assert np.all(res.U >= t.u_lower) and np.all(res.U <= t.u_upper)
+    assert np.all(res.T >= 0) and np.all(res.T <= t.tau_max) and np.all((res.T == 0) | (res.T > t.tau_min))
+    off = solve(problem, max_iter=400, barrier="off")
+    assert off.stages == [] and res.cost < off.cost
+
+
+def test_unknown_barrier_mode_is_rejected():
+    with pytest.raises(ValueError, match="barrier must be"):
+        solve(car_problem(1.0, horizon=5), max_iter=1, barrier="yes")
