@@ -105,7 +105,7 @@ def markdown(rows: list[dict]) -> str:
             nlp = f"{n['J']:.5f} ({n['energy']:.4g} / {n['time']:.3f})" if n else "casadi not installed"
             gb = f"{b['gap']:.1e}" if n else "-"
             gi = f"{i['gap']:.1e}" if n else "-"
-            conv = "" if b["converged"] else " (cap)"
+            conv = "" if b["converged"] else (" (polish cap)" if b["reason"].startswith("polish") else " (cap)")
             spread = b.get("spread", {}).get("gap")
             sp = f"{np.median(spread):.1e} / {max(spread):.1e} ({len(spread)})" if n and spread else "-"
             lines.append(f"| {fmt_ratio(r['ratio'])} | {p['energy']} / {p['time']} | {nlp} | {b['J']:.5f} | {gb} | "

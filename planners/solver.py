@@ -107,6 +107,8 @@ class SolveResult:
 
     def summary(self) -> str:
         ws = f", warm start {self.warm_start.iterations} it" if self.warm_start is not None else ""
+        if self.stages:
+            ws += f", {len(self.stages)} interior-point stages {sum(st['iterations'] for st in self.stages)} it"
         return (f"J = {self.cost:.6g}  energy = {self.energy:.6g}  time = {self.time:.4g} s  "
                 f"|x_N − x_target| = {self.terminal_error:.3g}  KKT residual = {self.kkt_residual:.2g}  "
                 f"{self.iterations} iterations{ws}  {self.solve_time_s:.3g} s  "
