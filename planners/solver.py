@@ -6,6 +6,8 @@
 Each iteration: derivatives of the Taylor flow along the nominal trajectory, a backward pass
 (Levenberg-Marquardt μ on Q_ûû, raised and redone if a free block is not positive definite), a
 line-search forward pass accepted on actual vs expected reduction, rule (11) applied to 𝒯.
+At w_e = 0 (minimum time) these iterations are preceded by interior-point stages: the same iterations
+on log-barrier problems of the [u, τ] box with decreasing weights (`SolverOptions.barrier`).
 """
 from __future__ import annotations
 
