@@ -37,7 +37,9 @@ class BODDPPolicy:
     - open_loop: replay the planned U and 𝒯;
     - feedback: u = ū_k + K_k·(x − x̄_k) (the DDP gains, u rows), τ = τ̄_k, clipped to the box;
     - mpc: re-plan over the remaining steps at every step from the current state, warm-started from the
-      shifted previous plan, at most `mpc_max_iter` iterations; `planning_times` records each solve.
+      shifted previous plan, at most `mpc_max_iter` iterations (box-QP iterations only: the interior-point
+      stages of a w_e = 0 solve would first pull the plan off its bang-bang bounds); `planning_times`
+      records each solve.
 
     Actions are float64 in physical units, inside both the env's physical and float32 action boxes.
     """
@@ -102,6 +104,8 @@ class BODDPPolicy:
             j = k - self._plan_offset
             U0, T0 = self.plan.U[j:j + remaining], self.plan.T[j:j + remaining]
         t0 = time.perf_counter()
-        self.plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm and k == 0)
+        barrier = self.options.barrier if k == 0 else "off"
+        self.plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm and k == 0,
+                          barrier=barrier)
         self.planning_times.append(time.perf_counter() - t0)
         self._plan_offset = k

@@ -43,6 +43,22 @@ def test_feedback_and_mpc_hold_the_target_under_noise_where_open_loop_drifts():
     assert errors["mpc"] < errors["open_loop"]
 
 
+def test_mpc_replans_a_minimum_time_plan_without_the_interior_point_stages():
+    env = gym.make("BODDP-Car-v0", horizon=30, w_t_over_w_e=float("inf"))
+    policy = BODDPPolicy(env, mode="mpc", mpc_max_iter=5)
+    env.reset(seed=0)
+    a0 = policy.act()
+    first = policy.plan
+    assert first.stages  # w_e = 0: the first plan goes through the barrier stages
+    env.step(a0)
+    policy.act()
+    replan = policy.plan
+    assert replan is not first and replan.stages == [] and replan.iterations <= 5
+    # the shifted plan is still optimal on the noiseless plant: a re-plan may only improve on it
+    rest = first.cost - float(env.unwrapped.task.stage_cost(first.U[0], first.T[0]))
+    assert replan.cost <= rest * (1 + 1e-12)
+
+
 def test_demonstrations_dataset(tmp_path):
     env = gym.make("BODDP-Car-v0", horizon=20, randomize_start=True)
     path = tmp_path / "demos.npz"
