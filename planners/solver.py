@@ -48,7 +48,9 @@ class SolverOptions:
     reg_u: float = 1e-3
     reg_floor: float = 1e-2
     # Interior-point stages (log-barrier on the box of [u, τ], see Problem.barrier) before the box-QP
-    # BO-DDP: "auto" uses them when w_e = 0, where the active-set iterations stall (README, solver status)
+    # BO-DDP. "auto": first when w_e = 0, where the box-QP iterations stall (README, solver status);
+    # otherwise only if the box-QP iterations end unconverged, from the same start, keeping the better plan
+    # (max_iter then bounds each of the two attempts)
     barrier: str = "auto"              # "auto", "on" or "off"
     barrier_schedule: tuple = (3e-2, 3e-3, 3e-4, 3e-5, 3e-6)
     barrier_max_iter: int = 100        # per barrier stage
@@ -150,21 +152,39 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
         ws_problem = problem.for_warm_start(options.w_e1, options.w_f1)
         warm = _ddp(ws_problem, U, T, dataclasses.replace(options, max_iter=options.warm_start_max_iter), fixed_tau=True)
         U = warm.U
-    if _use_barrier(options, problem):
+    mode = _barrier_mode(options, problem)
+    if mode == "first":
         result = _interior_point(problem, U, T, options)
     else:
         result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start)
+        if mode == "fallback" and not result.converged:
+            result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
     result.solve_time_s = time.perf_counter() - start
     return result
 
 
-def _use_barrier(opt: SolverOptions, problem: Problem) -> bool:
+def _barrier_mode(opt: SolverOptions, problem: Problem) -> str:
+    """"first" (interior-point stages, then box-QP iterations), "fallback" (box-QP iterations, and the
+    stages from the same start if those do not converge) or "never"."""
     if opt.barrier not in ("auto", "on", "off"):
         raise ValueError(f"barrier must be 'auto', 'on' or 'off', got {opt.barrier!r}")
     if problem.warm_start or problem.barrier > 0 or opt.barrier == "off" or not opt.barrier_schedule:
-        return False
-    return opt.barrier == "on" or problem.task.w_e == 0.0
+        return "never"
+    if opt.barrier == "on" or problem.task.w_e == 0.0:
+        return "first"
+    return "fallback"
+
+
+def _better_of(box_qp: SolveResult, interior: SolveResult) -> SolveResult:
+    """The lower-cost plan of an unconverged box-QP solve and an interior-point solve from the same start;
+    iterations count both, the reason says what happened."""
+    best, other = (interior, box_qp) if interior.cost < box_qp.cost else (box_qp, interior)
+    best.iterations = box_qp.iterations + interior.iterations
+    what = "interior-point stages" if best is interior else "box-QP iterations"
+    best.reason += (f"; {what} kept: J = {best.cost:.10g} vs {other.cost:.10g} "
+                    f"({'box-QP iterations unconverged: ' + box_qp.reason if best is interior else 'interior-point fallback'})")
+    return best
 
 
 def _interior_point(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions) -> SolveResult:

@@ -339,3 +339,22 @@ def test_interior_point_stages_keep_the_plan_inside_the_box_and_lower_each_barri
 def test_unknown_barrier_mode_is_rejected():
     with pytest.raises(ValueError, match="barrier must be"):
         solve(car_problem(1.0, horizon=5), max_iter=1, barrier="yes")
+
+
+def test_auto_barrier_falls_back_to_the_interior_point_stages_and_keeps_the_better_plan():
+    problem = car_problem(1.0, horizon=30)  # w_e > 0: box-QP iterations first
+    runs = {mode: solve(problem, max_iter=5, barrier=mode) for mode in ("auto", "off", "on")}
+    assert not runs["off"].converged  # 5 iterations are not enough, so "auto" also runs the stages
+    assert runs["auto"].cost == min(runs["off"].cost, runs["on"].cost)
+    assert runs["auto"].iterations == runs["off"].iterations + runs["on"].iterations
+    converged = solve(problem, max_iter=500)
+    assert converged.converged and converged.stages == []  # a converged box-QP solve is returned as is
+
+
+def test_interior_point_fallback_rescues_a_stalled_box_qp_solve():
+    from planners.problem import cartpole_problem
+
+    problem = cartpole_problem(1.0)
+    off, auto = solve(problem, barrier="off"), solve(problem)
+    assert not off.converged and auto.stages
+    assert auto.cost < off.cost * (1 - 1e-3)  # box-QP alone stalls 4e-3 above IPOPT's 23.155; auto is at 4e-5
