@@ -86,6 +86,12 @@ def _gaps(row: dict, J_nlp: float) -> None:
     spread["gap"] = [J / J_nlp - 1.0 for J in spread["J"]]
 
 
+def spread_cell(bo_ddp: dict) -> str:
+    """"median / worst" gap over the τ₀ spread of a row's BO-DDP entry, "-" without at least two starts."""
+    gaps = bo_ddp.get("spread", {}).get("gap")
+    return f"{np.median(gaps):.1e} / {max(gaps):.1e}" if gaps and len(gaps) > 1 else "-"
+
+
 def fmt_ratio(r: float) -> str:
     return "∞" if math.isinf(r) else f"{r:g}"
 
@@ -106,8 +112,8 @@ def markdown(rows: list[dict]) -> str:
             gb = f"{b['gap']:.1e}" if n else "-"
             gi = f"{i['gap']:.1e}" if n else "-"
             conv = "" if b["converged"] else (" (polish cap)" if b["reason"].startswith("polish") else " (cap)")
-            spread = b.get("spread", {}).get("gap")
-            sp = f"{np.median(spread):.1e} / {max(spread):.1e} ({len(spread)})" if n and spread else "-"
+            sp = spread_cell(b)
+            sp += f" ({len(b['spread']['gap'])})" if sp != "-" else ""
             lines.append(f"| {fmt_ratio(r['ratio'])} | {p['energy']} / {p['time']} | {nlp} | {b['J']:.5f} | {gb} | "
                          f"{b['iterations']}{conv} | {b['solve_time_s']:.3f} | {sp} | {i['J']:.5f} | {gi} | "
                          f"{i['iterations']} | {i['solve_time_s']:.2f} |")

@@ -11,8 +11,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from experiments import beyond_paper, paper_figures
 
 TARGETS = ("table1", "table2", "table3", "fig2", "fig3", "fig4", "pareto", "beyond")
@@ -30,13 +28,10 @@ def _fmt(r: float) -> str:
     return "∞" if math.isinf(r) else f"{r:g}"
 
 
-def _spread_cell(row: dict) -> str:
-    gaps = row["bo_ddp"].get("spread", {}).get("gap")
-    return f"{np.median(gaps):.1e} / {max(gaps):.1e}" if gaps and len(gaps) > 1 else "-"
-
-
 def table_md(rows: list[dict], system: str) -> str:
     """The paper's Table II/III layout: one column per ratio; paper, BO-DDP and NLP rows."""
+    from benchmarks.solve import spread_cell
+
     head = "| | " + " | ".join(f"w_t/w_e = {_fmt(r['ratio'])}" for r in rows) + " |"
     lines = [head, "|---" * (len(rows) + 1) + "|"]
 
@@ -52,7 +47,7 @@ def table_md(rows: list[dict], system: str) -> str:
     line("J, BO-DDP", lambda r: f"{r['bo_ddp']['J']:.6g}")
     line("J, NLP", lambda r: f"{r['nlp']['J']:.6g}" if "nlp" in r else "not run")
     line("gap BO-DDP/NLP − 1", lambda r: f"{r['bo_ddp']['gap']:+.1e}" if "gap" in r["bo_ddp"] else "-")
-    line("gap over τ₀ 40-60 ms: median / worst", _spread_cell)
+    line("gap over τ₀ 40-60 ms: median / worst", lambda r: spread_cell(r["bo_ddp"]))
     line("J, iLQR variant", lambda r: f"{r['ilqr']['J']:.6g}")
     line("iterations BO-DDP / iLQR", lambda r: f"{r['bo_ddp']['iterations']} / {r['ilqr']['iterations']}")
     line("solve time [s] BO-DDP", lambda r: f"{r['bo_ddp']['solve_time_s']:.3f}")

@@ -51,20 +51,24 @@ class Problem:
     def with_barrier(self, barrier: float) -> "Problem":
         return dataclasses.replace(self, barrier=float(barrier))
 
-    def _slacks(self, U: np.ndarray, T: np.ndarray):
-        """(slack, width) of the four sides of the box: u − u_lower, u_upper − u, τ, τ_max − τ."""
+    def _slacks(self, U: np.ndarray, T: np.ndarray) -> tuple:
+        """The four sides of the box: u − u_lower, u_upper − u, τ, τ_max − τ."""
         t = self.task
-        width_u = t.u_upper - t.u_lower
-        return ((U - t.u_lower, width_u), (t.u_upper - U, width_u), (T, t.tau_max), (t.tau_max - T, t.tau_max))
+        return U - t.u_lower, t.u_upper - U, T, t.tau_max - T
 
     def barrier_cost(self, U: np.ndarray, T: np.ndarray) -> float:
         """−barrier·Σ log(slack / width); +inf outside the open box, 0 when barrier = 0."""
         if self.barrier == 0.0:
             return 0.0
-        sides = self._slacks(U, T)
-        if any(np.any(s <= 0) for s, _ in sides):
-            return math.inf
-        return -self.barrier * float(sum(np.sum(np.log(s / w)) for s, w in sides))
+        t = self.task
+        width_u = t.u_upper - t.u_lower
+        sides = zip(self._slacks(U, T), (width_u, width_u, t.tau_max, t.tau_max))
+        total = 0.0
+        for s, w in sides:
+            if np.any(s <= 0):
+                return math.inf
+            total += float(np.sum(np.log(s / w)))
+        return -self.barrier * total
 
     # --- costs ---------------------------------------------------------------------------
     def cost(self, X: np.ndarray, U: np.ndarray, T: np.ndarray) -> float:
@@ -94,7 +98,7 @@ class Problem:
         lzz[:, iu, iu] = 2 * t.w_e * T[:, None]
         lzz[:, n:n + m, -1] = lzz[:, -1, n:n + m] = 2 * t.w_e * d
         if self.barrier > 0.0:
-            (a, _), (b, _), (c, _), (e, _) = self._slacks(U, T)
+            a, b, c, e = self._slacks(U, T)
             mu = self.barrier
             lz[:, n:n + m] += mu * (1.0 / b - 1.0 / a)
             lz[:, -1] += mu * (1.0 / e - 1.0 / c)

@@ -179,11 +179,12 @@ def _barrier_mode(opt: SolverOptions, problem: Problem) -> str:
 def _better_of(box_qp: SolveResult, interior: SolveResult) -> SolveResult:
     """The lower-cost plan of an unconverged box-QP solve and an interior-point solve from the same start;
     iterations count both, the reason says what happened."""
-    best, other = (interior, box_qp) if interior.cost < box_qp.cost else (box_qp, interior)
+    if interior.cost < box_qp.cost:
+        best, note = interior, f"interior-point fallback kept: box-QP iterations ended at J = {box_qp.cost:.10g} ({box_qp.reason})"
+    else:
+        best, note = box_qp, f"box-QP plan kept: the interior-point fallback ended at J = {interior.cost:.10g}"
     best.iterations = box_qp.iterations + interior.iterations
-    what = "interior-point stages" if best is interior else "box-QP iterations"
-    best.reason += (f"; {what} kept: J = {best.cost:.10g} vs {other.cost:.10g} "
-                    f"({'box-QP iterations unconverged: ' + box_qp.reason if best is interior else 'interior-point fallback'})")
+    best.reason += "; " + note
     return best
 
 
@@ -246,7 +247,6 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     task, flow = problem.task, problem.flow
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
-    reg, scaled = _regularization(opt, task)
     interior = problem.barrier > 0  # stay strictly inside the box; no rule (11) (τ > 0 throughout)
     if interior:
         shrink = 1e-9 * (task.u_upper - task.u_lower)
@@ -262,6 +262,8 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     converged, reason = False, "iteration limit"
     derivatives_stale = True
     run_backward, run_forward = _passes(opt.backend, flow)
+    reg, scaled = _regularization(opt, task)
+    run_backward = functools.partial(run_backward, second_order=opt.second_order, reg=reg, scaled=scaled)
     if opt.verbose:
         print(_header())
     it = 0
@@ -276,7 +278,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         # backward pass, raising μ until every free block is positive definite
         failures = 0
         while True:
-            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
+            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu)
             if bp.ok:
                 break
             failures += 1
@@ -383,10 +385,9 @@ def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     lz, lzz = problem.stage_derivatives(U, T)
     Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
     _, _, lower, upper = _step_bounds(task, U, T, fixed_tau, problem.barrier > 0)
-    reg, scaled = _regularization(opt, task)
     mu = max(mu, opt.mu_min)
     for _ in range(60):
-        bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
+        bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu)
         if bp.ok:
             return bp.k, bp.K
         mu = max(mu * opt.mu_factor**2, 1e-6)
