@@ -1,9 +1,12 @@
 """Wrappers for learning agents: a [-1, 1] action box (what SB3 expects) and an SB3-ready env."""
 from __future__ import annotations
 
+from typing import Callable
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.wrappers.utils import rescale_box
 
 
 class NormalizedAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
@@ -29,7 +32,54 @@ class NormalizedAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def reverse_action(self, action):
         a = np.asarray(action, dtype=np.float64)
-        return (2.0 * (a - self._low) / (self._high - self._low) - 1.0).astype(np.float32)
+        return 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+
+
+def _inverse_of(wrapper: gym.Wrapper):
+    """The map from the actions `wrapper.env` takes to those `wrapper` takes, or None if unknown."""
+    if isinstance(wrapper, NormalizedAction):
+        return wrapper.reverse_action
+    if isinstance(wrapper, gym.wrappers.ClipAction):
+        return lambda a: a  # identity on actions inside the inner box, which is all a planner emits
+    if isinstance(wrapper, gym.wrappers.RescaleAction):
+        kw, box = wrapper._saved_kwargs, wrapper.env.action_space
+        bounds = [np.broadcast_to(np.asarray(kw[k], dtype=box.dtype), box.shape).copy() for k in ("min_action", "max_action")]
+        _, forward, _ = rescale_box(box, *bounds)
+        return lambda a: np.asarray(forward(np.asarray(a, dtype=np.float64)), dtype=np.float64)
+    reverse = getattr(wrapper, "reverse_action", None)
+    return reverse if callable(reverse) else None
+
+
+def physical_to_env_action(env: gym.Env) -> Callable[[np.ndarray], np.ndarray]:
+    """A function mapping a physical action [u..., τ] of the bo_ddp_gym env at the bottom of `env`'s
+    wrapper chain to the action `env` itself takes (normalized behind `NormalizedAction`, rescaled behind
+    `RescaleAction`, unchanged behind wrappers that leave the action alone).
+
+    An action wrapper without a known inverse (NormalizedAction, RescaleAction, ClipAction or any wrapper
+    with a `reverse_action(action)` method), or any other wrapper that changes the action space, raises
+    TypeError naming it: a planner behind it would act in the wrong units without a word.
+    """
+    inverses = []
+    layer = env
+    while isinstance(layer, gym.Wrapper):
+        inner = layer.env
+        if isinstance(layer, gym.ActionWrapper) or layer.action_space != inner.action_space:
+            inverse = _inverse_of(layer)
+            if inverse is None:
+                raise TypeError(f"cannot map planned actions through {type(layer).__name__}: it transforms actions "
+                                "and has no known inverse (give it a reverse_action(action) method, or plan on the "
+                                "env below it)")
+            inverses.append(inverse)
+        layer = inner
+    inverses.reverse()  # innermost first
+
+    def to_env(action: np.ndarray) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        for inverse in inverses:
+            a = np.asarray(inverse(a), dtype=np.float64)
+        return a
+
+    return to_env
 
 
 def make_sb3_env(env_id: str, monitor_file: str | None = None, **kwargs) -> gym.Env:

@@ -3,32 +3,91 @@
     policy = BODDPPolicy(env, mode="feedback")
     mean, std = stable_baselines3.common.evaluation.evaluate_policy(policy, env)
 
-The policy is built from the env's own task (model, weights, bounds, horizon, target) and reads the
-exact float64 state from the env (the observation is rounded to float32), so it must be given the env
-it acts in (a Gymnasium env, possibly wrapped, or a single-env SB3 VecEnv around it).
+`predict(observation)` acts on the observation it is handed, one row per env: the state, the target and
+the step index are read from the observation [x, x − x_target, steps left / N] (the env's layout), and
+each env index keeps its own plan. The env given to the constructor supplies the task (model, weights,
+bounds, horizon) and the action wrappers: actions come back in the action space of that env, normalized
+behind `NormalizedAction`, rescaled behind `RescaleAction` (`bo_ddp_gym.wrappers.physical_to_env_action`).
+
+Float32 and the float64 side channel: the observation rounds the state to float32 (relative error
+≤ 6e-8). A plan from a state rounded that way is a different solve, and the solver's own stopping
+tolerance then decides the plan (measured, car, noise σ = 0.02, random start: feedback returns 4 % apart,
+MPC 0.2 %; the float32 rounding itself costs ~5e-6 relative in feedback from the paper's start). So where
+the policy holds the env that produced an observation row (a Gymnasium env, its wrappers, DummyVecEnv or
+SyncVectorEnv env i) and that env's float64 state, step index and target round to exactly that row, the
+policy uses the env's float64 values; for any other observation (another env, an env in another process,
+a stored dataset, `exact_state=False`) it uses the observation, with the start and the target snapped to
+the task's float64 values where they agree to float32 precision. `action(state, k, target)` is the
+float64 entry point for callers that hold the exact state.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
+import gymnasium as gym
 import numpy as np
 
+from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
 from planners.solver import SolveResult, SolverOptions, solve
 
 MODES = ("open_loop", "feedback", "mpc")
+_EPS32 = float(np.finfo(np.float32).eps)
 
 
-def _inner_env(env):
-    """The TimedControlEnv below wrappers or a one-env VecEnv."""
-    if hasattr(env, "envs"):
-        if len(env.envs) != 1:
-            raise ValueError(f"BODDPPolicy drives one env; the VecEnv has {len(env.envs)}")
-        env = env.envs[0]
-    inner = env.unwrapped
-    if not hasattr(inner, "task"):
-        raise TypeError(f"BODDPPolicy needs a bo_ddp_gym environment, got {type(inner).__name__}")
-    return inner
+def _env_chains(env) -> list:
+    """One local Gymnasium env (with its wrappers) per env index of `env`: a Gymnasium env, a Gymnasium
+    vector env, or an SB3 VecEnv (wrappers like VecNormalize and VecMonitor leave actions alone). Envs that
+    live in other processes (SubprocVecEnv, AsyncVectorEnv) are rebuilt here from their spec, which lists
+    their wrappers."""
+    if isinstance(env, gym.Env):
+        return [env]
+    layer = env
+    while hasattr(layer, "venv"):  # SB3 VecEnvWrapper
+        if layer.action_space != layer.venv.action_space:
+            raise TypeError(f"BODDPPolicy cannot map actions through {type(layer).__name__}: it changes the action "
+                            "space")
+        layer = layer.venv
+    if hasattr(layer, "envs"):     # DummyVecEnv, SyncVectorEnv
+        return list(layer.envs)
+    if hasattr(layer, "get_attr"):  # SubprocVecEnv, AsyncVectorEnv
+        specs = layer.get_attr("spec")
+        spaces = [layer.action_space] * len(specs)
+        return [_rebuild(spec, space, i, type(layer).__name__) for i, (spec, space) in enumerate(zip(specs, spaces))]
+    raise TypeError(f"BODDPPolicy needs a bo_ddp_gym environment or a vector env of them, got {type(env).__name__}")
+
+
+def _rebuild(spec, action_space, index: int, kind: str) -> gym.Env:
+    """A local copy of a remote env from its EnvSpec (the env and every wrapper with recorded arguments);
+    wrappers without recorded arguments are skipped, which is safe only if they leave actions alone: the
+    copy's action space must equal the remote one."""
+    if spec is None:
+        raise TypeError(f"env {index} of the {kind} was not made by gym.make, so its wrappers cannot be read in this "
+                        "process; build the policy on one such env (same task and wrappers) instead")
+    local = gym.make(dataclasses.replace(spec, additional_wrappers=()))
+    for wrapper in spec.additional_wrappers:
+        cls = gym.envs.registration.load_env_creator(wrapper.entry_point)
+        if wrapper.kwargs is None:
+            if issubclass(cls, gym.ActionWrapper):
+                raise TypeError(f"cannot map planned actions through {wrapper.name} in env {index} of the {kind}: it "
+                                "transforms actions and its arguments were not recorded")
+            continue
+        local = cls(local, **wrapper.kwargs)
+    local._boddp_rebuilt = True  # a copy: its state is not the remote env's
+    if local.action_space != action_space:
+        raise TypeError(f"env {index} of the {kind}: the action space rebuilt from its spec ({local.action_space}) "
+                        f"differs from the env's ({action_space})")
+    return local
+
+
+@dataclasses.dataclass
+class _Slot:
+    """What the policy remembers of one env index: its plan, the step the plan starts at, the last step acted on."""
+
+    plan: SolveResult
+    offset: int
+    last_k: int
 
 
 class BODDPPolicy:
@@ -41,71 +100,162 @@ class BODDPPolicy:
       stages of a w_e = 0 solve would first pull the plan off its bang-bang bounds); `planning_times`
       records each solve.
 
-    Actions are float64 in physical units, inside both the env's physical and float32 action boxes.
+    env: a bo_ddp_gym env (possibly wrapped), a Gymnasium vector env or an SB3 VecEnv of them (all with the
+    same task). Actions are float64 in the action space of that env (of each env index), inside its box.
+    A step index that does not follow the last one seen for that env index (a new episode, `episode_start`,
+    or a policy attached mid-episode) plans again from the observed state over the remaining steps.
+    exact_state: use the float64 state of the env that produced an observation (module docstring); False
+    acts on the float32 observation alone.
     """
 
     def __init__(self, env, mode: str = "feedback", options: SolverOptions | None = None, warm_start: bool | None = None,
-                 mpc_max_iter: int = 20) -> None:
+                 mpc_max_iter: int = 20, exact_state: bool = True) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        self.env = _inner_env(env)
+        if isinstance(mpc_max_iter, bool) or not isinstance(mpc_max_iter, (int, np.integer)) or mpc_max_iter < 1:
+            raise ValueError(f"mpc_max_iter must be an integer >= 1, got {mpc_max_iter!r}")
+        chains = _env_chains(env)
+        inners = [c.unwrapped for c in chains]
+        for inner in inners:
+            if not hasattr(inner, "task"):
+                raise TypeError(f"BODDPPolicy needs a bo_ddp_gym environment, got {type(inner).__name__}")
+        self.env = inners[0]
+        for i, inner in enumerate(inners[1:], 1):
+            if not _same_task(inner.task, self.env.task) or inner.order != self.env.order:
+                raise ValueError(f"env {i} has another task than env 0: one BODDPPolicy plans for one task")
         self.mode = mode
         self.options = options or SolverOptions()
         self.warm_start = (self.env.model.name == "quadcopter") if warm_start is None else warm_start
         self.mpc_max_iter = int(mpc_max_iter)
+        task = self.env.task
         flow = self.env.flow if self.env.integrator == "taylor" else None
-        self.problem = Problem.from_task(self.env.task, order=self.env.order) if flow is None else Problem(self.env.task, flow)
-        space = self.env.action_space
-        self._low = np.maximum(self.env._low, space.low.astype(np.float64))
-        self._high = np.minimum(self.env._high, space.high.astype(np.float64))
-        self.plan: SolveResult | None = None
-        self._plan_offset = 0
+        self.problem = Problem.from_task(task, order=self.env.order) if flow is None else Problem(task, flow)
+        self._to_env = [physical_to_env_action(c) for c in chains]
+        # the envs whose float64 state may refine an observation (module docstring); rebuilt copies never step
+        self._exact = [inner if exact_state and not getattr(c, "_boddp_rebuilt", False) else None
+                       for c, inner in zip(chains, inners)]
+        self._space = [(c.action_space.low.astype(np.float64), c.action_space.high.astype(np.float64)) for c in chains]
+        self._low, self._high = self.env._low, self.env._high
+        self._slots: dict[int, _Slot] = {}
         self._initial_plans: dict = {}  # (start, target) → plan: the first solve is deterministic
         self.planning_times: list[float] = []
 
+    @property
+    def n_envs(self) -> int:
+        """Env indices whose action mapping the policy knows (a batch of another size uses env 0's)."""
+        return len(self._to_env)
+
+    @property
+    def plan(self) -> SolveResult | None:
+        """The current plan of env index 0 (None before the first action)."""
+        slot = self._slots.get(0)
+        return None if slot is None else slot.plan
+
+    def reset(self) -> None:
+        """Forget every env's plan (the cache of initial plans is kept)."""
+        self._slots.clear()
+
     # --- SB3 interface -------------------------------------------------------------------
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """(action, state) as SB3 policies return; a batched observation gets a batched action."""
+        """(actions, state) as SB3 policies return: observation (obs_dim,) → action (m+1,), a batch
+        (n_envs, obs_dim) → (n_envs, m+1), row i acting for env index i."""
         obs = np.asarray(observation)
-        action = self.act()
-        if obs.ndim == 2:
-            return action[None, :], state
-        return action, state
+        if obs.dtype.kind not in "fiu":
+            raise TypeError(f"observation must be a real array, got dtype {obs.dtype}")
+        n = self.env.task.n
+        single = obs.ndim == 1
+        rows = obs.reshape(1, -1) if single else obs
+        if rows.ndim != 2 or rows.shape[1] != 2 * n + 1:
+            raise ValueError(f"observation must have shape ({2 * n + 1},) or (n_envs, {2 * n + 1}), got {obs.shape}")
+        if self.n_envs > 1 and rows.shape[0] != self.n_envs:
+            raise ValueError(f"a batch of {rows.shape[0]} observations for a policy built on {self.n_envs} envs")
+        starts = np.zeros(rows.shape[0], dtype=bool) if episode_start is None else \
+            np.broadcast_to(np.asarray(episode_start, dtype=bool), (rows.shape[0],))
+        actions = np.empty((rows.shape[0], self.env.task.m + 1))
+        for i, row in enumerate(rows.astype(np.float64)):
+            j = i if self.n_envs > 1 else 0
+            x, k, target = self._decode(row, self._exact[j])
+            if starts[i]:
+                self._slots.pop(i, None)
+            low, high = self._space[j]
+            actions[i] = np.clip(self._to_env[j](self.action(x, k, target, index=i)), low, high)
+        return (actions[0] if single else actions), state
+
+    def _decode(self, row: np.ndarray, env=None) -> tuple[np.ndarray, int, np.ndarray]:
+        """(state, step index, target) of one observation row: `env`'s float64 values if it produced the
+        row, else the row's, the start and target snapped to the task's float64 values where they agree."""
+        task = self.env.task
+        n, N = task.n, task.horizon
+        if not np.all(np.isfinite(row)):
+            raise ValueError(f"observation must be finite, got {row}")
+        left = row[2 * n] * N
+        k = int(round(N - left))
+        if not 0 <= k <= N or abs(N - left - k) > 1e-3:
+            raise ValueError(f"observation's last entry (steps left / N) = {row[2 * n]!r} is not a step of the horizon "
+                             f"N = {N}")
+        x, d = row[:n], row[n:2 * n]
+        if env is not None and env.k == k and np.array_equal(env._obs(), row.astype(np.float32)):
+            return env.state.copy(), k, env.x_target.copy()
+        target = x - d
+        if np.all(np.abs(target - task.x_target) <= 2 * _EPS32 * (np.abs(x) + np.abs(d)) + 1e-300):
+            target = task.x_target
+        if k == 0 and np.array_equal(x, task.x_start.astype(np.float32).astype(np.float64)):
+            x = task.x_start
+        return x, k, target
 
     # --- acting --------------------------------------------------------------------------
-    def act(self) -> np.ndarray:
-        """The action for the env's current step, planning when an episode has just started."""
-        env = self.env
-        k, x = env.k, env.state
-        if k == 0 or self.plan is None:
-            key = (x.tobytes(), env.x_target.tobytes())
-            if key in self._initial_plans:
-                self.plan, self._plan_offset = self._initial_plans[key], 0
-            else:
-                self._replan(x, 0, max_iter=self.options.max_iter, warm=self.warm_start)
-                self._initial_plans[key] = self.plan
-        elif self.mode == "mpc":
-            self._replan(x, k, max_iter=self.mpc_max_iter, warm=False)
-        j = k - self._plan_offset
-        p = self.plan
+    def action(self, state, k: int, target=None, index: int = 0) -> np.ndarray:
+        """The physical action [u, τ] (float64, inside the task's box) at step k from `state` (n,), toward
+        `target` (default the task's), for env index `index`, planning where needed."""
+        task = self.env.task
+        x = np.asarray(state, dtype=np.float64)
+        target = task.x_target if target is None else np.asarray(target, dtype=np.float64)
+        if x.shape != (task.n,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"state must be a finite array of shape ({task.n},), got {x!r}")
+        if not 0 <= k < task.horizon:
+            raise ValueError(f"step index k must be in [0, {task.horizon}), got {k}")
+        slot = self._slots.get(index)
+        follows = slot is not None and k == slot.last_k + 1 and k - slot.offset < len(slot.plan.T)
+        repeats = slot is not None and k == slot.last_k
+        if k == 0:
+            key = (x.tobytes(), target.tobytes())
+            if key not in self._initial_plans:
+                self._initial_plans[key] = self._solve(x, target, 0, None, self.options.max_iter, self.warm_start)
+            slot = _Slot(self._initial_plans[key], 0, 0)
+        elif not (follows or repeats):  # no plan for this episode yet: plan from here over the rest
+            slot = _Slot(self._solve(x, target, k, None, self.options.max_iter, False), k, k)
+        elif self.mode == "mpc" and follows:
+            slot = _Slot(self._solve(x, target, k, slot, self.mpc_max_iter, False), k, k)
+        slot.last_k = k
+        self._slots[index] = slot
+        p, j = slot.plan, k - slot.offset
         u, tau = p.U[j].copy(), float(p.T[j])
         if self.mode == "feedback":
             u = u + p.K[j, :-1] @ (x - p.X[j])
-        a = np.concatenate([u, [tau]])
-        return np.minimum(np.maximum(a, self._low), self._high)
+        return np.clip(np.concatenate([u, [tau]]), self._low, self._high)
 
-    def _replan(self, x: np.ndarray, k: int, max_iter: int, warm: bool) -> None:
-        env = self.env
-        remaining = env.task.horizon - k
-        task = env.task.replace(horizon=remaining, x_start=x, x_target=env.x_target)
+    def _solve(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot | None, max_iter: int,
+               warm: bool) -> SolveResult:
+        """A plan over the remaining N − k steps from x; warm-started from `shift_from`'s plan shifted to k."""
+        remaining = self.env.task.horizon - k
+        task = self.env.task.replace(horizon=remaining, x_start=x, x_target=target)
         problem = Problem(task, self.problem.flow)
         U0 = T0 = None
-        if k > 0 and self.plan is not None:  # shift the previous plan
-            j = k - self._plan_offset
-            U0, T0 = self.plan.U[j:j + remaining], self.plan.T[j:j + remaining]
+        if shift_from is not None:
+            j = k - shift_from.offset
+            U0, T0 = shift_from.plan.U[j:j + remaining], shift_from.plan.T[j:j + remaining]
         t0 = time.perf_counter()
-        barrier = self.options.barrier if k == 0 else "off"
-        self.plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm and k == 0,
-                          barrier=barrier)
+        barrier = self.options.barrier if shift_from is None else "off"
+        plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm, barrier=barrier)
         self.planning_times.append(time.perf_counter() - t0)
-        self._plan_offset = k
+        return plan
+
+
+def _same_task(a, b) -> bool:
+    """Whether two tasks plan the same problem (model, weights, bounds, horizon; not the start)."""
+    if a is b:
+        return True
+    scalars = ("horizon", "w_e", "w_t", "w_f", "tau_max", "tau_min", "tau_trust", "tau_init")
+    arrays = ("x_target", "u_lower", "u_upper", "u_ref")
+    return (a.model == b.model and all(getattr(a, s) == getattr(b, s) for s in scalars)
+            and all(np.array_equal(getattr(a, s), getattr(b, s)) for s in arrays))

@@ -46,12 +46,12 @@ def test_feedback_and_mpc_hold_the_target_under_noise_where_open_loop_drifts():
 def test_mpc_replans_a_minimum_time_plan_without_the_interior_point_stages():
     env = gym.make("BODDP-Car-v0", horizon=30, w_t_over_w_e=float("inf"))
     policy = BODDPPolicy(env, mode="mpc", mpc_max_iter=5)
-    env.reset(seed=0)
-    a0 = policy.act()
+    obs, _ = env.reset(seed=0)
+    a0, _ = policy.predict(obs)
     first = policy.plan
     assert first.stages  # w_e = 0: the first plan goes through the barrier stages
-    env.step(a0)
-    policy.act()
+    obs, *_ = env.step(a0)
+    policy.predict(obs)
     replan = policy.plan
     assert replan is not first and replan.stages == [] and replan.iterations <= 5
     # the shifted plan is still optimal on the noiseless plant: a re-plan may only improve on it
@@ -75,3 +75,98 @@ def test_policy_rejects_bad_construction():
         BODDPPolicy(gym.make("BODDP-Car-v0"), mode="closed")
     with pytest.raises(TypeError, match="needs a bo_ddp_gym environment"):
         BODDPPolicy(gym.make("Pendulum-v1"))
+
+
+# --- the policy behind wrappers, in batches and on the observation it is handed (issue 12.1) -------------
+def _return_from_float64_state(env, policy, seed):
+    """The episode return when the policy is fed the env's exact float64 state (policy.action)."""
+    _, info = env.reset(seed=seed)
+    total, done, k = 0.0, False, 0
+    while not done:
+        _, reward, terminated, truncated, info = env.step(policy.action(info["state"], k))
+        total, k, done = total + reward, k + 1, terminated or truncated
+    return total
+
+
+@pytest.mark.parametrize("mode", ["open_loop", "feedback"])
+def test_policy_acts_in_the_normalized_action_space_of_make_sb3_env(mode):
+    from bo_ddp_gym.wrappers import make_sb3_env
+
+    raw = gym.make("BODDP-Car-v0")
+    expected = rollout(raw, BODDPPolicy(raw, mode=mode), seed=0).episode_return
+    wrapped = make_sb3_env("BODDP-Car-v0")
+    traj = rollout(wrapped, BODDPPolicy(wrapped, mode=mode), seed=0)
+    assert traj.episode_return == pytest.approx(expected, rel=1e-9, abs=0)
+    assert np.all(np.abs(traj.actions) <= 1.0) and wrapped.action_space.contains(traj.actions[0].astype(np.float32))
+    assert not any(info["action_clipped"] for info in traj.infos)
+
+
+def test_policy_inverts_gymnasium_rescale_action_and_refuses_an_unknown_action_wrapper():
+    raw = gym.make("BODDP-Car-v0", horizon=30)
+    expected = rollout(raw, BODDPPolicy(raw, mode="open_loop"), seed=0).episode_return
+    rescaled = gym.wrappers.RescaleAction(gym.make("BODDP-Car-v0", horizon=30), -2.0, 2.0)
+    got = rollout(rescaled, BODDPPolicy(rescaled, mode="open_loop"), seed=0).episode_return
+    assert got == pytest.approx(expected, rel=1e-6)  # RescaleAction computes in float32
+
+    class Halve(gym.ActionWrapper):
+        def action(self, action):
+            return 0.5 * np.asarray(action)
+
+    with pytest.raises(TypeError, match="Halve"):
+        BODDPPolicy(Halve(gym.make("BODDP-Car-v0")))
+
+
+def test_a_batch_of_observations_gets_one_action_per_row_each_from_its_own_plan():
+    env = gym.make("BODDP-Car-v0", horizon=30, randomize_start=True)
+    policy = BODDPPolicy(env, mode="feedback")
+    obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
+    actions, _ = policy.predict(obs)
+    assert actions.shape == (4, 3)
+    for i in range(4):  # each row is what a fresh policy does with that observation alone
+        single, _ = BODDPPolicy(env, mode="feedback").predict(obs[i])
+        np.testing.assert_allclose(actions[i], single, rtol=1e-12)
+    assert len({tuple(a) for a in actions}) == 4
+    with pytest.raises(ValueError, match="observation must have shape"):
+        policy.predict(np.zeros((4, 8), dtype=np.float32))
+
+
+def test_a_policy_built_on_one_env_acts_on_another_envs_observations():
+    env_a = gym.make("BODDP-Car-v0", noise=0.02)
+    env_b = gym.make("BODDP-Car-v0", noise=0.02)
+    policy = BODDPPolicy(env_a, mode="feedback")
+    env_a.reset(seed=5)  # A sits at another state the whole time
+    on_b = rollout(env_b, policy, seed=0).episode_return
+    own = rollout(env_b, BODDPPolicy(env_b, mode="feedback", exact_state=False), seed=0).episode_return
+    assert on_b == pytest.approx(own, rel=1e-12)
+    assert on_b > -100  # the planner's return under this noise, not the −1e6 of acting on A's state
+
+
+@pytest.mark.parametrize("vec", ["dummy", "subproc"])
+def test_evaluate_policy_on_a_vector_env_of_two_wrapped_envs(vec):
+    from functools import partial
+
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from bo_ddp_gym.wrappers import make_sb3_env
+
+    raw = gym.make("BODDP-Car-v0", horizon=30)
+    expected = rollout(raw, BODDPPolicy(raw, mode="feedback"), seed=0).episode_return
+    fns = [partial(make_sb3_env, "BODDP-Car-v0", horizon=30)] * 2
+    venv = DummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns)
+    try:
+        policy = BODDPPolicy(venv, mode="feedback")
+        returns, lengths = evaluate_policy(policy, venv, n_eval_episodes=4, warn=False, return_episode_rewards=True)
+    finally:
+        venv.close()
+    assert lengths == [30] * 4
+    np.testing.assert_allclose(returns, expected, rtol=1e-6)  # Monitor rounds returns to 6 decimals
+
+
+@pytest.mark.parametrize("env_id,kwargs", [("BODDP-Car-v0", {}), ("BODDP-Quadcopter-v0", {"horizon": 40})])
+@pytest.mark.parametrize("mode", ["feedback", "mpc"])
+def test_acting_on_the_float32_observation_equals_acting_on_the_float64_state(env_id, kwargs, mode):
+    env = gym.make(env_id, noise=0.02, randomize_start=True, **kwargs)
+    from_obs = rollout(env, BODDPPolicy(env, mode=mode), seed=1).episode_return
+    from_state = _return_from_float64_state(env, BODDPPolicy(env, mode=mode), seed=1)
+    assert from_obs == pytest.approx(from_state, rel=1e-6)
