@@ -112,7 +112,7 @@ def test_bad_inputs_raise_value_error(flow_cache, flow_type):
 
 
 def test_taylor_flow_rejects_bad_construction():
-    with pytest.raises(ValueError, match="order must be an integer >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"order must be an integer in 1\.\.8, got 0"):
         TaylorFlow(Car(), order=0)
     with pytest.raises(ValueError, match="backend must be one of"):
         TaylorFlow(Car(), backend="gpu")

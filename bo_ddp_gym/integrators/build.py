@@ -1,11 +1,14 @@
 """Generate, cache and load the numeric code of a model's Taylor flow (paper Sec. IV).
 
-For one (model, parameters, order) this writes two files into the cache directory:
+For one (model, parameters, order) this writes into the cache directory (`cache.py`):
 - `<stem>.py`: a numpy module (the readable reference, vectorized over a batch axis), and
-- `<stem>.c` compiled to `<stem>.so`: the same CSE'd program as C loops over the batch and the
-  sequential rollout, called through ctypes.
-Both are printed from one CSE'd program. Generated files are never edited by hand; delete the cache
-directory to regenerate. A later process only loads them.
+- `<stem>.c` compiled to `<stem>-<machine>.so`: the same CSE'd program as C loops over the batch and the
+  sequential rollout, called through ctypes;
+- `<stem>.manifest.json` (for .py and .c) and `<stem>-<machine>.so.manifest.json`: size and SHA-256 of
+  each file, written after it. A file that does not match its manifest is rebuilt with one warning.
+Both programs are printed from one CSE'd program. Generated files are never edited by hand; delete the
+cache directory to regenerate. A later process only loads them. The stem is the model's name made safe
+for a file name, the order, and a hash of the vector field with its parameters.
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ import os
 import platform
 import shutil
 import subprocess
+import tempfile
 import types
 import warnings
 from pathlib import Path
@@ -22,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from bo_ddp_gym.integrators import codegen
-from bo_ddp_gym.integrators.cache import cache_dir, write_atomic
+from bo_ddp_gym.integrators.cache import (cache_dir, check_manifest, fallback_cache_dir, safe_name, warn_once,
+                                          write_atomic, write_manifest)
 from bo_ddp_gym.integrators.symbolic import augmented_symbols, taylor_terms
 from bo_ddp_gym.models.base import DynamicsModel
 
-GENERATOR_VERSION = "11"
+GENERATOR_VERSION = "12"  # 12: manifests beside the cache files
 LANES = 4  # batch elements per vector in the derivative kernel (4 doubles: one AVX2 register)
 
 
@@ -35,7 +40,7 @@ CFLAGS = ["-O2", "-march=native", "-ffp-contract=fast", "-fno-math-errno", "-fPI
 
 def _stem(model: DynamicsModel, order: int, features: bool) -> str:
     tag = "-v" if features and model.control_features(model.u_sym) is not None else ""
-    return f"{model.name}-p{order}{tag}-{model.cache_key()}-g{GENERATOR_VERSION}"
+    return f"{safe_name(model.name)}-p{order}{tag}-{model.cache_key()}-g{GENERATOR_VERSION}"
 
 
 def _machine_tag() -> str:
@@ -427,33 +432,71 @@ def load_or_build(model: DynamicsModel, order: int, compiled: bool = True, featu
     With `compiled`, also compile and load the C kernel; if no compiler works, warn and return
     lib=None (callers then use the numpy path). `features=False` ignores the model's control
     features and differentiates in u directly (slower; the reference for the chain rule).
+    Files that do not match their manifest are rebuilt (one warning); if the cache directory cannot be
+    written when something must be built, the per-user temporary cache is used (one warning).
     """
     stem = _stem(model, order, features)
-    key = (stem, str(cache_dir()), compiled)
+    directory = cache_dir()
+    key = (stem, str(directory), compiled)
     if key in _LOADED:
         return _LOADED[key]
-    directory = cache_dir()
+    try:
+        code = _load_or_build_in(directory, model, order, compiled, features, stem)
+    except _Unwritable as err:
+        fallback = fallback_cache_dir()
+        warn_once(f"bo_ddp_gym: cannot write the kernel cache {directory} ({err.__cause__}); using {fallback}")
+        code = _load_or_build_in(fallback, model, order, compiled, features, stem)
+    _LOADED[key] = code
+    return code
+
+
+class _Unwritable(Exception):
+    """The cache directory cannot be written (raised from the OSError)."""
+
+
+def _writable(directory: Path) -> None:
+    """Raise _Unwritable unless a file can be created in `directory`."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".write-test.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise _Unwritable(str(directory)) from err
+
+
+def _load_or_build_in(directory: Path, model: DynamicsModel, order: int, compiled: bool, features: bool,
+                      stem: str) -> GeneratedCode:
     py_path, c_path = directory / f"{stem}.py", directory / f"{stem}.c"
     so_path = directory / f"{stem}-{_machine_tag()}.so"
+    sources, so_manifest = [py_path, c_path], so_path.with_name(so_path.name + ".manifest.json")
     built = False
-    if not py_path.exists() or (compiled and not c_path.exists()):
+    problem = check_manifest(directory / f"{stem}.manifest.json", sources)
+    if problem is not None:
+        if problem != "missing":
+            warn_once(f"bo_ddp_gym: damaged kernel cache for {stem} in {directory} ({problem}); rebuilding")
+        _writable(directory)
         terms = taylor_terms(model, order, use_features=features)
         outputs = _deriv_outputs(terms)
         write_atomic(c_path, _c_source(model, order, terms, outputs))
         write_atomic(py_path, _python_source(model, order, terms, outputs))
+        write_manifest(directory / f"{stem}.manifest.json", sources)
         built = True
     lib = None
     if compiled:
+        problem = check_manifest(so_manifest, [so_path])
+        if problem is not None:
+            if problem != "missing":
+                warn_once(f"bo_ddp_gym: damaged compiled kernel {so_path.name} in {directory} ({problem}); rebuilding")
+            _writable(directory)
         try:
-            if not so_path.exists():
+            if problem is not None:
                 _compile(c_path, so_path)
+                write_manifest(so_manifest, [so_path])
                 built = True
             lib = _load_c(so_path)
         except (RuntimeError, OSError) as err:
-            warnings.warn(f"bo_ddp_gym: compiled kernel unavailable, using numpy ({err})", RuntimeWarning, stacklevel=2)
-    code = GeneratedCode(py_path, lib, stem, built)
-    _LOADED[key] = code
-    return code
+            warnings.warn(f"bo_ddp_gym: compiled kernel unavailable, using numpy ({err})", RuntimeWarning, stacklevel=3)
+    return GeneratedCode(py_path, lib, stem, built)
 
 
 def clear_loaded() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import symengine as se
 
 _FUNCS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan", "sinh", "cosh", "tanh"}
+SUPPORTED_FUNCTIONS = tuple(sorted(_FUNCS))  # besides +, −, ×, /, powers and numeric constants (pi, E)
 
 
 class Printer:
@@ -63,6 +64,8 @@ class Printer:
                 return f"({b}**{self(ex)})"
             return f"{self.func('pow')}({b}, {self(ex)})"
         name = type(e).__name__.lower()
+        if name not in _FUNCS and not e.free_symbols:  # numeric constants: pi, E
+            return self.number(e)
         if name in _FUNCS:
             return f"{self.func(name)}({self(e.args[0])})"
         raise NotImplementedError(f"cannot print {type(e).__name__}: {e}")

@@ -17,6 +17,7 @@ import dataclasses
 import symengine as se
 import sympy
 
+from bo_ddp_gym.integrators import codegen
 from bo_ddp_gym.models.base import DynamicsModel
 
 
@@ -110,10 +111,35 @@ def feature_symbols(model: DynamicsModel) -> tuple[list, list, ControlFeatures] 
     return xi, g, ControlFeatures(u=u, v=v_exprs, jac=jac, hess=hess)
 
 
+def check_generatable(model: DynamicsModel) -> None:
+    """Raise ValueError naming the model and the culprit if its vector field (or control features) uses a
+    function the code generator cannot print (supported: codegen.SUPPORTED_FUNCTIONS and +, −, ×, /,
+    powers, constants) or a symbol that is neither a state nor a control (a parameter left symbolic)."""
+    exprs = list(model.vector_field())
+    features = model.control_features(model.u_sym)
+    if features is not None:
+        exprs += list(features)
+    allowed = set(model.x_sym) | set(model.u_sym)
+    for e in exprs:
+        e = sympy.sympify(e)
+        for fn in sympy.preorder_traversal(e):
+            if isinstance(fn, (sympy.Symbol, sympy.Number, sympy.NumberSymbol, sympy.Add, sympy.Mul, sympy.Pow)) or \
+                    (isinstance(fn, sympy.Function) and type(fn).__name__.lower() in codegen.SUPPORTED_FUNCTIONS):
+                continue
+            raise ValueError(f"model {model.name!r}: its vector field uses {type(fn).__name__} ({fn}), which the "
+                                 f"code generator does not support; supported functions: "
+                                 f"{', '.join(codegen.SUPPORTED_FUNCTIONS)} (and +, -, *, /, powers, constants)")
+        unknown = sorted(str(s) for s in e.free_symbols - allowed)
+        if unknown:
+            raise ValueError(f"model {model.name!r}: its vector field has symbols {unknown} that are neither states "
+                             f"{[str(s) for s in model.x_sym]} nor controls {[str(s) for s in model.u_sym]}")
+
+
 def taylor_terms(model: DynamicsModel, order: int, with_hessians: bool = True,
                  use_features: bool = True) -> TaylorTerms:
     """Ψ_1..Ψ_order of eq. (13) with Jacobians (and, optionally, Hessians) w.r.t. ξ = [x, u]
     (ξ = [x, v] when the model has control features and `use_features`)."""
+    check_generatable(model)
     n, m = model.n, model.m
     feat = feature_symbols(model) if use_features else None
     if feat is not None:

@@ -8,6 +8,7 @@ from bo_ddp_gym.integrators.inputs import as_batch, as_sequence
 from bo_ddp_gym.models.base import DynamicsModel
 
 BACKENDS = ("auto", "c", "numpy")
+MAX_ORDER = 8  # the symbolic work grows steeply with p (order 20 runs for minutes); the paper uses p = 4
 
 
 class TaylorFlow:
@@ -25,8 +26,8 @@ class TaylorFlow:
 
     def __init__(self, model: DynamicsModel, order: int = 4, backend: str = "auto",
                  control_features: bool = True) -> None:
-        if not isinstance(order, (int, np.integer)) or isinstance(order, bool) or order < 1:
-            raise ValueError(f"order must be an integer >= 1, got {order!r}")
+        if not isinstance(order, (int, np.integer)) or isinstance(order, bool) or not 1 <= order <= MAX_ORDER:
+            raise ValueError(f"order must be an integer in 1..{MAX_ORDER}, got {order!r}")
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.model = model
