@@ -1,13 +1,54 @@
-"""The `bo-ddp` command line: plan with BO-DDP, build kernels."""
+"""The `bo-ddp` command line: plan with BO-DDP, roll out, train, evaluate, reproduce, build kernels.
+
+Exit codes (also in `bo-ddp --help`): 0 success (for `plan`: a converged plan written), 3 `plan` wrote a plan
+that did not converge (the reason on stderr), 2 bad arguments, 1 any other failure.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 1, 2, 3
+EXIT_CODES = """exit codes:
+  0  success (plan: the plan converged and was written)
+  3  plan: a plan was written but did not converge (the reason is on stderr)
+  2  bad arguments (nothing was run)
+  1  any other failure"""
+
+
+def _usage_error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _unwritable(path: str | None) -> str | None:
+    """Why `path` cannot be written (checked before long work), or None."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        return f"{path} is a directory"
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        return f"the directory of {path} does not exist"
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        return f"{path} is not writable"
+    existed = p.exists()
+    try:  # root passes os.access on a read-only file system: try for real
+        with open(p, "a"):
+            pass
+    except OSError as err:
+        return f"{path} is not writable ({err.strerror})"
+    if not existed:
+        p.unlink()
+    return None
 
 
 def _floats(text: str) -> list[float]:
@@ -35,8 +76,13 @@ def _plan(args) -> int:
         overrides["x_target"] = args.target
     explicit = [v is not None for v in (args.we, args.wt, args.wf)]
     if any(explicit[:2]) and args.wt_we is not None:
-        print("error: give --wt-we or --we/--wt, not both", file=sys.stderr)
-        return 2
+        return _usage_error("give --wt-we or --we/--wt, not both")
+    if args.max_iter < 1:
+        return _usage_error(f"--max-iter must be >= 1, got {args.max_iter}")
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        why = _unwritable(path)
+        if why:
+            return _usage_error(f"{flag}: {why}")
     ratio = 1.0 if args.wt_we is None else args.wt_we
     if args.system == "quadcopter" and args.wt_we is None and not any(explicit[:2]):
         ratio = 199.0
@@ -46,8 +92,7 @@ def _plan(args) -> int:
     try:
         problem = PROBLEMS[args.system](ratio, order=args.order, **overrides)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return _usage_error(str(err))
     warm = (args.system == "quadcopter") if args.warm_start is None else args.warm_start
     t0 = time.perf_counter()
     res = solve(problem, warm_start=warm, max_iter=args.max_iter, verbose=args.verbose)
@@ -61,19 +106,24 @@ def _plan(args) -> int:
     print(f"  KKT residual    {res.kkt_residual:.2g}   (relative first-order gap; 0 at a constrained optimum)")
     ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
     print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
-    print(f"  solve time      {res.solve_time_s:.3f} s (wall {time.perf_counter() - t0:.3f} s)")
+    print(f"  solve time      {res.solve_time_s:.3f} s (+ {res.load_time_s:.2f} s loading kernels; wall "
+          f"{time.perf_counter() - t0:.3f} s)")
     if args.json:
         out = {"system": args.system, "w_e": task.w_e, "w_t": task.w_t, "w_f": task.w_f, "cost": res.cost,
                "energy": res.energy, "time": res.time, "terminal_error": res.terminal_error,
                "iterations": res.iterations, "converged": res.converged, "reason": res.reason,
-               "kkt_residual": res.kkt_residual, "solve_time_s": res.solve_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
+               "kkt_residual": res.kkt_residual, "solve_time_s": res.solve_time_s,
+               "load_time_s": res.load_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)
         print(f"  wrote {args.json}")
     if args.plot:
         plot_plan(res, task, args.plot)
         print(f"  wrote {args.plot}")
-    return 0 if res.converged else 1
+    if not res.converged:
+        print(f"warning: the plan did not converge: {res.reason}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
 
 
 def _make_env(env_id: str, kwargs: list[str]):
@@ -120,6 +170,11 @@ def _write_video(path: str, frames: list) -> None:
 def _rollout(args) -> int:
     from planners.rollouts import progress, rollout
 
+    if args.episodes < 1:
+        return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
+    why = _unwritable(args.render)
+    if why:
+        return _usage_error(f"--render: {why}")
     try:
         env = _make_env(args.env_id, args.env_kwarg)
     except Exception as err:  # gymnasium's unknown-id and our ValueErrors
@@ -159,7 +214,15 @@ def _rollout(args) -> int:
 def _demos(args) -> int:
     from planners.rollouts import collect_demonstrations
 
-    env = _make_env(args.env_id, args.env_kwarg)
+    if args.episodes < 1:
+        return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
+    why = _unwritable(args.out)
+    if why:
+        return _usage_error(f"--out: {why}")
+    try:
+        env = _make_env(args.env_id, args.env_kwarg)
+    except Exception as err:  # gymnasium's unknown-id and our ValueErrors
+        return _usage_error(str(err))
     policy = _policy(env, args)
     data = collect_demonstrations(env, policy, args.episodes, args.seed, path=args.out, show_progress=True,
                                   options={"randomize_start": True} if args.randomize_start else None)
@@ -189,10 +252,15 @@ def _train(args) -> int:
     if args.wt_we is not None:
         env_kwargs["w_t_over_w_e"] = args.wt_we
     t0 = time.perf_counter()
+    if args.demos and not Path(args.demos).is_file():
+        return _usage_error(f"--demos: no such file {args.demos}")
+    if args.init_from and not (Path(args.init_from) / "config.json").is_file():
+        return _usage_error(f"--init-from: {args.init_from} is not a run directory (no config.json)")
+    if args.timesteps < 1:
+        return _usage_error(f"--timesteps must be >= 1, got {args.timesteps}")
     if args.algo == "bc":
         if not args.demos:
-            print("error: bc needs --demos FILE.npz (see `bo-ddp demos`)", file=sys.stderr)
-            return 2
+            return _usage_error("bc needs --demos FILE.npz (see `bo-ddp demos`)")
         res = behaviour_cloning(args.env, args.demos, args.out, algo=args.bc_policy, seed=args.seed,
                                 env_kwargs=env_kwargs)
     else:
@@ -209,6 +277,13 @@ def _train(args) -> int:
 def _evaluate(args) -> int:
     from planners.rl.evaluate import evaluate_run
 
+    run = Path(args.run_dir)
+    if not run.is_dir():
+        return _usage_error(f"no such run directory {args.run_dir}")
+    if not (run / "config.json").is_file():
+        return _usage_error(f"{args.run_dir} is not a run directory: it has no config.json (made by `bo-ddp train`)")
+    if args.episodes < 1:
+        return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
     for rand in (False, True):
         ev = evaluate_run(args.run_dir, episodes=args.episodes, randomize_start=rand)
         print(f"{'random' if rand else 'fixed':6s} start: return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}  "
@@ -231,6 +306,10 @@ def _compare(args) -> int:
 def _build(args) -> int:
     from bo_ddp_gym import TaylorFlow, make_model
 
+    from bo_ddp_gym.integrators.taylor import MAX_ORDER
+
+    if not 1 <= args.order <= MAX_ORDER:
+        return _usage_error(f"--order must be in 1..{MAX_ORDER}, got {args.order}")
     t0 = time.perf_counter()
     flow = TaylorFlow(make_model(args.model), order=args.order)
     print(f"{flow!r}: {'built' if flow.built_now else 'loaded from cache'} in {time.perf_counter() - t0:.2f} s")
@@ -238,9 +317,11 @@ def _build(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bo-ddp", description="BO-DDP: energy/time-optimal planning with τ as a control")
+    parser = argparse.ArgumentParser(prog="bo-ddp", description="BO-DDP: energy/time-optimal planning with τ as a control",
+                                     epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    plan = sub.add_parser("plan", help="solve a planning problem and print a summary")
+    plan = sub.add_parser("plan", help="solve a planning problem and print a summary", epilog=EXIT_CODES,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
     plan.add_argument("system", choices=["car", "quadcopter", "cartpole"])
     plan.add_argument("--wt-we", type=_ratio, default=None, metavar="RATIO", help="w_t/w_e (inf: w_e = 0, w_t = 1)")
     plan.add_argument("--we", type=float, default=None)

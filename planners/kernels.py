@@ -294,3 +294,27 @@ def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_ord
                 Vxx[c, i] = Vxx[i, c]
         Vx_all[t] = Vx
     return True, k_all, K_all, dV, qp_iters, -1, Vx_all
+
+
+_WARM = False
+
+
+def warm_up() -> float:
+    """Load the solver's kernels from numba's cache (compiling them on a miss) by calling them on a one-step
+    problem with the argument types the solver uses; returns the seconds it took, 0.0 once done in this process.
+    The solver calls it before its clock starts, so SolveResult.solve_time_s is the solve alone."""
+    global _WARM
+    if _WARM:
+        return 0.0
+    import time
+
+    t0 = time.perf_counter()
+    n, nu = 1, 2
+    Fz = np.zeros((1, n, n + nu))
+    Fz[0, 0, 0] = 1.0
+    lzz = np.zeros((1, n + nu, n + nu))
+    lzz[0, n:, n:] = np.eye(nu)
+    backward_pass_nb(Fz, np.zeros((1, n, n + nu, n + nu)), np.zeros((1, n + nu)), lzz, np.zeros(n), np.eye(n),
+                     -np.ones((1, nu)), np.ones((1, nu)), 1.0, True, np.ones(nu), False)
+    _WARM = True
+    return time.perf_counter() - t0

@@ -46,3 +46,33 @@ def kkt_residual(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray |
     if problem.warm_start:
         r = r[:, :-1]
     return float(r.max())
+
+
+def descent_probe(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray | None = None,
+                  sizes: np.ndarray = np.logspace(-1, -9, 17)) -> float:
+    """The best relative decrease of J found along the projected-gradient direction: û moves by
+    σ·d·width with d = −pg·width / max|pg·width| (steepest descent in box-normalized coordinates, largest
+    entry one box width), for each σ in `sizes`, clamped to the box, rule (11) applied to τ. 0 when no
+    such step lowers J. A first-order check that does not depend on the solver's state: at a plan where
+    DDP stalls with a large regularization it tells a minimum (≈ 0) from a plan with a descent direction
+    DDP does not take."""
+    task = problem.task
+    lo, hi = np.r_[task.u_lower, 0.0], np.r_[task.u_upper, task.tau_max]
+    width = hi - lo
+    X = problem.flow.rollout(task.x_start, U, T) if X is None else X
+    G = cost_gradient(problem, U, T, X)
+    Uh = np.concatenate([U, T[:, None]], axis=1)
+    pg = np.where(((Uh <= lo) & (G > 0)) | ((Uh >= hi) & (G < 0)), 0.0, G)
+    scale = float(np.max(np.abs(pg * width)))
+    if problem.warm_start or scale == 0.0:
+        return 0.0
+    d = -pg * width / scale
+    J = problem.cost(X, U, T)
+    best = 0.0
+    for s in sizes:
+        trial = np.clip(Uh + s * d * width, lo, hi)
+        Un, Tn = trial[:, :-1], task.apply_tau_rule(trial[:, -1])
+        Jn = problem.cost(problem.flow.rollout(task.x_start, Un, Tn), Un, Tn)
+        if np.isfinite(Jn):
+            best = max(best, (J - Jn) / max(abs(J), 1e-300))
+    return float(best)

@@ -21,7 +21,7 @@ import numpy as np
 
 from planners.backward import BackwardResult, backward_pass
 from planners.forward import forward_pass
-from planners.optimality import kkt_residual
+from planners.optimality import descent_probe, kkt_residual
 from planners.problem import Problem
 
 
@@ -29,7 +29,7 @@ from planners.problem import Problem
 class SolverOptions:
     """Stopping, regularization and line-search settings (defaults after Tassa's iLQG)."""
 
-    max_iter: int = 500
+    max_iter: int = 1000               # all iterations of a solve (stages, polish; each attempt of the fallback)
     second_order: bool = True          # False: iLQR / Gauss-Newton (drop V_x·F_zz)
     tol_grad: float = 1e-7             # mean over steps of max_i |k_i| / (|û_i| + 1)
     tol_fun: float = 1e-10             # relative cost improvement of an accepted step
@@ -54,7 +54,17 @@ class SolverOptions:
     barrier: str = "auto"              # "auto", "on" or "off"
     barrier_schedule: tuple = (3e-2, 3e-3, 3e-4, 3e-5, 3e-6)
     barrier_max_iter: int = 100        # per barrier stage
-    barrier_polish_iter: int = 50      # box-QP BO-DDP iterations after the last stage (rule 11 applied)
+    barrier_polish_iter: int = 200     # cap on the box-QP BO-DDP iterations after the last stage (rule 11 applied;
+    #                                    within what the stages left of max_iter)
+    # The polish after the stages stops converged when J improved by less than tol_stall (relative) over the last
+    # stall_window iterations and no projected-gradient step lowers J by more than tol_probe
+    # (planners.optimality.descent_probe): at w_e = 0 μ stays ~1e3, so the tests above (μ < mu_converge_max) never
+    # pass, while J creeps by < 1e-7 per iteration near the optimum. Chosen on car N = 30, 100 and the quadcopter
+    # (README): a window of 10 stopped N = 30 early (J 1e-5 above what 50 more iterations reach); the probe is
+    # 4e-8 … 8e-7 at the stalled optima and 1.5e-5 at a quadcopter plan 8.5 % above the optimum (box-QP only)
+    tol_stall: float = 2e-6
+    stall_window: int = 30
+    tol_probe: float = 5e-6
     reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
     warm_start: bool = False           # Algorithm 1 step 1: DDP on eq. (10) with τ fixed first
     w_e1: float = 1e-2
@@ -63,6 +73,46 @@ class SolverOptions:
     backend: str = "auto"              # "auto" (compiled backward/forward pass when available) or "numpy"
     verbose: bool = False
     callback: Callable | None = None   # called with (iteration record, result-so-far dict) per iteration
+
+    def __post_init__(self) -> None:
+        """Reject values that would make the solver run nothing or compare against NaN (naming them)."""
+        def count(name: str, minimum: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {v!r}")
+
+        def real(name: str, positive: bool, infinite: bool = False) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or math.isnan(v) \
+                    or (math.isinf(v) and not infinite) or v < 0 or (positive and v == 0):
+                what = "a number" if infinite else "a finite number"
+                raise ValueError(f"{name} must be {what} {'> 0' if positive else '>= 0'}, got {v!r}")
+
+        for name in ("max_iter", "barrier_max_iter", "barrier_polish_iter", "stall_window", "warm_start_max_iter"):
+            count(name, 1)
+        for name in ("tol_grad", "tol_fun", "tol_stall", "tol_probe", "mu_min", "z_min"):
+            real(name, positive=False)
+        for name in ("mu_init", "reg_u", "reg_floor", "w_e1", "w_f1"):
+            real(name, positive=True)
+        for name in ("mu_max", "mu_converge_max"):
+            real(name, positive=True, infinite=True)
+        real("mu_factor", positive=True)
+        if self.mu_factor <= 1:
+            raise ValueError(f"mu_factor must be > 1, got {self.mu_factor!r}")
+        if self.mu_init > self.mu_max:
+            raise ValueError(f"mu_init must be <= mu_max={self.mu_max:g}, got {self.mu_init!r}")
+        alphas = np.asarray(self.alphas, dtype=np.float64)
+        if alphas.ndim != 1 or alphas.size == 0 or not np.all(np.isfinite(alphas)) or np.any(alphas <= 0):
+            raise ValueError(f"alphas must be a non-empty sequence of positive step sizes, got {self.alphas!r}")
+        for name, allowed in (("regularization", ("normalized", "fixed", "scaled")), ("barrier", ("auto", "on", "off")),
+                              ("backend", ("auto", "numpy"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        weights = np.asarray(self.barrier_schedule, dtype=np.float64)
+        if weights.ndim != 1 or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
+            raise ValueError(f"barrier_schedule must be a sequence of positive weights, got {self.barrier_schedule!r}")
+        if self.callback is not None and not callable(self.callback):
+            raise TypeError(f"callback must be callable, got {self.callback!r}")
 
 
 @dataclasses.dataclass
@@ -97,11 +147,13 @@ class SolveResult:
     converged: bool
     reason: str
     iterations: int
-    solve_time_s: float
+    solve_time_s: float                # the solve alone (kernel loading is in load_time_s)
     history: list
     warm_start: "SolveResult | None" = None
     stages: list = dataclasses.field(default_factory=list)  # interior-point stages: barrier, iterations, cost, reason
     problem: Problem | None = dataclasses.field(default=None, repr=False, compare=False)
+    load_time_s: float = 0.0           # loading the compiled solver kernels (numba's cache) in this solve: the
+    #                                    first solve in a process only
 
     @functools.cached_property
     def kkt_residual(self) -> float:
@@ -138,14 +190,29 @@ def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"U0 must lie inside the control box [{t.u_lower}, {t.u_upper}]")
     if np.any(T < 0) or np.any(T > t.tau_max):
         raise ValueError(f"T0 must lie in [0, tau_max={t.tau_max}], got values in [{T.min()}, {T.max()}]")
+    with np.errstate(all="ignore"):
+        X = problem.flow.rollout(t.x_start, U, T)
+    bad = np.nonzero(~np.all(np.isfinite(X), axis=1))[0]
+    if bad.size:
+        raise ValueError(f"the initial guess does not give a finite trajectory from x_start = "
+                         f"{np.array2string(t.x_start, precision=4)}: the state is not finite from step {bad[0]} on")
     return U, T
 
 
 def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, **option_overrides) -> SolveResult:
     """Algorithm 1. U0 defaults to u_ref clipped into the box (0 for the car, hover for the quadcopter),
     T0 to τ_init (50 ms). With options.warm_start, first minimize eq. (10) with τ fixed at T0."""
+    if not isinstance(problem, Problem):
+        hint = " (a Task: use Problem.from_task(task))" if type(problem).__name__ == "Task" else ""
+        raise TypeError(f"solve takes a planners.Problem, got {type(problem).__name__}{hint}")
+    if options is not None and not isinstance(options, SolverOptions):
+        raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
+    unknown = sorted(set(option_overrides) - {f.name for f in dataclasses.fields(SolverOptions)})
+    if unknown:
+        raise TypeError(f"unknown solver option(s) {unknown}; see planners.SolverOptions")
     options = dataclasses.replace(options or SolverOptions(), **option_overrides)
     U, T = _check_initial(problem, U0, T0)
+    load = _load_kernels(options, problem.flow)
     start = time.perf_counter()
     warm = None
     if options.warm_start and not problem.warm_start:
@@ -161,7 +228,17 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
             result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
     result.solve_time_s = time.perf_counter() - start
+    result.load_time_s = load
     return result
+
+
+def _load_kernels(options: SolverOptions, flow) -> float:
+    """Seconds spent loading the compiled backward pass (0 with the numpy backend or once loaded)."""
+    if options.backend != "auto" or flow.backend != "c":
+        return 0.0
+    from planners.kernels import warm_up
+
+    return warm_up()
 
 
 def _barrier_mode(opt: SolverOptions, problem: Problem) -> str:
@@ -209,7 +286,8 @@ def _interior_point(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverO
         stages.append({"barrier": weight, "iterations": r.iterations, "cost": r.cost, "reason": r.reason})
         U, T = r.U, r.T
     polish_cap = max(1, min(opt.barrier_polish_iter, budget))
-    result = _ddp(problem, U, task.apply_tau_rule(T), dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False)
+    result = _ddp(problem, U, task.apply_tau_rule(T), dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False,
+                  stall=True)
     if not result.converged and result.iterations == polish_cap:
         result.reason = f"polish iteration limit ({polish_cap}) after {len(stages)} interior-point stages"
     result.iterations += sum(st["iterations"] for st in stages)
@@ -243,7 +321,9 @@ def _header() -> str:
             f"{'qp_it':>6} {'bp_fail':>7}")
 
 
-def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fixed_tau: bool) -> SolveResult:
+def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fixed_tau: bool,
+         stall: bool = False) -> SolveResult:
+    """BO-DDP iterations from (U, T); `stall` adds the stall-and-probe stopping test (SolverOptions.tol_stall)."""
     task, flow = problem.task, problem.flow
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
@@ -339,6 +419,14 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         if mu > opt.mu_max:
             reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break
+        W = opt.stall_window
+        if stall and it > W and history[-W - 1].cost - J < opt.tol_stall * abs(J):
+            gain = descent_probe(problem, U, T, X)
+            if gain < opt.tol_probe:
+                converged = True
+                reason = (f"stalled at a first-order minimum: J improved by < {opt.tol_stall:g} (relative) over {W} "
+                          f"iterations and the best projected-gradient step gains {gain:.1e}")
+                break
     if history and history[-1].accepted:
         k_ff, K_fb = _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     d = X[-1] - task.x_target

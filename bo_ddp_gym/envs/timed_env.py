@@ -16,6 +16,14 @@ DIVERGENCE_PENALTY = 1e6
 DIVERGENCE_LIMIT = 1e6
 
 
+def _check_magnitude(name: str, x: np.ndarray) -> None:
+    """States beyond the divergence limit end an episode at once (and overflow the float32 observation)."""
+    big = np.abs(x) > DIVERGENCE_LIMIT
+    if np.any(big):
+        i = int(np.argmax(big))
+        raise ValueError(f"{name} must lie within ±{DIVERGENCE_LIMIT:g} (the divergence limit), got {name}[{i}] = {x[i]:g}")
+
+
 class TimedControlEnv(gym.Env):
     """Drive `task.model` from `task.x_start` to `task.x_target` in exactly N steps of chosen length.
 
@@ -55,9 +63,18 @@ class TimedControlEnv(gym.Env):
         self.task = task
         self.model = task.model
         n, m = task.n, task.m
-        self.noise = np.broadcast_to(np.asarray(noise, dtype=np.float64), (n,)).copy()
+        sigma = np.asarray(noise)
+        if sigma.dtype.kind not in "fiu":
+            raise TypeError(f"noise must be a real number or array, got {noise!r}")
+        if sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape != (n,)):
+            raise ValueError(f"noise must be a scalar or have shape ({n},) (one sigma per state), got shape {sigma.shape}")
+        self.noise = np.broadcast_to(sigma.astype(np.float64), (n,)).copy()
         if not np.all(np.isfinite(self.noise)) or np.any(self.noise < 0):
             raise ValueError(f"noise must be finite and >= 0, got {noise!r}")
+        if not isinstance(randomize_start, (bool, np.bool_)):
+            raise TypeError(f"randomize_start must be True or False, got {randomize_start!r}")
+        for name, x in (("start", task.x_start), ("target", task.x_target)):
+            _check_magnitude(name, x)
         self.order = order
         self.integrator = integrator
         self.flow = TaylorFlow(self.model, order) if integrator == "taylor" else (
@@ -83,6 +100,10 @@ class TimedControlEnv(gym.Env):
 
     # --- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}: {options!r}")
+        if "randomize_start" in (options or {}) and not isinstance(options["randomize_start"], (bool, np.bool_)):
+            raise TypeError(f"options['randomize_start'] must be True or False, got {options['randomize_start']!r}")
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = sorted(set(options) - {"state", "target", "randomize_start"})
@@ -109,7 +130,10 @@ class TimedControlEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "fiu":
+            raise TypeError(f"action must be an array of real numbers, got dtype {raw.dtype}: {action!r}")
+        a = raw.astype(np.float64)
         if a.shape != self._low.shape:
             raise ValueError(f"action must have shape {self._low.shape} ([u..., tau]), got {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -175,6 +199,7 @@ class TimedControlEnv(gym.Env):
             raise ValueError(f"options['{name}'] must have shape ({self.task.n},), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"options['{name}'] must be finite, got {arr}")
+        _check_magnitude(f"options['{name}']", arr)
         return arr
 
     def _obs(self) -> np.ndarray:
