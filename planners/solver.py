@@ -92,7 +92,8 @@ class SolverOptions:
             count(name, 1)
         for name in ("tol_grad", "tol_fun", "tol_stall", "tol_probe", "mu_min", "z_min"):
             real(name, positive=False)
-        for name in ("mu_init", "reg_u", "reg_floor", "w_e1", "w_f1"):
+        real("mu_init", positive=False)  # 0: start unregularized (exact Newton steps; the LQ test)
+        for name in ("reg_u", "reg_floor", "w_e1", "w_f1"):
             real(name, positive=True)
         for name in ("mu_max", "mu_converge_max"):
             real(name, positive=True, infinite=True)

@@ -41,8 +41,8 @@ def test_env_step_and_reset_reject():
 @pytest.mark.parametrize("options, message", [
     ({"max_iter": 0}, "max_iter must be an integer >= 1, got 0"),
     ({"max_iter": 2.5}, "max_iter must be an integer >= 1, got 2.5"),
-    ({"mu_init": 0.0}, "mu_init must be a finite number > 0, got 0.0"),
-    ({"mu_init": -1}, "mu_init must be a finite number > 0"),
+    ({"mu_init": -1.0}, "mu_init must be a finite number >= 0, got -1.0"),
+    ({"mu_init": math.nan}, "mu_init must be a finite number >= 0, got nan"),
     ({"tol_fun": math.nan}, "tol_fun must be a finite number >= 0, got nan"),
     ({"tol_grad": math.inf}, "tol_grad must be a finite number >= 0, got inf"),
     ({"mu_factor": 1.0}, "mu_factor must be > 1"),

@@ -10,6 +10,7 @@ import sympy
 from bo_ddp_gym.models.base import DynamicsModel
 from bo_ddp_gym.tasks import Task, car_task
 from planners.problem import Problem, car_problem
+from planners.forward import forward_pass
 from planners.solver import SolverOptions, solve
 
 
@@ -82,11 +83,19 @@ def test_lq_problem_is_solved_in_one_iteration_and_matches_riccati():
     assert np.all(res.K[:, 2] == 0) and np.all(res.T == tau)
 
 
-def test_second_order_terms_vanish_for_linear_models():
-    problem = lq_problem()
-    fo = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0, second_order=False))
-    so = solve(problem, options=SolverOptions(mu_init=0.0, mu_min=0.0))
+def test_second_order_terms_of_a_linear_model_are_its_tau_blocks_and_change_the_step():
+    """For ẋ = Ax + Bu the flow's x-x, x-u and u-u second derivatives vanish and only the τ blocks remain:
+    with τ fixed (eq. 10) the V_x·F_zz term has no effect, with τ free it changes the backward pass."""
+    fixed = lq_problem()
+    flow = fixed.flow
+    _, _, Fzz = flow.derivatives(np.array([1.0, -1.0, 0.2, 0.5]), np.array([3.0, -2.0]), 0.1)
+    assert np.all(Fzz[:, :6, :6] == 0) and np.abs(Fzz[:, :6, 6]).max() > 0.1
+    fo = solve(fixed, options=SolverOptions(mu_init=0.0, mu_min=0.0, second_order=False))
+    so = solve(fixed, options=SolverOptions(mu_init=0.0, mu_min=0.0))
     assert fo.cost == pytest.approx(so.cost, rel=1e-12)
+    free = _minimum_time_lq(DampedDoubleIntegrator(), w_e=1.0)
+    first = [solve(free, max_iter=1, barrier="off", second_order=s).history[0] for s in (False, True)]
+    assert abs(first[0].expected - first[1].expected) > 1e-3 * abs(first[1].expected)
 
 
 @pytest.fixture(scope="module")
@@ -107,8 +116,15 @@ def test_plan_satisfies_bounds_exactly_and_cost_decreases(car_solution):
     assert all(b < a for a, b in zip(accepted, accepted[1:]))
     assert records and all(r in res.history for r in records)  # the callback saw the iterations
     assert np.all(np.isfinite(res.X)) and res.terminal_error < 0.05
-    assert res.cost == pytest.approx(task.replace(horizon=40).total_cost(res.X, res.U, res.T), rel=1e-14)
-    assert res.time == pytest.approx(res.T.sum()) and res.K.shape == (40, 3, 4) and res.k.shape == (40, 3)
+    # the reported numbers against an independent evaluation: the numpy flow and eq. (9) written out here
+    from bo_ddp_gym import TaylorFlow
+    X = TaylorFlow(task.model, order=4, backend="numpy").rollout(task.x_start, res.U, res.T)
+    np.testing.assert_allclose(res.X, X, rtol=1e-10, atol=1e-12)
+    energy = float(np.sum(np.sum(res.U**2, axis=1) * res.T))
+    J = 1.0 * energy + 1.0 * float(np.sum(res.T)) + 5000.0 * float(np.sum((X[-1] - [2, 3, np.pi / 2, 0]) ** 2))
+    assert res.energy == pytest.approx(energy, rel=1e-12) and res.cost == pytest.approx(J, rel=1e-10)
+    assert res.time == pytest.approx(float(np.sum(res.T)), rel=1e-14)
+    assert res.K.shape == (40, 3, 4) and res.k.shape == (40, 3)
 
 
 def test_env_replay_of_a_plan_returns_minus_its_cost(car_solution):
@@ -121,7 +137,67 @@ def test_env_replay_of_a_plan_returns_minus_its_cost(car_solution):
 
 def test_iteration_trust_region_limits_tau_moves():
     res = solve(car_problem(1.0, horizon=20), max_iter=1)
-    assert np.all(np.abs(res.T - 0.05) <= 0.005 + 1e-15) or np.any(res.T == 0)
+    assert res.history[0].accepted
+    moves = res.T - 0.05
+    assert np.all(np.abs(moves) <= 0.005 + 1e-15) and moves.max() >= 0.005 - 1e-12  # grows; the region binds
+    shrink = solve(car_problem(math.inf, horizon=20, w_f=0.0), max_iter=1, barrier="off")  # J = Στ: all shrink
+    moves = shrink.T - 0.05
+    assert np.all(np.abs(moves) <= 0.005 + 1e-15) and moves.min() <= -0.005 + 1e-12
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_rule_11_sets_steps_at_or_below_tau_min_to_zero_inside_the_solver(backend):
+    """Pure minimum time (w_f = 0: ∂J/∂τ = 1) from τ₀ = 45 ms with τ_min = 41 ms: the first step shrinks
+    every τ by the 5 ms trust region, into (0, τ_min], where the forward pass must set it to 0 (rule 11)."""
+    problem = car_problem(math.inf, horizon=20, tau_init=0.045, tau_min=0.041, w_f=0.0)
+    res = solve(problem, max_iter=1, barrier="off", backend=backend)
+    assert res.history[0].accepted and np.any(res.T == 0)
+    assert not np.any((res.T > 0) & (res.T <= 0.041))
+
+
+def test_both_forward_passes_apply_rule_11():
+    problem = car_problem(1.0, horizon=6)
+    task, flow = problem.task, problem.flow
+    U, T = np.zeros((6, 2)), np.full(6, 0.05)
+    X = flow.rollout(task.x_start, U, T)
+    k = np.zeros((6, 3))
+    k[:, -1] = [-0.04995, -0.04991, -0.049, 0.0, -0.05, -0.0498]  # τ → 5e-5, 9e-5, 1e-3, 0.05, 0, 2e-4
+    args = (task.x_start, X, U, T, k, np.zeros((6, 3, 4)), 1.0, task.u_lower, task.u_upper, np.zeros(6),
+            np.full(6, 0.1), task.tau_min)
+    for Xn, Un, Tn in (flow.forward_pass(*args), forward_pass(flow, *args)):
+        np.testing.assert_allclose(Tn, [0.0, 0.0, 0.001, 0.05, 0.0, 0.0002], rtol=1e-12, atol=0)
+
+
+def test_zero_step_reseeding_lowers_the_hamiltonian_and_saves_iterations():
+    from planners.solver import _hamiltonian, _reseed_zero_steps
+
+    problem = car_problem(1.0)
+    task = problem.task
+    partial = solve(problem, max_iter=40, U0=np.zeros((100, 2)))
+    U, T = partial.U.copy(), partial.T.copy()
+    T[::4] = 0.0  # force zero steps
+    X = problem.flow.rollout(task.x_start, U, T)
+    from planners.backward import backward_pass
+    _, Fz, Fzz = problem.flow.derivatives(X[:-1], U, T)
+    lz, lzz = problem.stage_derivatives(U, T)
+    Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
+    lower = np.concatenate([task.u_lower - U, -T[:, None]], 1)
+    upper = np.concatenate([task.u_upper - U, (task.tau_max - T)[:, None]], 1)
+    for mu in 10.0 ** np.arange(0, 10):  # as the solver does: raise μ until every free block is PD
+        bp = backward_pass(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, True, np.ones(3), False)
+        if bp.ok:
+            break
+    zero = np.nonzero(T == 0)[0]
+    H_before, _ = _hamiltonian(problem, X[zero], U[zero], bp.Vx[zero + 1])
+    before = U.copy()
+    assert _reseed_zero_steps(problem, X, U, T, bp.Vx)
+    H_after, _ = _hamiltonian(problem, X[zero], U[zero], bp.Vx[zero + 1])
+    assert np.all(H_after <= H_before) and np.any(H_after < H_before - 1e-6 * np.abs(H_before))
+    assert np.array_equal(U[T > 0], before[T > 0])  # only τ = 0 steps move (J unchanged)
+    # and on the paper's car at ratio 1 it is what keeps the iteration count low (83 vs ~760 without)
+    with_reseed = solve(problem, U0=np.zeros((100, 2)))
+    without = solve(problem, U0=np.zeros((100, 2)), reseed_zero_steps=False)
+    assert with_reseed.converged and with_reseed.iterations < 200 < 400 < without.iterations
 
 
 def test_bad_input_raises_value_error():
@@ -355,6 +431,11 @@ def test_interior_point_fallback_rescues_a_stalled_box_qp_solve():
     from planners.problem import cartpole_problem
 
     problem = cartpole_problem(1.0)
-    off, auto = solve(problem, barrier="off"), solve(problem)
+    off, auto = solve(problem, barrier="off", max_iter=500), solve(problem, max_iter=500)
     assert not off.converged and auto.stages
     assert auto.cost < off.cost * (1 - 1e-3)  # box-QP alone stalls 4e-3 above IPOPT's 23.155; auto is at 4e-5
+    casadi = pytest.importorskip("casadi", reason="the `nlp` extra is not installed")  # noqa: F841
+    from planners.nlp import solve_nlp
+
+    nlp = min((solve_nlp(problem.task), solve_nlp(problem.task, U0=auto.U, T0=auto.T)), key=lambda r: r.cost)
+    assert auto.cost / nlp.cost - 1 < 1e-4 < off.cost / nlp.cost - 1

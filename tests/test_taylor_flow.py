@@ -44,10 +44,16 @@ def test_derivatives_match_finite_differences(flow_cache, name, tau):
         J, H = fd_jacobian_hessian(flow, z)
         np.testing.assert_allclose(F, flow.step(x, u, tau), rtol=1e-14, atol=1e-14)
         assert np.linalg.norm(Fz - J) / np.linalg.norm(Fz) < 1e-6
-        assert np.linalg.norm(Fzz - H) / np.linalg.norm(Fzz) < 1e-6
-        # the τ-τ block alone, the paper's F_ττ (Fig. 2), must be right on its own scale too
-        if np.linalg.norm(Fzz[:, -1, -1]) > 0:
-            assert np.linalg.norm(Fzz[:, -1, -1] - H[:, -1, -1]) / np.linalg.norm(Fzz[:, -1, -1]) < 1e-6
+        # every block on its own scale: the quadcopter's F_uu is ~1e-6 of ‖F_zz‖, so a whole-tensor norm
+        # would let a 50 % error in it pass; FD noise is ~1e-8·‖F_zz‖ per entry, hence the absolute floor
+        n, m = flow.n, flow.m
+        xs, us, ts = slice(0, n), slice(n, n + m), slice(n + m, n + m + 1)
+        floor = 1e-7 * np.linalg.norm(Fzz)
+        for name_, (a, b) in {"F_xx": (xs, xs), "F_xu": (xs, us), "F_uu": (us, us), "F_xτ": (xs, ts),
+                              "F_uτ": (us, ts), "F_ττ": (ts, ts)}.items():
+            block, fd = Fzz[:, a, b], H[:, a, b]
+            err = np.linalg.norm(block - fd)
+            assert err <= 1e-5 * np.linalg.norm(block) + floor * block.size / Fzz.size, (name_, err, np.linalg.norm(block))
         assert np.all(np.isfinite(Fzz))
         np.testing.assert_array_equal(Fzz, np.swapaxes(Fzz, 1, 2))
 

@@ -1,0 +1,148 @@
+"""Generated blocks: the numbers in README.md (and docs/) are written from the committed result files.
+
+A block is the text between `<!-- NAME:start -->` and `<!-- NAME:end -->`; `BLOCKS[NAME](results)` renders
+it from the files under `results/`. Prose that quotes a measured number does so inside a block, so it
+cannot drift from the results it cites (tests/test_blocks.py checks every block of every page).
+
+    python -m experiments.blocks README.md docs/*.md      # rewrite the blocks in place
+    python -m experiments.blocks --check README.md        # exit 1 and name the stale blocks
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = re.compile(r"(<!-- (?P<name>[\w-]+):start -->\n)(?P<body>.*?)(<!-- (?P=name):end -->)", re.S)
+
+
+def _md(path: Path, drop_title: bool = False) -> str:
+    """A committed Markdown table, without a leading bold title line."""
+    lines = path.read_text().strip("\n").splitlines()
+    if drop_title and lines and lines[0].startswith("**"):
+        lines = lines[1:]
+        while lines and not lines[0].strip():
+            lines = lines[1:]
+    return "\n".join(lines) + "\n"
+
+
+def _json(path: Path):
+    return json.loads(path.read_text())
+
+
+def _sig(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}g}"
+
+
+def table1_summary(results: Path) -> str:
+    """The Table I sentence: our kernel against jitted JAX, from results/paper/table1.json."""
+    t = _json(results / "paper" / "table1.json")
+    rows = t["rows"]
+    ours = rows["Taylor, compiled C (ours)"]
+    jax = rows["RK4 + jax.jit(vmap(jacfwd(jacfwd)))"]
+    return (f"Taylor C {1e3 * ours['median_s']:.2f} ms (median of {ours['reps']}, min {1e3 * ours['min_s']:.2f}) "
+            f"against jitted JAX {1e3 * jax['median_s']:.2f} ms: the Taylor method is "
+            f"**{jax['median_s'] / ours['median_s']:.1f}× faster than JAX** here (the target was 5×); first build "
+            f"{t['first_build_s']:.0f} s, a cached load {t['cached_load_s']:.2f} s.\n")
+
+
+def reseed_ablation(results: Path) -> str:
+    """Iterations and gaps with and without the zero-step reseeding, from results/car/ablations.json."""
+    rows = _json(results / "car" / "ablations.json")["reseed"]
+    on = ", ".join(f"{r['with']['iterations']}" for r in rows)
+    off = ", ".join(f"{r['without']['iterations']}" for r in rows)
+    gaps = [abs(r["without"]["J"] / r["nlp_J"] - 1) for r in rows]
+    ratios = ", ".join(_sig(r["ratio"], 2) for r in rows)
+    fallback = sum(r["without"]["interior_point_fallback"] for r in rows)
+    how = f", {fallback} of {len(rows)} only through the interior-point fallback" if fallback else ""
+    return (f"Measured on the car at ratios {ratios} (`python benchmarks/ablations.py`): with it "
+            f"{on} iterations, without it {off}; without it the plans still reach the optimum (gaps "
+            f"{_sig(min(gaps), 2)} … {_sig(max(gaps), 2)}{how}), so reseeding buys iterations, not the answer.\n")
+
+
+def warm_horizon_summary(results: Path) -> str:
+    """The warm-started horizon sentence, from results/paper/beyond.json."""
+    rows = _json(results / "paper" / "beyond.json")["warm_horizon"]
+    it = [r["coarse_warm_iterations"] for r in rows]
+    cold = [r["cold_iterations"] for r in rows]
+    frac = [r["coarse_total_s"] / r["cold_s"] for r in rows]
+    nb = [r["neighbour_warm_iterations"] for r in rows]
+    return (f"**Warm-started horizon**: a coarse N/2 solve whose steps are split in two starts the full problem "
+            f"{min(it)}-{max(it)} iterations from its optimum (cold: {min(cold)}-{max(cold)}); including the coarse "
+            f"solve the total is {min(frac):.2f}-{max(frac):.2f}× of a cold solve. Starting from the neighbouring "
+            f"ratio is not reliably better ({', '.join(str(i) for i in nb)} iterations).\n")
+
+
+def best_learners(results: Path, system: str, folder: str) -> str:
+    """Per ratio, the learned contenders ranked by median fixed-start return (from comparison.json)."""
+    rows = [r for r in _json(results / folder / "comparison.json") if r["system"] == system]
+    out = []
+    for ratio in sorted({r["ratio"] for r in rows}):
+        learned = sorted((r for r in rows if r["ratio"] == ratio and not r["contender"].startswith("bo-ddp")),
+                         key=lambda r: -r["return_fixed"])
+        ranking = ", ".join(f"{r['contender']} {_sig(-r['return_fixed'], 3)}" for r in learned)
+        label = "∞" if math.isinf(ratio) else _sig(ratio, 3)
+        out.append(f"- w_t/w_e = {label}: {ranking}")
+    return "Learned contenders by mean J from the fixed start, best first:\n\n" + "\n".join(out) + "\n"
+
+
+BLOCKS: dict[str, Callable[[Path], str]] = {
+    "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
+    "table3": lambda r: _md(r / "quad" / "solve.md", drop_title=True),
+    "table1": lambda r: _md(r / "paper" / "table1.md"),
+    "table1-summary": table1_summary,
+    "reseed": reseed_ablation,
+    "robustness": lambda r: _md(r / "robustness" / "robustness.md"),
+    "rl": lambda r: _md(r / "rl" / "comparison.md"),
+    "rl-best": lambda r: best_learners(r, "car", "rl"),
+    "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),
+    "rlquad-best": lambda r: best_learners(r, "quadcopter", "rl_quadcopter"),
+    "rlrobust": lambda r: _md(r / "rl_robustness" / "rl_robustness.md"),
+    "reproduce": lambda r: "\n".join(_md(r / "paper" / f"{t}.md") for t in ("table2", "table3")) + "\n"
+                           + "Table I (`results/paper/table1.md`):\n\n" + _md(r / "paper" / "table1.md") + "\n"
+                           + _md(r / "paper" / "beyond.md"),
+    "warm-horizon": warm_horizon_summary,
+}
+
+
+def render(text: str, results: Path = ROOT / "results") -> tuple[str, list[str]]:
+    """(text with every known block regenerated, names of blocks whose content changed). Unknown block
+    names raise KeyError: a page must not carry a block nobody can regenerate."""
+    changed: list[str] = []
+
+    def fill(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in BLOCKS:
+            raise KeyError(f"unknown generated block {name!r}; known: {sorted(BLOCKS)}")
+        body = BLOCKS[name](results)
+        if body != m.group("body"):
+            changed.append(name)
+        return m.group(1) + body + m.group(4)
+
+    return BLOCK.sub(fill, text), changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("pages", nargs="+", type=Path)
+    parser.add_argument("--check", action="store_true", help="only report stale blocks (exit 1 if any)")
+    parser.add_argument("--results", type=Path, default=ROOT / "results")
+    args = parser.parse_args(argv)
+    stale = []
+    for page in args.pages:
+        new, changed = render(page.read_text(), args.results)
+        stale += [f"{page}: {name}" for name in changed]
+        if changed and not args.check:
+            page.write_text(new)
+    for line in stale:
+        print(("stale " if args.check else "updated ") + line)
+    return 1 if (stale and args.check) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
