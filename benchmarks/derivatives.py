@@ -2,7 +2,7 @@
 
 Quadcopter, N = 200, τ = 50 ms, p = 4, a fixed random control sequence in [600, 650]. Contenders run
 side by side in one process, one thread each; symbolic build and JIT compilation are excluded from
-the timings and reported separately. Usage: python benchmarks/derivatives.py [--reps 31] [--out results]
+the timings and reported separately. Usage: python benchmarks/derivatives.py [--reps 31] [--out results/paper]
 """
 from __future__ import annotations
 
@@ -196,7 +196,7 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=31, help="repetitions of the fast contenders")
     parser.add_argument("--min-reps", type=int, default=10, help="repetitions of the slow ones (at least)")
-    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--out", type=Path, default=Path("results/paper"))
     parser.add_argument("--skip-build", action="store_true", help="do not time the first build")
     args = parser.parse_args(argv)
 

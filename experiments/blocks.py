@@ -52,8 +52,8 @@ def table1_summary(results: Path) -> str:
 
 
 def reseed_ablation(results: Path) -> str:
-    """Iterations and gaps with and without the zero-step reseeding, from results/car/ablations.json."""
-    rows = _json(results / "car" / "ablations.json")["reseed"]
+    """Iterations and gaps with and without the zero-step reseeding, from results/ablations.json."""
+    rows = _json(results / "ablations.json")["reseed"]
     on = ", ".join(f"{r['with']['iterations']}" for r in rows)
     off = ", ".join(f"{r['without']['iterations']}" for r in rows)
     gaps = [abs(r["without"]["J"] / r["nlp_J"] - 1) for r in rows]
@@ -63,6 +63,17 @@ def reseed_ablation(results: Path) -> str:
     return (f"Measured on the car at ratios {ratios} (`python benchmarks/ablations.py`): with it "
             f"{on} iterations, without it {off}; without it the plans still reach the optimum (gaps "
             f"{_sig(min(gaps), 2)} … {_sig(max(gaps), 2)}{how}), so reseeding buys iterations, not the answer.\n")
+
+
+def stopping_ablation(results: Path) -> str:
+    """The w_e = 0 stopping test against the old polish cap, from results/ablations.json."""
+    rows = _json(results / "ablations.json")["stopping"]
+    lines = ["| case | polish stops on | J | gap to IPOPT | iterations | converged | time [s] (median) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['system']} ∞ | {r['variant']} | {r['J']:.8g} | {r['gap']:+.1e} | {r['iterations']} | "
+                     f"{'yes' if r['converged'] else 'no'} | {r['solve_time_s']:.3f} |")
+    return "\n".join(lines) + "\n"
 
 
 def warm_horizon_summary(results: Path) -> str:
@@ -97,14 +108,20 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "table1": lambda r: _md(r / "paper" / "table1.md"),
     "table1-summary": table1_summary,
     "reseed": reseed_ablation,
+    "stopping": stopping_ablation,
     "robustness": lambda r: _md(r / "robustness" / "robustness.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
     "rl-best": lambda r: best_learners(r, "car", "rl"),
     "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),
     "rlquad-best": lambda r: best_learners(r, "quadcopter", "rl_quadcopter"),
     "rlrobust": lambda r: _md(r / "rl_robustness" / "rl_robustness.md"),
-    "reproduce": lambda r: "\n".join(_md(r / "paper" / f"{t}.md") for t in ("table2", "table3")) + "\n"
-                           + "Table I (`results/paper/table1.md`):\n\n" + _md(r / "paper" / "table1.md") + "\n"
+    "reproduce": lambda r: "Table II (car), as the paper lays it out, with the NLP optimum as a third row:\n\n"
+                           + _md(r / "paper" / "table2.md", drop_title=True)
+                           + "\nTable III (quadcopter):\n\n" + _md(r / "paper" / "table3.md", drop_title=True)
+                           + "\nTable I (`results/paper/table1.md`):\n\n" + _md(r / "paper" / "table1.md")
+                           + "\nPast the paper — fixed-rate (50 Hz) execution of the uneven car plan, tracked with the "
+                             "DDP feedback on the exact plant; and a warm-started time horizon (U and 𝒯 from a coarser "
+                             "N/2 solve with each step split in two, or from the neighbouring ratio):\n\n"
                            + _md(r / "paper" / "beyond.md"),
     "warm-horizon": warm_horizon_summary,
 }

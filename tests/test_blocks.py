@@ -1,0 +1,36 @@
+"""Numbers in README.md and docs/ come from committed result files: every generated block is current."""
+from pathlib import Path
+
+import pytest
+
+from experiments.blocks import BLOCK, BLOCKS, render
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("**/*.md"))]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_generated_blocks_match_the_committed_results(page):
+    text = page.read_text()
+    _, stale = render(text, ROOT / "results")
+    assert not stale, f"{page.name}: blocks {stale} differ from results/; run `python -m experiments.blocks {page.name}`"
+
+
+def test_the_readme_carries_the_blocks_and_an_edited_result_shows_up(tmp_path):
+    import shutil
+
+    text = (ROOT / "README.md").read_text()
+    names = {m.group("name") for m in BLOCK.finditer(text)}
+    assert {"table1", "table1-summary", "table2acc", "table3", "reseed", "warm-horizon", "rlquad-best"} <= names
+    results = tmp_path / "results"
+    shutil.copytree(ROOT / "results", results, ignore=shutil.ignore_patterns("*.png", "*.zip", "monitor*"))
+    table = results / "paper" / "table1.md"
+    table.write_text(table.read_text().replace("| Taylor, compiled C (ours) | 1.", "| Taylor, compiled C (ours) | 9."))
+    _, stale = render(text, results)
+    assert "table1" in stale and "reproduce" in stale
+
+
+def test_an_unknown_block_is_an_error():
+    with pytest.raises(KeyError, match="unknown generated block 'nope'"):
+        render("<!-- nope:start -->\nx\n<!-- nope:end -->\n")
+    assert set(BLOCKS) >= {"reproduce", "rl", "rlquad", "rlrobust", "robustness"}
