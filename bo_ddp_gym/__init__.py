@@ -6,13 +6,14 @@ Importing the package registers BODDP-Car-v0, BODDP-Quadcopter-v0 and BODDP-Cart
 import gymnasium as _gym
 
 from bo_ddp_gym.envs import ENV_IDS as _ENV_IDS
+from bo_ddp_gym.envs import VECTOR_ENV_IDS as _VECTOR_ENV_IDS
 from bo_ddp_gym.integrators import ExactFlow, RK4Flow, TaylorFlow
 from bo_ddp_gym.models import Car, CartPole, Quadcopter, make_model
 from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
 
 for _id, _entry in _ENV_IDS.items():
     if _id not in _gym.registry:
-        _gym.register(id=_id, entry_point=_entry, disable_env_checker=False)
+        _gym.register(id=_id, entry_point=_entry, vector_entry_point=_VECTOR_ENV_IDS[_id], disable_env_checker=False)
 
 __version__ = "0.1.0"
 __all__ = ["TaylorFlow", "RK4Flow", "ExactFlow", "Car", "CartPole", "Quadcopter", "make_model", "Task",

@@ -4,5 +4,9 @@ from bo_ddp_gym.envs.timed_env import TimedControlEnv
 
 ENV_IDS = {"BODDP-Car-v0": "bo_ddp_gym.envs:CarEnv", "BODDP-Quadcopter-v0": "bo_ddp_gym.envs:QuadcopterEnv",
            "BODDP-CartPole-v0": "bo_ddp_gym.envs:CartPoleEnv"}
+# gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point") (also the default when no mode is given)
+VECTOR_ENV_IDS = {"BODDP-Car-v0": "bo_ddp_gym.envs.vector_env:CarVectorEnv",
+                  "BODDP-Quadcopter-v0": "bo_ddp_gym.envs.vector_env:QuadcopterVectorEnv",
+                  "BODDP-CartPole-v0": "bo_ddp_gym.envs.vector_env:CartPoleVectorEnv"}
 
-__all__ = ["TimedControlEnv", "CarEnv", "QuadcopterEnv", "CartPoleEnv", "build_task", "ENV_IDS"]
+__all__ = ["TimedControlEnv", "CarEnv", "QuadcopterEnv", "CartPoleEnv", "build_task", "ENV_IDS", "VECTOR_ENV_IDS"]
