@@ -88,3 +88,19 @@ def make_sb3_env(env_id: str, monitor_file: str | None = None, **kwargs) -> gym.
 
     return Monitor(NormalizedAction(gym.make(env_id, **kwargs)), filename=monitor_file,
                    info_keywords=("energy", "time", "distance"))
+
+
+def make_sb3_vec_env(env_id: str, n_envs: int, monitor_file: str | None = None, seed: int | None = None, **kwargs):
+    """An SB3 VecEnv of `n_envs` copies of env_id stepped together by the native vector env (one compiled
+    flow call per step), with normalized [-1, 1] actions and a VecMonitor (episode return, length and
+    energy/time/distance logged to `monitor_file`). `seed` seeds env i with seed + i at the first reset."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from bo_ddp_gym.sb3_vec_env import SB3VecEnv
+
+    native = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **kwargs)
+    venv = SB3VecEnv(native)
+    if seed is not None:
+        venv.seed(seed)
+    return VecMonitor(venv, filename=monitor_file, info_keywords=("energy", "time", "distance"))

@@ -44,11 +44,15 @@ def _env_chains(env) -> list:
     if isinstance(env, gym.Env):
         return [env]
     layer = env
+    if hasattr(layer, "boddp_slots"):  # the native vector env: one slot view per env
+        return layer.boddp_slots()
     while hasattr(layer, "venv"):  # SB3 VecEnvWrapper
         if layer.action_space != layer.venv.action_space:
             raise TypeError(f"BODDPPolicy cannot map actions through {type(layer).__name__}: it changes the action "
                             "space")
         layer = layer.venv
+    if hasattr(layer, "boddp_slots"):  # make_sb3_vec_env: the native vector env behind SB3's API
+        return layer.boddp_slots()
     if hasattr(layer, "envs"):     # DummyVecEnv, SyncVectorEnv
         return list(layer.envs)
     if hasattr(layer, "get_attr"):  # SubprocVecEnv, AsyncVectorEnv
@@ -130,7 +134,7 @@ class BODDPPolicy:
         task = self.env.task
         flow = self.env.flow if self.env.integrator == "taylor" else None
         self.problem = Problem.from_task(task, order=self.env.order) if flow is None else Problem(task, flow)
-        self._to_env = [physical_to_env_action(c) for c in chains]
+        self._to_env = [getattr(c, "to_env_action", None) or physical_to_env_action(c) for c in chains]
         # the envs whose float64 state may refine an observation (module docstring); rebuilt copies never step
         self._exact = [inner if exact_state and not getattr(c, "_boddp_rebuilt", False) else None
                        for c, inner in zip(chains, inners)]

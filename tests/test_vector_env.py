@@ -117,3 +117,81 @@ def test_exact_and_rk4_integrators_and_rendering():
     env.step(np.tile([0.3, 1.5, 0.08], (3, 1)))
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+
+
+# --- SB3 ----------------------------------------------------------------------------------------------
+def test_make_sb3_vec_env_steps_like_a_dummy_vec_env_of_make_sb3_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+    from bo_ddp_gym.wrappers import make_sb3_env, make_sb3_vec_env
+
+    kwargs = {"horizon": 7, "noise": 0.03, "randomize_start": True}
+    native = make_sb3_vec_env("BODDP-Car-v0", 4, seed=11, **kwargs)
+    dummy = DummyVecEnv([lambda: make_sb3_env("BODDP-Car-v0", **kwargs)] * 4)
+    dummy.seed(11)
+    assert isinstance(native, VecEnv) and native.num_envs == 4
+    assert native.action_space == dummy.action_space and native.observation_space == dummy.observation_space
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(3)
+    ends = 0
+    for _ in range(20):
+        a = rng.uniform(-1.1, 1.1, (4, 3)).astype(np.float32)
+        o1, r1, d1, i1 = native.step(a)
+        o2, r2, d2, i2 = dummy.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6)
+        np.testing.assert_array_equal(d1, d2)
+        for a_, b_ in zip(i1, i2):
+            assert a_["TimeLimit.truncated"] is False and b_["TimeLimit.truncated"] is False
+            for key in ("energy", "time", "distance"):
+                assert a_[key] == pytest.approx(b_[key], rel=1e-12)
+            if "terminal_observation" in b_:
+                np.testing.assert_array_equal(a_["terminal_observation"], b_["terminal_observation"])
+                assert a_["episode"]["l"] == b_["episode"]["l"] == 7
+                assert a_["episode"]["r"] == pytest.approx(b_["episode"]["r"], rel=1e-5)
+                ends += 1
+    assert ends == 8  # two episodes in each of the four envs
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_ppo_and_sac_learn_on_the_native_vector_env(algo, tmp_path):
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from bo_ddp_gym.wrappers import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    venv = make_sb3_vec_env("BODDP-Car-v0", 4, monitor_file=str(tmp_path / "m"), seed=0, horizon=10)
+    if algo == "ppo":
+        model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
+    else:
+        model = SAC("MlpPolicy", venv, learning_starts=50, batch_size=32, seed=0, device="cpu")
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(total_timesteps=400)
+    assert model.num_timesteps >= 400
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters()))  # it trained
+    lines = (tmp_path / "m.monitor.csv").read_text().splitlines()[2:]
+    assert len(lines) >= 30 and all(np.isfinite(float(line.split(",")[0])) for line in lines)
+
+
+def test_the_planner_policy_acts_on_the_native_vector_env_and_through_sb3():
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from bo_ddp_gym.wrappers import make_sb3_vec_env
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    raw = gym.make("BODDP-Car-v0", horizon=25)
+    expected = rollout(raw, BODDPPolicy(raw, mode="feedback"), seed=0).episode_return
+    native = gym.make_vec("BODDP-Car-v0", num_envs=3, vectorization_mode="vector_entry_point", horizon=25)
+    policy = BODDPPolicy(native, mode="feedback")
+    obs, _ = native.reset(seed=0)
+    total = np.zeros(3)
+    for _ in range(25):
+        obs, r, term, trunc, _ = native.step(policy.predict(obs)[0])
+        total += r
+    np.testing.assert_allclose(total, expected, rtol=1e-9)
+    venv = make_sb3_vec_env("BODDP-Car-v0", 3, horizon=25)
+    returns, _ = evaluate_policy(BODDPPolicy(venv, mode="feedback"), venv, n_eval_episodes=6, warn=False,
+                                 return_episode_rewards=True)
+    np.testing.assert_allclose(returns, expected, rtol=1e-6)

@@ -54,12 +54,12 @@ def check_actions(action, low: np.ndarray, high: np.ndarray, slack: np.ndarray,
         raise ValueError(f"{name} must have shape {shape} ([u..., tau]{'' if num_envs is None else ' per env'}), "
                          f"got {a.shape}")
     a = a.reshape(-1, low.size)
-    finite = np.all(np.isfinite(a), axis=1)
+    finite = np.isfinite(a).all(axis=1)
     if not finite.all():
         i = int(np.argmin(finite))
         where = "" if num_envs is None else f" (env {i}: actions[{i}])"
         raise ValueError(f"{name} must be finite{where}, got {a[i] if num_envs is not None else a[0]}")
-    clipped = np.any(a < low - slack, axis=1) | np.any(a > high + slack, axis=1)
+    clipped = ((a < low - slack) | (a > high + slack)).any(axis=1)
     return np.minimum(np.maximum(a, low), high), clipped
 
 
@@ -105,19 +105,21 @@ def advance(task: Task, flow, states: np.ndarray, actions: np.ndarray, k_next: n
         if moving.any():
             eps = draw(moving)
             x_next = np.where(moving[:, None], x_next + noise * np.sqrt(tau)[:, None] * eps, x_next)
-    stage = task.stage_cost(u, tau)
-    with np.errstate(invalid="ignore", over="ignore"):
-        diverged = ~np.all(np.isfinite(x_next), axis=1) | (np.max(np.abs(x_next), axis=1) > DIVERGENCE_LIMIT)
-        terminal = k_next >= task.horizon
-        cost_next = task.w_f * np.einsum("ki,ki->k", x_next - targets, x_next - targets)
-        reward = -stage - np.where(terminal, cost_next, 0.0)
-        if shaping == "potential":
-            cost_now = task.w_f * np.einsum("ki,ki->k", states - targets, states - targets)
-            reward = reward + (np.where(terminal, 0.0, -cost_next) + cost_now)
+    energy = task.energy(u, tau)
+    stage = task.w_e * energy + task.w_t * tau
+    diverged = ~np.isfinite(x_next).all(axis=1) | (np.abs(x_next).max(axis=1) > DIVERGENCE_LIMIT)
+    if diverged.any():  # a diverged env keeps its old state; its reward is the penalty
+        x_next = np.where(diverged[:, None], states, x_next)
+    terminal = k_next >= task.horizon
+    d_next = x_next - targets
+    cost_next = task.w_f * np.einsum("ki,ki->k", d_next, d_next)
+    reward = -stage - np.where(terminal, cost_next, 0.0)
+    if shaping == "potential":
+        d = states - targets
+        reward = reward + (np.where(terminal, 0.0, -cost_next) + task.w_f * np.einsum("ki,ki->k", d, d))
     reward = np.where(diverged, -DIVERGENCE_PENALTY, reward)
-    new_states = np.where(diverged[:, None], states, x_next)
-    return Transition(states=new_states, reward=reward, terminated=terminal | diverged, diverged=diverged, u=u,
-                      tau=tau, energy=task.energy(u, tau))
+    return Transition(states=x_next, reward=reward, terminated=terminal | diverged, diverged=diverged, u=u,
+                      tau=tau, energy=energy)
 
 
 def _check_magnitude(name: str, x: np.ndarray) -> None:

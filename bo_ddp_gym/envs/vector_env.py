@@ -163,6 +163,10 @@ class TimedControlVectorEnv(VectorEnv):
         return self._renderer.draw(np.array(self._path0 or [self.states[0]]), self.targets[0], int(self.k[0]),
                                    self.task.horizon, float(self.time[0]))
 
+    def boddp_slots(self) -> list[VectorEnvSlot]:
+        """Every env as a single env for BODDPPolicy (physical actions)."""
+        return [VectorEnvSlot(self, i) for i in range(self.num_envs)]
+
     def close_extras(self, **kwargs) -> None:
         if self._renderer is not None:
             self._renderer.close()
@@ -215,6 +219,41 @@ class TimedControlVectorEnv(VectorEnv):
         if diverged.any():
             info["diverged"], info["_diverged"] = diverged.copy(), diverged.copy()
         return info
+
+
+class VectorEnvSlot:
+    """Env i of a TimedControlVectorEnv seen as one env (what BODDPPolicy reads): its task and flow, its
+    float64 state, step index and target, its observation row, and the action space it is driven in
+    (`to_env_action` maps a physical action into it)."""
+
+    def __init__(self, vec: TimedControlVectorEnv, index: int, action_space=None, to_env_action=None) -> None:
+        self.vec, self.index = vec, index
+        self.task, self.model, self.flow = vec.task, vec.model, vec.flow
+        self.order, self.integrator = vec.order, vec.integrator
+        self._low, self._high = vec._low, vec._high
+        self.action_space = vec.single_action_space if action_space is None else action_space
+        self.to_env_action = to_env_action or (lambda a: np.asarray(a, dtype=np.float64))
+
+    @property
+    def unwrapped(self) -> "VectorEnvSlot":
+        return self
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.vec.states[self.index]
+
+    @property
+    def k(self) -> int:
+        return int(self.vec.k[self.index])
+
+    @property
+    def x_target(self) -> np.ndarray:
+        return self.vec.targets[self.index]
+
+    def _obs(self) -> np.ndarray:
+        i = self.index
+        return batch.observations(self.vec.states[i:i + 1], self.vec.targets[i:i + 1], self.vec.k[i:i + 1],
+                                  self.task.horizon)[0]
 
 
 class _SystemVectorEnv(TimedControlVectorEnv):

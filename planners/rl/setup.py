@@ -1,4 +1,4 @@
-"""Hyperparameters and the SB3 environment stack (normalized actions, Monitor, VecNormalize)."""
+"""Hyperparameters and the SB3 environment stack (native vector env, normalized actions, VecMonitor, VecNormalize)."""
 from __future__ import annotations
 
 import copy
@@ -22,22 +22,15 @@ def load_hyperparams(env_id: str, algo: str) -> tuple[dict, dict]:
 
 
 def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training: bool, monitor_dir: str | None = None):
-    """A VecNormalize(DummyVecEnv) of NormalizedAction+Monitor envs. Evaluation envs (training=False)
-    do not update the statistics and report unnormalized rewards."""
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    """VecNormalize over the native vector env (`bo_ddp_gym.wrappers.make_sb3_vec_env`: n_envs copies
+    stepped by one compiled call, normalized [-1, 1] actions, a VecMonitor writing monitor.monitor.csv into
+    monitor_dir). Evaluation envs (training=False) do not update the statistics and report unnormalized
+    rewards."""
+    from stable_baselines3.common.vec_env import VecNormalize
 
     import bo_ddp_gym  # noqa: F401
-    from bo_ddp_gym.wrappers import NormalizedAction
+    from bo_ddp_gym.wrappers import make_sb3_vec_env
 
-    def factory(rank: int):
-        def make():
-            env = NormalizedAction(gym.make(env_id, **env_kwargs))
-            path = None if monitor_dir is None else str(Path(monitor_dir) / f"monitor_{rank}")
-            return Monitor(env, filename=path, info_keywords=("energy", "time", "distance"))
-        return make
-
-    venv = DummyVecEnv([factory(i) for i in range(n_envs)])
-    venv.seed(seed)
+    monitor = None if monitor_dir is None else str(Path(monitor_dir) / "monitor")
+    venv = make_sb3_vec_env(env_id, n_envs, monitor_file=monitor, seed=seed, **env_kwargs)
     return VecNormalize(venv, norm_obs=True, norm_reward=training, gamma=1.0, training=training)

@@ -1,7 +1,7 @@
 """Train PPO / SAC / TD3 on a bo_ddp_gym env, or clone BO-DDP demonstrations (behaviour cloning).
 
 A run directory holds: model.zip, vecnormalize.pkl (observation statistics, beside the model), config.json,
-monitor_*.csv, evaluations.npz (the evaluation callback's learning curve), checkpoints/ and result.json.
+monitor.monitor.csv (episodes of all training envs), evaluations.npz (the evaluation callback's learning curve), checkpoints/ and result.json.
 """
 from __future__ import annotations
 
