@@ -110,6 +110,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "reseed": reseed_ablation,
     "stopping": stopping_ablation,
     "robustness": lambda r: _md(r / "robustness" / "robustness.md"),
+    "envstep": lambda r: _md(r / "env_step.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
     "rl-best": lambda r: best_learners(r, "car", "rl"),
     "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),

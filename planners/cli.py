@@ -167,19 +167,25 @@ def _write_video(path: str, frames: list) -> None:
     images[0].save(path, save_all=True, append_images=images[1:], duration=50, loop=0)
 
 
+def _episodes_env(args, flag: str, path: str | None):
+    """(env, None) for rollout/demos, or (None, exit code) after a usage error (episodes, output path, env)."""
+    if args.episodes < 1:
+        return None, _usage_error(f"--episodes must be >= 1, got {args.episodes}")
+    why = _unwritable(path)
+    if why:
+        return None, _usage_error(f"{flag}: {why}")
+    try:
+        return _make_env(args.env_id, args.env_kwarg), None
+    except Exception as err:  # gymnasium's unknown-id and our ValueErrors
+        return None, _usage_error(str(err))
+
+
 def _rollout(args) -> int:
     from planners.rollouts import progress, rollout
 
-    if args.episodes < 1:
-        return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
-    why = _unwritable(args.render)
-    if why:
-        return _usage_error(f"--render: {why}")
-    try:
-        env = _make_env(args.env_id, args.env_kwarg)
-    except Exception as err:  # gymnasium's unknown-id and our ValueErrors
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    env, code = _episodes_env(args, "--render", args.render)
+    if env is None:
+        return code
     if args.render and not args.render.endswith((".gif", ".mp4")):
         print("error: --render writes a .gif or an .mp4", file=sys.stderr)
         return 2
@@ -214,15 +220,9 @@ def _rollout(args) -> int:
 def _demos(args) -> int:
     from planners.rollouts import collect_demonstrations
 
-    if args.episodes < 1:
-        return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
-    why = _unwritable(args.out)
-    if why:
-        return _usage_error(f"--out: {why}")
-    try:
-        env = _make_env(args.env_id, args.env_kwarg)
-    except Exception as err:  # gymnasium's unknown-id and our ValueErrors
-        return _usage_error(str(err))
+    env, code = _episodes_env(args, "--out", args.out)
+    if env is None:
+        return code
     policy = _policy(env, args)
     data = collect_demonstrations(env, policy, args.episodes, args.seed, path=args.out, show_progress=True,
                                   options={"randomize_start": True} if args.randomize_start else None)

@@ -14,7 +14,31 @@ from bo_ddp_gym.tasks import Task
 INTEGRATORS = ("taylor", "exact", "rk4")
 
 
-class TimedControlEnv(gym.Env):
+class TaskEnvConfig:
+    """The configuration both the single env and the vector env take from their arguments (validated)."""
+
+    def _configure(self, task: Task, order: int, integrator: str, noise, reward_shaping: str | None,
+                   randomize_start: bool, render_mode: str | None) -> None:
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if reward_shaping not in (None, "potential"):
+            raise ValueError(f"reward_shaping must be None or 'potential', got {reward_shaping!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.task = task
+        self.model = task.model
+        self.noise = batch.check_construction(task, noise, randomize_start)
+        self.order = order
+        self.integrator = integrator
+        self.flow = TaylorFlow(self.model, order) if integrator == "taylor" else (
+            ExactFlow(self.model) if integrator == "exact" else RK4Flow(self.model))
+        self.reward_shaping = reward_shaping
+        self.randomize_start = bool(randomize_start)
+        self.render_mode = render_mode
+        self._low, self._high, self._slack = batch.action_box(task)
+
+
+class TimedControlEnv(TaskEnvConfig, gym.Env):
     """Drive `task.model` from `task.x_start` to `task.x_target` in exactly N steps of chosen length.
 
     Action: float32 Box [u_lower..., 0] … [u_upper..., τ_max], physical units, τ in seconds last.
@@ -44,23 +68,7 @@ class TimedControlEnv(gym.Env):
     def __init__(self, task: Task, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping: str | None = None, randomize_start: bool = False,
                  render_mode: str | None = None) -> None:
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if reward_shaping not in (None, "potential"):
-            raise ValueError(f"reward_shaping must be None or 'potential', got {reward_shaping!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.task = task
-        self.model = task.model
-        self.noise = batch.check_construction(task, noise, randomize_start)
-        self.order = order
-        self.integrator = integrator
-        self.flow = TaylorFlow(self.model, order) if integrator == "taylor" else (
-            ExactFlow(self.model) if integrator == "exact" else RK4Flow(self.model))
-        self.reward_shaping = reward_shaping
-        self.randomize_start = bool(randomize_start)
-        self.render_mode = render_mode
-        self._low, self._high, self._slack = batch.action_box(task)
+        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode)
         self.action_space, self.observation_space = batch.single_spaces(task)
         self.x_target = task.x_target.copy()
         self.state = task.x_start.copy()

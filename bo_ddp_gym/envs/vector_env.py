@@ -28,12 +28,11 @@ from gymnasium.vector.utils import batch_space
 
 from bo_ddp_gym.envs import batch
 from bo_ddp_gym.envs.systems import build_task
-from bo_ddp_gym.envs.timed_env import INTEGRATORS
-from bo_ddp_gym.integrators import ExactFlow, RK4Flow, TaylorFlow
+from bo_ddp_gym.envs.timed_env import TaskEnvConfig
 from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
 
 
-class TimedControlVectorEnv(VectorEnv):
+class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
     """K envs of one task, stepped together. Arguments as TimedControlEnv, plus num_envs and autoreset_mode."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -43,29 +42,13 @@ class TimedControlVectorEnv(VectorEnv):
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if reward_shaping not in (None, "potential"):
-            raise ValueError(f"reward_shaping must be None or 'potential', got {reward_shaping!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.autoreset_mode = mode
-        self.task = task
-        self.model = task.model
         self.num_envs = int(num_envs)
-        self.noise = batch.check_construction(task, noise, randomize_start)
-        self.order = order
-        self.integrator = integrator
-        self.flow = TaylorFlow(self.model, order) if integrator == "taylor" else (
-            ExactFlow(self.model) if integrator == "exact" else RK4Flow(self.model))
-        self.reward_shaping = reward_shaping
-        self.randomize_start = bool(randomize_start)
-        self.render_mode = render_mode
-        self._low, self._high, self._slack = batch.action_box(task)
+        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode)
         self.single_action_space, self.single_observation_space = batch.single_spaces(task)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
