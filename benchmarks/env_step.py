@@ -21,7 +21,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bo_ddp_gym  # noqa: E402,F401
-from bo_ddp_gym.envs import ENV_IDS  # noqa: E402
+
 
 TARGETS_1024 = {"BODDP-Car-v0": 1_000_000, "BODDP-Quadcopter-v0": 300_000, "BODDP-CartPole-v0": None}
 NATIVE_K = (1, 64, 1024)
@@ -54,7 +54,7 @@ def median_rate(fn, reps: int) -> float:
 
 def env_rows(steps: int, reps: int) -> dict:
     rows = {}
-    for env_id in ENV_IDS:
+    for env_id in TARGETS_1024:
         raw = gym.make(env_id).unwrapped
         low, high = raw._low, raw._high
         rng = np.random.default_rng(0)

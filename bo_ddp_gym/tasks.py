@@ -132,34 +132,60 @@ def _weights(w_t_over_w_e: float) -> tuple[float, float]:
     return (0.0, 1.0) if math.isinf(r) else (1.0, r)
 
 
-def _task(model: DynamicsModel, w_t_over_w_e: float, overrides: dict, **defaults) -> Task:
+def _task(model: DynamicsModel, w_t_over_w_e: float | None, overrides: dict, trust_divisor: float,
+          **defaults) -> Task:
     """A Task with the model's start, target, bounds and u_ref, the shared defaults (N = 100, τ ≤ 100 ms,
-    τ_0 = 50 ms, τ_min = 0.1 ms), the given system defaults, then the user's overrides."""
-    w_e, w_t = _weights(w_t_over_w_e)
-    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, w_e=w_e, w_t=w_t,
-                  u_lower=model.u_lower, u_upper=model.u_upper, tau_max=0.1, tau_min=1e-4, tau_init=0.05,
-                  u_ref=model.u_ref)
+    τ_min = 0.1 ms, τ₀ = τ_max/2, trust region δτ = τ_max/trust_divisor), the given system defaults,
+    then the user's overrides (w_e and w_t instead of the ratio, or any Task field)."""
+    if not isinstance(model, DynamicsModel):
+        raise TypeError(f"model must be a bo_ddp_gym.DynamicsModel, got {type(model).__name__}")
+    weights = {k: overrides.pop(k) for k in ("w_e", "w_t") if overrides.get(k) is not None}
+    if weights and w_t_over_w_e is not None:
+        raise ValueError("give either w_t_over_w_e or (w_e, w_t), not both")
+    w_e, w_t = _weights(1.0 if w_t_over_w_e is None else w_t_over_w_e)
+    weights = {"w_e": w_e, "w_t": w_t} | weights
+    tau_max = float(overrides.get("tau_max", defaults.get("tau_max", 0.1)))
+    fields = dict(model=model, horizon=100, x_start=model.x_start, x_target=model.x_target, **weights,
+                  u_lower=model.u_lower, u_upper=model.u_upper, tau_max=tau_max, tau_min=1e-4,
+                  tau_init=0.5 * tau_max, tau_trust=tau_max / trust_divisor, u_ref=model.u_ref,
+                  start_spread=np.zeros(model.n))
     fields.update(defaults)
     fields.update(overrides)
+    unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(Task)})
+    if unknown:
+        raise TypeError(f"unknown Task field(s) {unknown}; known: {[f.name for f in dataclasses.fields(Task)]}")
     return Task(**fields)
 
 
+def make_task(model: DynamicsModel, w_t_over_w_e: float | None = None, **fields) -> Task:
+    """The task of eq. (9) for any model, every field defaulted except the model:
+
+    start and target from the model, w_t/w_e = 1 (or give `w_e` and `w_t`; ∞ means w_e = 0, w_t = 1),
+    w_f = 5000, N = 100, τ_max = 0.1 s, τ_min = 1e-4 s, the paper's car's τ rules (initial step τ_max/2,
+    trust region ±5 % of τ_max per iteration), u_ref from the model and start_spread = 0 (no randomized
+    starts unless you give one: a fraction of your states' scale is a good choice). Any keyword overrides
+    a Task field."""
+    return _task(model, w_t_over_w_e, dict(fields), trust_divisor=20, w_f=5000.0)
+
+
 def car_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
-    """Sec. V-A: w_f = 5000, N = 100, τ ≤ 100 ms, δτ = ±5 ms, τ_0 = 50 ms, U_0 = 0."""
+    """Sec. V-A: w_f = 5000, N = 100, τ ≤ 100 ms, δτ = ±5 ms (5 % of τ_max), τ₀ = 50 ms (τ_max/2), U₀ = 0."""
     model = overrides.pop("model", None) or Car()
-    return _task(model, w_t_over_w_e, overrides, w_f=5000.0, tau_trust=0.005, start_spread=[0.5, 0.5, np.pi / 4, 0.0])
+    return _task(model, w_t_over_w_e, overrides, trust_divisor=20, w_f=5000.0,
+                 start_spread=[0.5, 0.5, np.pi / 4, 0.0])
 
 
 def quadcopter_task(w_t_over_w_e: float = 199.0, **overrides) -> Task:
-    """Sec. V-B: as the car, but 600 ≤ u ≤ 650, δτ = ±2 ms and energy (u − u_hov)ᵀ(u − u_hov)·τ."""
+    """Sec. V-B: as the car, but 600 ≤ u ≤ 650, δτ = ±2 ms (2 % of τ_max) and energy (u − u_hov)ᵀ(u − u_hov)·τ."""
     model = overrides.pop("model", None) or Quadcopter()
-    return _task(model, w_t_over_w_e, overrides, w_f=5000.0, tau_trust=0.002, start_spread=[0.5, 0.5, 0.5] + [0.0] * 9)
+    return _task(model, w_t_over_w_e, overrides, trust_divisor=50, w_f=5000.0,
+                 start_spread=[0.5, 0.5, 0.5] + [0.0] * 9)
 
 
 def cartpole_task(w_t_over_w_e: float = 1.0, **overrides) -> Task:
     """Swing-up of the Fig. 2 cart-pole (not a task of the paper): |F| ≤ 10 N, N = 100, τ ≤ 100 ms."""
     model = overrides.pop("model", None) or CartPole()
-    return _task(model, w_t_over_w_e, overrides, w_f=1000.0, tau_trust=0.005, start_spread=[0.5, 0.3, 0.0, 0.0])
+    return _task(model, w_t_over_w_e, overrides, trust_divisor=20, w_f=1000.0, start_spread=[0.5, 0.3, 0.0, 0.0])
 
 
 TASKS = {"car": car_task, "quadcopter": quadcopter_task, "cartpole": cartpole_task}

@@ -83,15 +83,21 @@ def _plan(args) -> int:
         why = _unwritable(path)
         if why:
             return _usage_error(f"{flag}: {why}")
-    ratio = 1.0 if args.wt_we is None else args.wt_we
-    if args.system == "quadcopter" and args.wt_we is None and not any(explicit[:2]):
-        ratio = 199.0
-    for key, value in (("w_e", args.we), ("w_t", args.wt), ("w_f", args.wf)):
-        if value is not None:
-            overrides[key] = value
+    default_ratio = 199.0 if args.system == "quadcopter" else 1.0
+    ratio = default_ratio if args.wt_we is None else args.wt_we
+    if any(explicit[:2]):  # one weight given: the other keeps the default ratio's value
+        from bo_ddp_gym.tasks import _weights
+
+        w_e0, w_t0 = _weights(default_ratio)
+        overrides["w_e"] = w_e0 if args.we is None else args.we
+        overrides["w_t"] = w_t0 if args.wt is None else args.wt
+        ratio = None
+    if args.wf is not None:
+        overrides["w_f"] = args.wf
     try:
-        problem = PROBLEMS[args.system](ratio, order=args.order, **overrides)
-    except ValueError as err:
+        factory = PROBLEMS.get(args.system) or _model_problem(args.system)
+        problem = factory(ratio, order=args.order, **overrides)
+    except (ValueError, TypeError) as err:
         return _usage_error(str(err))
     warm = (args.system == "quadcopter") if args.warm_start is None else args.warm_start
     t0 = time.perf_counter()
@@ -126,7 +132,17 @@ def _plan(args) -> int:
     return EXIT_OK
 
 
-def _make_env(env_id: str, kwargs: list[str]):
+def _model_problem(spec: str):
+    """A problem factory (ratio, order, **task fields) for a model given as MODULE:CLASS."""
+    from bo_ddp_gym.models import make_model
+    from bo_ddp_gym.tasks import make_task
+    from planners.problem import Problem
+
+    model = make_model(spec)
+    return lambda ratio, order=4, **fields: Problem.from_task(make_task(model, ratio, **fields), order=order)
+
+
+def _make_env(env_id: str, kwargs: list[str], model: str | None = None):
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401  (registers the envs)
@@ -138,6 +154,10 @@ def _make_env(env_id: str, kwargs: list[str]):
             options[key] = json.loads(value)
         except json.JSONDecodeError:
             options[key] = value
+    if model is not None:
+        from bo_ddp_gym.models import make_model
+
+        options["model"] = make_model(model)
     return gym.make(env_id, **options)
 
 
@@ -175,7 +195,7 @@ def _episodes_env(args, flag: str, path: str | None):
     if why:
         return None, _usage_error(f"{flag}: {why}")
     try:
-        return _make_env(args.env_id, args.env_kwarg), None
+        return _make_env(args.env_id, args.env_kwarg, args.model), None
     except Exception as err:  # gymnasium's unknown-id and our ValueErrors
         return None, _usage_error(str(err))
 
@@ -196,7 +216,7 @@ def _rollout(args) -> int:
             print("error: .mp4 needs the optional extra: pip install -e '.[video]'", file=sys.stderr)
             return 2
     if args.render:
-        env = _make_env(args.env_id, (args.env_kwarg or []) + ['render_mode="rgb_array"'])
+        env = _make_env(args.env_id, (args.env_kwarg or []) + ['render_mode="rgb_array"'], args.model)
     policy = _policy(env, args)
     rows = []
     for ep in range(args.episodes):
@@ -310,8 +330,12 @@ def _build(args) -> int:
 
     if not 1 <= args.order <= MAX_ORDER:
         return _usage_error(f"--order must be in 1..{MAX_ORDER}, got {args.order}")
+    try:
+        model = make_model(args.model)
+    except (ValueError, TypeError) as err:
+        return _usage_error(str(err))
     t0 = time.perf_counter()
-    flow = TaylorFlow(make_model(args.model), order=args.order)
+    flow = TaylorFlow(model, order=args.order)
     print(f"{flow!r}: {'built' if flow.built_now else 'loaded from cache'} in {time.perf_counter() - t0:.2f} s")
     return 0
 
@@ -322,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     plan = sub.add_parser("plan", help="solve a planning problem and print a summary", epilog=EXIT_CODES,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
-    plan.add_argument("system", choices=["car", "quadcopter", "cartpole"])
+    plan.add_argument("system", help="car, quadcopter, cartpole, or your model as MODULE:CLASS (mypkg.boat:Boat, "
+                                     "path/to/boat.py:Boat; planned on bo_ddp_gym.make_task's defaults)")
     plan.add_argument("--wt-we", type=_ratio, default=None, metavar="RATIO", help="w_t/w_e (inf: w_e = 0, w_t = 1)")
     plan.add_argument("--we", type=float, default=None)
     plan.add_argument("--wt", type=float, default=None)
@@ -349,6 +374,8 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--episodes", type=int, default=1)
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="passed to gym.make (JSON values)")
+        p.add_argument("--model", default=None, metavar="MODULE:CLASS",
+                       help="your model, for BODDP-Task-v0 (passed to gym.make as model=)")
         if name == "rollout":
             p.add_argument("--render", default=None, metavar="OUT.gif|OUT.mp4")
             p.set_defaults(func=_rollout)
@@ -384,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("rest", nargs=argparse.REMAINDER)
     cmp_.set_defaults(func=_compare)
     build = sub.add_parser("build", help="generate and compile the Taylor-flow kernels of a model")
-    build.add_argument("model", choices=["car", "quadcopter", "cartpole"])
+    build.add_argument("model", help="car, quadcopter, cartpole or MODULE:CLASS")
     build.add_argument("--order", type=int, default=4)
     build.set_defaults(func=_build)
     args = parser.parse_args(argv)

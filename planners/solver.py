@@ -418,7 +418,15 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             converged, reason = True, "small expected reduction"
             break
         if mu > opt.mu_max:
-            reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
+            # every step was rejected while μ grew from its last value to μ_max: at a minimum the remaining
+            # decrease is below round-off; tell that from a stall elsewhere with the descent probe
+            gain = descent_probe(problem, U, T, X) if not problem.warm_start else math.inf
+            if gain < opt.tol_probe:
+                converged = True
+                reason = (f"no acceptable step at a first-order minimum: μ reached mu_max={opt.mu_max:g} and the best "
+                          f"projected-gradient step gains {gain:.1e}")
+            else:
+                reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break
         W = opt.stall_window
         if stall and it > W and history[-W - 1].cost - J < opt.tol_stall * abs(J):

@@ -1,12 +1,13 @@
 """Gymnasium environments with the step duration τ in the action."""
-from bo_ddp_gym.envs.systems import CarEnv, CartPoleEnv, QuadcopterEnv, build_task
+from bo_ddp_gym.envs.systems import CarEnv, CartPoleEnv, QuadcopterEnv, TaskEnv, build_task
 from bo_ddp_gym.envs.timed_env import TimedControlEnv
 
 ENV_IDS = {"BODDP-Car-v0": "bo_ddp_gym.envs:CarEnv", "BODDP-Quadcopter-v0": "bo_ddp_gym.envs:QuadcopterEnv",
-           "BODDP-CartPole-v0": "bo_ddp_gym.envs:CartPoleEnv"}
+           "BODDP-CartPole-v0": "bo_ddp_gym.envs:CartPoleEnv", "BODDP-Task-v0": "bo_ddp_gym.envs:TaskEnv"}
 # gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point") (also the default when no mode is given)
 VECTOR_ENV_IDS = {"BODDP-Car-v0": "bo_ddp_gym.envs.vector_env:CarVectorEnv",
                   "BODDP-Quadcopter-v0": "bo_ddp_gym.envs.vector_env:QuadcopterVectorEnv",
-                  "BODDP-CartPole-v0": "bo_ddp_gym.envs.vector_env:CartPoleVectorEnv"}
+                  "BODDP-CartPole-v0": "bo_ddp_gym.envs.vector_env:CartPoleVectorEnv",
+                  "BODDP-Task-v0": "bo_ddp_gym.envs.vector_env:TaskVectorEnv"}
 
-__all__ = ["TimedControlEnv", "CarEnv", "QuadcopterEnv", "CartPoleEnv", "build_task", "ENV_IDS", "VECTOR_ENV_IDS"]
+__all__ = ["TimedControlEnv", "CarEnv", "QuadcopterEnv", "CartPoleEnv", "TaskEnv", "build_task", "ENV_IDS", "VECTOR_ENV_IDS"]

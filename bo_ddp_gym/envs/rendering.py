@@ -1,4 +1,6 @@
-"""Frames of the environments (matplotlib): car top-down, quadcopter in 3-D, cart-pole side view."""
+"""Frames of the environments (matplotlib): car top-down, quadcopter in 3-D, cart-pole side view, and for
+any other model its own `draw(ax, path, target)` hook or a generic view (the x-y(-z) path when the model
+names such states, else every state over the steps)."""
 from __future__ import annotations
 
 import numpy as np
@@ -28,13 +30,14 @@ class Renderer:
 
             self.fig = Figure(figsize=(SIZE_PX[0] / dpi, SIZE_PX[1] / dpi), dpi=dpi)
             FigureCanvasAgg(self.fig)
-        projection = "3d" if model.name == "quadcopter" else None
+        self.painter = _painter(model)
+        projection = "3d" if self.painter in (_quadcopter, _position_3d) else None
         self.ax = self.fig.add_subplot(1, 1, 1, projection=projection)
 
     def draw(self, path: np.ndarray, target: np.ndarray, k: int, horizon: int, time: float) -> np.ndarray:
         ax = self.ax
         ax.clear()
-        {"car": _car, "quadcopter": _quadcopter, "cartpole": _cartpole}[self.model.name](ax, path, target, self.model)
+        self.painter(ax, path, target, self.model)
         ax.set_title(f"{self.model.name}  step {k}/{horizon}  t = {time:.2f} s")
         self.fig.canvas.draw()
         frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
@@ -45,6 +48,59 @@ class Renderer:
     def close(self) -> None:
         if self.human:
             self.plt.close(self.fig)
+
+
+def _painter(model):
+    """The function that draws `model`: its own hook, the package's picture of a built-in model, or a
+    generic view chosen from its state names."""
+    if callable(getattr(model, "draw", None)):
+        return lambda ax, path, target, m: m.draw(ax, path, target)
+    builtin = {"car": _car, "quadcopter": _quadcopter, "cartpole": _cartpole}
+    if type(model).__module__.startswith("bo_ddp_gym.models") and model.name in builtin:
+        return builtin[model.name]
+    names = list(model.state_names)
+    if "x" in names and "y" in names:
+        return _position_3d if "z" in names else _position_2d
+    return _states_over_steps
+
+
+def _position_2d(ax, path, target, model):
+    i, j = model.state_names.index("x"), model.state_names.index("y")
+    ax.plot(path[:, i], path[:, j], "-", color="tab:blue", lw=1.5, label="path")
+    ax.plot(path[0, i], path[0, j], "o", color="tab:red", label="start")
+    ax.plot(target[i], target[j], "o", color="navy", ms=9, label="target")
+    ax.plot(path[-1, i], path[-1, j], "s", color="tab:orange", ms=8, label=model.name)
+    _equal_limits(ax, np.vstack([path[:, [i, j]], target[None, [i, j]]]), pad=0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def _position_3d(ax, path, target, model):
+    idx = [model.state_names.index(c) for c in "xyz"]
+    ax.plot(*path[:, idx].T, "-", color="tab:blue", lw=1.5, label="path")
+    ax.scatter(*path[0, idx], color="tab:red", label="start")
+    ax.scatter(*target[idx], color="navy", s=60, label="target")
+    ax.scatter(*path[-1, idx], color="tab:orange", s=60, marker="s", label=model.name)
+    _equal_limits(ax, np.vstack([path[:, idx], target[None, idx]]), pad=0.5)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def _states_over_steps(ax, path, target, model):
+    steps = np.arange(len(path))
+    for i, name in enumerate(model.state_names):
+        color = f"C{i % 10}"
+        ax.plot(steps, path[:, i], "-", color=color, lw=1.5, label=name)
+        ax.axhline(target[i], color=color, ls="--", lw=0.8)
+    ax.set_xlabel("step")
+    ax.set_ylabel("state (dashed: target)")
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    ax.grid(alpha=0.3)
 
 
 def _equal_limits(ax, points: np.ndarray, pad: float) -> None:

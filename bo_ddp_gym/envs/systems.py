@@ -5,21 +5,25 @@ from typing import Callable
 
 from bo_ddp_gym.envs.timed_env import TimedControlEnv
 from bo_ddp_gym.models import DynamicsModel
-from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
+from bo_ddp_gym.tasks import Task, _weights, car_task, cartpole_task, quadcopter_task
 
 
 def build_task(factory: Callable[..., Task], default_ratio: float, *, w_e=None, w_t=None, w_f=None,
                w_t_over_w_e=None, horizon=None, start=None, target=None, tau_max=None, tau_min=None,
                model: DynamicsModel | None = None) -> Task:
-    """The paper's task from `factory`, with the keywords that were given overriding its defaults."""
+    """The paper's task from `factory`, with the keywords that were given overriding its defaults (τ₀ and
+    the trust region follow τ_max)."""
     if w_t_over_w_e is not None and (w_e is not None or w_t is not None):
         raise ValueError("give either w_t_over_w_e or (w_e, w_t), not both")
-    task = factory(default_ratio if w_t_over_w_e is None else w_t_over_w_e, **({"model": model} if model else {}))
     changes = {k: v for k, v in dict(w_e=w_e, w_t=w_t, w_f=w_f, horizon=horizon, x_start=start, x_target=target,
-                                     tau_max=tau_max, tau_min=tau_min).items() if v is not None}
-    if "tau_max" in changes and "tau_init" not in changes:
-        changes["tau_init"] = min(task.tau_init, float(changes["tau_max"]))
-    return task.replace(**changes) if changes else task
+                                     tau_max=tau_max, tau_min=tau_min, model=model).items() if v is not None}
+    weights = ({"w_e": changes.pop("w_e", 1.0 if w_t is not None else None), "w_t": changes.pop("w_t", None)}
+               if (w_e is not None or w_t is not None) else {})
+    ratio = None if weights else (default_ratio if w_t_over_w_e is None else w_t_over_w_e)
+    if weights:  # a single weight keeps the other at the default ratio's value
+        w_e0, w_t0 = _weights(default_ratio)
+        weights = {"w_e": w_e0 if w_e is None else w_e, "w_t": w_t0 if w_t is None else w_t}
+    return factory(ratio, **changes, **weights)
 
 
 class _SystemEnv(TimedControlEnv):
@@ -64,3 +68,37 @@ class CartPoleEnv(_SystemEnv):
 
     task_factory = staticmethod(cartpole_task)
     default_ratio = 1.0
+
+
+def resolve_task(task: Task | None, model, fields: dict) -> Task:
+    """The task of BODDP-Task-v0: `task` as given, or make_task(model, **fields); the model may be an
+    instance or a 'module:Class' string; `start`/`target` are accepted for x_start/x_target."""
+    from bo_ddp_gym.models import make_model
+    from bo_ddp_gym.tasks import make_task
+
+    if task is not None:
+        if model is not None or fields:
+            raise ValueError(f"give either task= or model= with task fields, not both (got task and "
+                             f"{['model'] * (model is not None) + sorted(fields)})")
+        if not isinstance(task, Task):
+            raise TypeError(f"task must be a bo_ddp_gym.Task, got {type(task).__name__}")
+        return task
+    if model is None:
+        raise ValueError("BODDP-Task-v0 needs task=Task(...) (see bo_ddp_gym.make_task) or model=...")
+    if isinstance(model, str):
+        model = make_model(model)
+    fields = dict(fields)
+    for alias, name in (("start", "x_start"), ("target", "x_target")):
+        if alias in fields:
+            fields[name] = fields.pop(alias)
+    return make_task(model, **fields)
+
+
+class TaskEnv(TimedControlEnv):
+    """BODDP-Task-v0: any task, e.g. gym.make("BODDP-Task-v0", task=make_task(MyModel())), or
+    gym.make("BODDP-Task-v0", model=MyModel(), w_t_over_w_e=3.0) with make_task's keywords."""
+
+    def __init__(self, task: Task | None = None, *, model=None, order: int = 4, integrator: str = "taylor",
+                 noise=0.0, reward_shaping=None, randomize_start: bool = False, render_mode=None, **task_fields) -> None:
+        super().__init__(resolve_task(task, model, task_fields), order=order, integrator=integrator, noise=noise,
+                         reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode)

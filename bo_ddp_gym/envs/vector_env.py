@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from bo_ddp_gym.envs import batch
-from bo_ddp_gym.envs.systems import build_task
+from bo_ddp_gym.envs.systems import build_task, resolve_task
 from bo_ddp_gym.envs.timed_env import TaskEnvConfig
 from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
 
@@ -271,3 +271,14 @@ class CartPoleVectorEnv(_SystemVectorEnv):
 
     task_factory = staticmethod(cartpole_task)
     default_ratio = 1.0
+
+
+class TaskVectorEnv(TimedControlVectorEnv):
+    """BODDP-Task-v0 as a native vector env (see TaskEnv)."""
+
+    def __init__(self, num_envs: int = 1, task: Task | None = None, *, model=None, order: int = 4,
+                 integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
+                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, **task_fields) -> None:
+        super().__init__(resolve_task(task, model, task_fields), num_envs, order=order, integrator=integrator,
+                         noise=noise, reward_shaping=reward_shaping, randomize_start=randomize_start,
+                         render_mode=render_mode, autoreset_mode=autoreset_mode)

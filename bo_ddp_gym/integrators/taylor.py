@@ -122,6 +122,11 @@ class TaylorFlow:
             F, Fz, Fzz = self._derivatives_c(x, u, tau)
         else:
             F, Fz, Fzz = self._derivatives_numpy(x, u, tau)
+        if not (np.isfinite(F).all() and np.isfinite(Fz).all()):
+            k = int(np.argmin(np.isfinite(F).all(axis=1) & np.isfinite(Fz).all(axis=(1, 2))))
+            raise ValueError(f"{self.model.name}: the flow or its derivatives are not finite at x = {x[k]}, u = {u[k]}, "
+                             f"tau = {tau[k]:g} (batch row {k}): the vector field is not differentiable there "
+                             "(e.g. sqrt or log at 0, a division by 0)")
         if batched:
             return F, Fz, Fzz
         return F[0], Fz[0], Fzz[0]

@@ -7,14 +7,41 @@ from bo_ddp_gym.models.quadcopter import Quadcopter, QuadcopterParams
 MODELS: dict[str, type[DynamicsModel]] = {"car": Car, "quadcopter": Quadcopter, "cartpole": CartPole}
 
 
+def model_class(spec: str) -> type[DynamicsModel]:
+    """A model class from a built-in name ('car', 'quadcopter', 'cartpole'), 'package.module:Class' or
+    'path/to/file.py:Class' (a model defined outside the package)."""
+    if spec in MODELS:
+        return MODELS[spec]
+    module_name, sep, cls_name = spec.rpartition(":")
+    if not sep or not module_name or not cls_name:
+        raise ValueError(f"unknown model {spec!r}; give one of {sorted(MODELS)} or MODULE:CLASS (e.g. mypkg.boat:Boat "
+                         "or path/to/boat.py:Boat)")
+    import importlib
+    import importlib.util
+    from pathlib import Path
+
+    if module_name.endswith(".py"):
+        path = Path(module_name)
+        if not path.is_file():
+            raise ValueError(f"model {spec!r}: no such file {path}")
+        mod_spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(mod_spec)
+        mod_spec.loader.exec_module(module)
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as err:
+            raise ValueError(f"model {spec!r}: cannot import {module_name} ({err})") from None
+    cls = getattr(module, cls_name, None)
+    if not (isinstance(cls, type) and issubclass(cls, DynamicsModel)):
+        raise ValueError(f"model {spec!r}: {module_name} has no DynamicsModel subclass named {cls_name}")
+    return cls
+
+
 def make_model(name: str, **params) -> DynamicsModel:
-    """The model registered under `name` ('car', 'quadcopter', 'cartpole')."""
-    try:
-        cls = MODELS[name]
-    except KeyError:
-        raise ValueError(f"unknown model {name!r}; known: {sorted(MODELS)}") from None
-    return cls(**params)
+    """An instance of `model_class(name)` with parameter overrides."""
+    return model_class(name)(**params)
 
 
 __all__ = ["DynamicsModel", "Car", "CarParams", "CartPole", "CartPoleParams", "Quadcopter",
-           "QuadcopterParams", "MODELS", "make_model"]
+           "QuadcopterParams", "MODELS", "make_model", "model_class"]

@@ -13,19 +13,43 @@ import numpy as np
 import sympy
 
 
+@dataclasses.dataclass(frozen=True)
+class NoParams:
+    """The parameters of a model that has none."""
+
+
 class DynamicsModel:
     """A continuous-time control system dx/dt = f(x, u) with u held constant over a step.
 
-    Subclasses set `name`, `state_names`, `control_names`, a frozen dataclass of parameters,
-    the default start/target and control bounds, and implement `_vector_field`.
+    The contract a model (yours or the package's) fulfils — see docs/byo_model.md for a complete example:
+
+    - `name` (str): used in cache file names (made safe) and titles; `state_names`, `control_names`:
+      tuples of distinct identifiers, the symbols of x and u.
+    - `Params`: a **frozen** dataclass of the physical constants (enforced: a non-frozen one is a
+      TypeError, because the generated kernels are keyed by the parameter values and must not go stale);
+      `Model(k=2.0)` overrides a field, `Model(params)` takes a whole instance. A model without constants
+      may leave the default `NoParams`.
+    - `_vector_field(x, u) -> list`: f as n sympy expressions of the symbols `x`, `u` (read constants from
+      `self.params`, as `sympy.Float`s). Allowed: +, −, ×, /, powers, numeric constants and the functions
+      in `bo_ddp_gym.integrators.codegen.SUPPORTED_FUNCTIONS`; anything else (Abs, sign, Max, …) is a
+      ValueError at build time naming the model and the function. f must be smooth where it is used:
+      derivatives that are not finite there (sqrt or log at 0) raise when the flow meets them.
+    - `x_start`, `x_target` (n,), `u_lower`, `u_upper` (m,): properties with the default task's start and
+      target and the control box; optional `u_ref` (m,) (the energy term's reference, default 0) and
+      `control_features` (see below).
+    - optional `draw(ax, path, target)`: draws the model's own picture on a matplotlib axes for
+      `render_mode="rgb_array"` (otherwise a generic view: the x-y(-z) path when the states are named
+      x, y [, z], else the states over the steps).
     """
+
+    Params: ClassVar[type] = NoParams
 
     name: ClassVar[str]
     state_names: ClassVar[tuple[str, ...]]
     control_names: ClassVar[tuple[str, ...]]
-    Params: ClassVar[type]
 
     def __init__(self, params: Any = None, **overrides: Any) -> None:
+        self._check_contract()
         if params is None:
             params = self.Params()
         if not isinstance(params, self.Params):
@@ -40,6 +64,30 @@ class DynamicsModel:
         self.x_sym = tuple(sympy.Symbol(s, real=True) for s in self.state_names)
         self.u_sym = tuple(sympy.Symbol(s, real=True) for s in self.control_names)
         self._f_sym: sympy.Matrix | None = None
+
+    @classmethod
+    def _check_contract(cls) -> None:
+        """TypeError/ValueError naming what a model class lacks (see the class docstring)."""
+        who = cls.__name__
+        name = getattr(cls, "name", None)
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"{who}.name must be a non-empty string, got {name!r}")
+        for attr in ("state_names", "control_names"):
+            names = getattr(cls, attr, None)
+            if not isinstance(names, (tuple, list)) or not names or not all(isinstance(s, str) and s.isidentifier()
+                                                                            for s in names):
+                raise TypeError(f"{who}.{attr} must be a non-empty tuple of identifiers, got {names!r}")
+            if len(set(names)) != len(names):
+                raise ValueError(f"{who}.{attr} has repeated names: {names!r}")
+        if set(cls.state_names) & set(cls.control_names):
+            raise ValueError(f"{who}: state and control names overlap: {sorted(set(cls.state_names) & set(cls.control_names))}")
+        params = getattr(cls, "Params", None)
+        if not (isinstance(params, type) and dataclasses.is_dataclass(params) and params.__dataclass_params__.frozen):
+            raise TypeError(f"{who}.Params must be a frozen dataclass (@dataclasses.dataclass(frozen=True)): the "
+                            "generated kernels are keyed by the parameter values, so they must not change after a "
+                            f"flow is built; got {params!r}")
+        if cls._vector_field is DynamicsModel._vector_field:
+            raise TypeError(f"{who} must implement _vector_field(self, x, u) returning n sympy expressions")
 
     # --- sizes -----------------------------------------------------------------------------
     @property

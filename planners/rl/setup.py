@@ -21,11 +21,21 @@ def load_hyperparams(env_id: str, algo: str) -> tuple[dict, dict]:
     return copy.deepcopy(data[algo]), copy.deepcopy(data.get("env", {}))
 
 
-def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training: bool, monitor_dir: str | None = None):
+def schedule(value):
+    """A learning rate (or clip range) from the YAML: a number, or "lin_<v>" (rl-zoo3's notation) for a
+    linear decay from v to 0 over training."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        start = float(value[4:])
+        return lambda progress_remaining: progress_remaining * start
+    return value
+
+
+def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training: bool, monitor_dir: str | None = None,
+                 normalize: dict | None = None):
     """VecNormalize over the native vector env (`bo_ddp_gym.wrappers.make_sb3_vec_env`: n_envs copies
     stepped by one compiled call, normalized [-1, 1] actions, a VecMonitor writing monitor.monitor.csv into
     monitor_dir). Evaluation envs (training=False) do not update the statistics and report unnormalized
-    rewards."""
+    rewards. `normalize` passes VecNormalize options (clip_reward, clip_obs)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     import bo_ddp_gym  # noqa: F401
@@ -33,4 +43,4 @@ def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training
 
     monitor = None if monitor_dir is None else str(Path(monitor_dir) / "monitor")
     venv = make_sb3_vec_env(env_id, n_envs, monitor_file=monitor, seed=seed, **env_kwargs)
-    return VecNormalize(venv, norm_obs=True, norm_reward=training, gamma=1.0, training=training)
+    return VecNormalize(venv, norm_obs=True, norm_reward=training, gamma=1.0, training=training, **(normalize or {}))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planners.rl.setup import ALGOS, load_hyperparams, make_vec_env
+from planners.rl.setup import ALGOS, load_hyperparams, make_vec_env, schedule
 
 
 def _algo_class(algo: str):
@@ -26,7 +26,11 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     torch.set_num_threads(1)
     hp = dict(hp)
     hp.pop("n_envs", None)
+    hp.pop("normalize", None)
     policy = hp.pop("policy", "MlpPolicy")
+    for key in ("learning_rate", "clip_range"):
+        if key in hp:
+            hp[key] = schedule(hp[key])
     if algo == "td3":
         from stable_baselines3.common.noise import NormalActionNoise
 
@@ -39,9 +43,11 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
 def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0, env_kwargs: dict | None = None,
           eval_freq: int | None = None, n_eval_episodes: int = 5, init_from: str | Path | None = None,
           demos: str | Path | None = None, progress_bar: bool = False, tensorboard: bool = False,
-          checkpoint_freq: int | None = None) -> dict:
+          checkpoint_freq: int | None = None, hyperparams: dict | None = None) -> dict:
     """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
-    `demos` seeds the replay buffer). Returns the result dict also written to result.json."""
+    `demos` seeds the replay buffer); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
+    "learning_rate": "lin_3e-4", "normalize": {"clip_reward": 1e9}}). Returns the result dict also
+    written to result.json."""
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
     if algo not in ALGOS:
@@ -49,11 +55,13 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     hp, env_cfg = load_hyperparams(env_id, algo)
+    hp.update(hyperparams or {})
     kwargs = {**env_cfg, **(env_kwargs or {})}
     n_envs = int(hp.get("n_envs", 1))
-    venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out))
+    normalize = hp.get("normalize")
+    venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
-    eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False)
+    eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
     if init_from is not None:
         _load_bc(model, venv, Path(init_from))
@@ -108,6 +116,45 @@ def _seed_replay_buffer(model, demos: Path) -> None:
                                 [{"TimeLimit.truncated": False}])
 
 
+def policy_network(model, algo: str):
+    """The network that maps observations to actions: SB3's policy (PPO) or its actor (SAC, TD3)."""
+    return model.policy.actor if hasattr(model.policy, "actor") else model.policy
+
+
+def predicted_actions(model, algo: str, x):
+    """The deterministic normalized action of the policy for normalized observations x (a torch tensor)."""
+    net = policy_network(model, algo)
+    if algo == "ppo":
+        return model.policy.get_distribution(x).distribution.mean
+    return net(x, deterministic=True) if algo == "sac" else net(x)
+
+
+def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs: int, lr: float, seed: int,
+               batch: int = 256) -> tuple:
+    """Regress the policy's deterministic action on `acts` (normalized, (M, m+1)) at `obs` (raw, (M, d)):
+    the observation statistics of `venv` (VecNormalize) are set to the data's own, frozen; Adam on the mean
+    squared error. Returns (network, per-epoch last-batch losses). Used by BC and by every DAgger round."""
+    import torch
+
+    venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
+    x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
+    y = torch.as_tensor(np.clip(acts, -1, 1), dtype=torch.float32)
+    net = policy_network(model, algo)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    losses = []
+    rng = np.random.default_rng(seed)
+    for _ in range(epochs):
+        perm = rng.permutation(len(x))
+        for i in range(0, len(x), batch):
+            idx = torch.as_tensor(perm[i:i + batch])
+            loss = torch.mean((predicted_actions(model, algo, x[idx]) - y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        losses.append(loss.item())
+    return net, losses
+
+
 def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str = "ppo", epochs: int = 200,
                       seed: int = 0, env_kwargs: dict | None = None, lr: float = 1e-3) -> dict:
     """Fit the SB3 `algo` policy network to BO-DDP demonstrations (by hand: the `imitation` package would
@@ -124,31 +171,9 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
     venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
     data = np.load(demos)
     obs, acts = data["observations"].astype(np.float64), data["actions_normalized"].astype(np.float32)
-    venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
-    x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
-    y = torch.as_tensor(np.clip(acts, -1, 1))
     model = _build_model(algo, venv, hp, seed, None)
-    policy = model.policy
-    net = policy.actor if hasattr(policy, "actor") else policy
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
     t0 = time.perf_counter()
-    losses = []
-    batch = 256
-    rng = np.random.default_rng(seed)
-    for _ in range(epochs):
-        perm = rng.permutation(len(x))
-        for i in range(0, len(x), batch):
-            idx = torch.as_tensor(perm[i:i + batch])
-            if algo == "ppo":
-                dist = policy.get_distribution(x[idx])
-                pred = dist.distribution.mean
-            else:
-                pred = net(x[idx], deterministic=True) if algo == "sac" else net(x[idx])
-            loss = torch.mean((pred - y[idx]) ** 2)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        losses.append(loss.item())
+    net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed)
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
@@ -158,7 +183,7 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
               "eval_env_kwargs": {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     result = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
-              "demo_transitions": int(len(x)), "train_wall_s": wall, "final_mse": losses[-1]}
+              "demo_transitions": int(len(obs)), "train_wall_s": wall, "final_mse": losses[-1]}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     np.save(out / "bc_losses.npy", np.array(losses))
     return result
