@@ -142,18 +142,24 @@ def _model_problem(spec: str):
     return lambda ratio, order=4, **fields: Problem.from_task(make_task(model, ratio, **fields), order=order)
 
 
-def _make_env(env_id: str, kwargs: list[str], model: str | None = None):
-    import gymnasium as gym
-
-    import bo_ddp_gym  # noqa: F401  (registers the envs)
-
+def _parse_kwargs(items: list[str] | None) -> dict:
+    """KEY=VALUE strings as a dict, values parsed as JSON where they are JSON (else kept as strings)."""
     options = {}
-    for item in kwargs or []:
+    for item in items or []:
         key, _, value = item.partition("=")
         try:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
             options[key] = value
+    return options
+
+
+def _make_env(env_id: str, kwargs: list[str], model: str | None = None):
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401  (registers the envs)
+
+    options = _parse_kwargs(kwargs)
     if model is not None:
         from bo_ddp_gym.models import make_model
 
@@ -268,7 +274,7 @@ def _train(args) -> int:
     from planners.rl.evaluate import evaluate_run
     from planners.rl.train import behaviour_cloning, train
 
-    env_kwargs = {}
+    env_kwargs = _parse_kwargs(args.env_kwarg)
     if args.wt_we is not None:
         env_kwargs["w_t_over_w_e"] = args.wt_we
     t0 = time.perf_counter()
@@ -278,7 +284,16 @@ def _train(args) -> int:
         return _usage_error(f"--init-from: {args.init_from} is not a run directory (no config.json)")
     if args.timesteps < 1:
         return _usage_error(f"--timesteps must be >= 1, got {args.timesteps}")
-    if args.algo == "bc":
+    if args.algo == "dagger":
+        from planners.rl.dagger import dagger
+
+        if args.rounds < 0 or args.episodes_per_round < 1 or args.workers < 1:
+            return _usage_error("dagger needs --rounds >= 0, --episodes-per-round >= 1 and --workers >= 1")
+        res = dagger(args.env, args.out, rounds=args.rounds, episodes_per_round=args.episodes_per_round, seed=args.seed,
+                     env_kwargs=env_kwargs, initial_episodes=args.initial_episodes, beta=args.beta, epochs=args.epochs,
+                     workers=args.workers, backend=args.backend)
+        print(f"dagger: {res['labels']} labels, expert {res['expert_cpu_s']:.1f} CPU-s")
+    elif args.algo == "bc":
         if not args.demos:
             return _usage_error("bc needs --demos FILE.npz (see `bo-ddp demos`)")
         res = behaviour_cloning(args.env, args.demos, args.out, algo=args.bc_policy, seed=args.seed,
@@ -304,12 +319,21 @@ def _evaluate(args) -> int:
         return _usage_error(f"{args.run_dir} is not a run directory: it has no config.json (made by `bo-ddp train`)")
     if args.episodes < 1:
         return _usage_error(f"--episodes must be >= 1, got {args.episodes}")
+    why = _unwritable(args.json)
+    if why:
+        return _usage_error(f"--json: {why}")
+    report = {}
     for rand in (False, True):
         ev = evaluate_run(args.run_dir, episodes=args.episodes, randomize_start=rand)
+        report["random" if rand else "fixed"] = {k: ev[k] for k in ("episodes", "return_mean", "return_std", "J_median",
+                                                                   "J_iqm", "terminal_error_mean", "success_rate")}
         print(f"{'random' if rand else 'fixed':6s} start: return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}  "
               f"energy {ev['energy_mean']:.4g}  time {ev['time_mean']:.4g} s  terminal error "
               f"{ev['terminal_error_mean']:.3g}  success {100 * ev['success_rate']:.0f}%  "
               f"{ev['inference_ms_per_step']:.2f} ms/step")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -390,8 +414,9 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--out", default="results")
     rep.set_defaults(func=_reproduce)
     tr = sub.add_parser("train", help="train an SB3 agent (or behaviour-clone BO-DDP) on an env")
-    tr.add_argument("algo", choices=["ppo", "sac", "td3", "bc"])
+    tr.add_argument("algo", choices=["ppo", "sac", "td3", "bc", "dagger"])
     tr.add_argument("--env", required=True)
+    tr.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="env keyword (JSON value)")
     tr.add_argument("--wt-we", type=_ratio, default=None)
     tr.add_argument("--timesteps", type=int, default=100_000)
     tr.add_argument("--seed", type=int, default=0)
@@ -402,10 +427,19 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--checkpoint-freq", type=int, default=None)
     tr.add_argument("--tensorboard", action="store_true")
     tr.add_argument("--no-progress", action="store_true")
+    tr.add_argument("--rounds", type=int, default=8, help="dagger: rounds after the BC round")
+    tr.add_argument("--episodes-per-round", type=int, default=20, help="dagger: learner episodes labelled per round")
+    tr.add_argument("--initial-episodes", type=int, default=None, help="dagger: expert episodes of round 0")
+    tr.add_argument("--beta", type=float, default=0.5, help="dagger: expert mixing β (round i uses β^i)")
+    tr.add_argument("--epochs", type=int, default=200, help="dagger: fitting epochs per round")
+    tr.add_argument("--workers", type=int, default=1, help="dagger: labelling worker processes")
+    tr.add_argument("--backend", default="local", choices=["local", "ray"], help="dagger: where labelling runs")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("evaluate", help="evaluate a run directory on fixed and randomized starts")
     ev.add_argument("run_dir")
     ev.add_argument("--episodes", type=int, default=10)
+    ev.add_argument("--json", default=None, metavar="PATH",
+                    help="write {fixed, random}: episodes, return mean/std, J median/IQM, terminal error, success rate")
     ev.set_defaults(func=_evaluate)
     cmp_ = sub.add_parser("compare", help="the RL-vs-BO-DDP sweep (experiments/rl_vs_ddp.py; options pass through)")
     cmp_.add_argument("rest", nargs=argparse.REMAINDER)

@@ -57,10 +57,15 @@ def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, ra
 
 
 def summarize(trajs: list, tol: float = 0.1) -> dict:
+    """Mean/std of return, J's median and interquartile mean (J = −return), energy, time, terminal error,
+    success rate (terminal error < tol) and inference time per step over the episodes."""
+    from planners.rl.stats import iqm
+
     R = np.array([t.episode_return for t in trajs])
     E = np.array([t.terminal_error for t in trajs])
     steps = sum(t.length for t in trajs)
     return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
+            "J_median": float(np.median(-R)), "J_iqm": iqm(-R),
             "energy_mean": float(np.mean([t.energy for t in trajs])), "time_mean": float(np.mean([t.time for t in trajs])),
             "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()),
             "success_rate": float(np.mean(E < tol)),

@@ -1,0 +1,197 @@
+"""DAgger with BO-DDP as the expert (Ross, Gordon & Bagnell 2011), the planner's natural form as a teacher.
+
+Round 0 is behaviour cloning on BO-DDP demonstrations from random starts. Every later round rolls out the
+current learner (in round i the expert's action is executed instead with probability β_i = β^i), labels
+**every visited state** with the planner's action from that state (a solve of the remaining horizon,
+warm-started from the label solve of the previous step, as MPC does), adds the labelled states to the
+aggregate dataset and refits the policy on all of it. Labelling runs in worker processes (joblib/loky),
+or on Ray with backend="ray".
+
+The run directory has the layout of the other learners (model.zip, vecnormalize.pkl, policy.pt,
+config.json, result.json), so `planners.rl.evaluate.evaluate_run` and `bo-ddp evaluate` work on it, plus
+dataset.npz (the aggregate: observations, physical and normalized actions, the expert's J from each
+state, the float64 states, step indices and targets, episode and round ids) and rounds.json (per round: labels, expert CPU seconds, evaluation).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 50_000, 60_000
+
+
+@dataclasses.dataclass
+class Label:
+    """The planner's action at one visited state, and what it cost to get."""
+
+    action: np.ndarray     # physical [u, τ]
+    J: float               # the planned cost-to-go from the state
+    solve_time_s: float
+    converged: bool
+
+
+def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
+    """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
+    warm-started from `previous` (the plan of the label at step k − 1, shifted by one step) when given."""
+    from planners.problem import Problem
+    from planners.solver import solve
+
+    task = env.task
+    remaining = task.horizon - k
+    sub = task.replace(horizon=remaining, x_start=x, x_target=target)
+    U0 = T0 = None
+    if previous is not None and len(previous.T) == remaining + 1:
+        U0, T0 = previous.U[1:], previous.T[1:]
+    warm = env.model.name == "quadcopter" and previous is None
+    barrier = "auto" if previous is None else "off"
+    plan = solve(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier)
+    action = np.clip(np.r_[plan.U[0], plan.T[0]], env._low, env._high)
+    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged), plan
+
+
+def labelled_episodes(job: dict) -> list[dict]:
+    """Worker: roll out `job["episodes"]` episodes (seeds seed0, seed0+1, …) of the learner in job["run_dir"]
+    (None: the expert alone) mixed with the expert by β, labelling every visited state."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.rl.evaluate import SB3Agent
+
+    env = gym.make(job["env_id"], **job["env_kwargs"]).unwrapped
+    learner = SB3Agent(job["run_dir"]) if job["run_dir"] else None
+    rng = np.random.default_rng(job["seed0"] + 7919)
+    out = []
+    for e in range(job["episodes"]):
+        obs, info = env.reset(seed=job["seed0"] + e, options={"randomize_start": True})
+        previous, rows, done = None, [], False
+        while not done:
+            label, previous = expert_label(env, info["state"], env.k, env.x_target, previous)
+            use_expert = learner is None or rng.random() < job["beta"]
+            if use_expert:
+                action = label.action
+            else:
+                a, _ = learner.predict(obs)
+                action = env._low + 0.5 * (np.asarray(a, dtype=np.float64) + 1.0) * (env._high - env._low)
+            rows.append((obs, label, info["state"], env.k, env.x_target.copy()))
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            if not use_expert:
+                previous = None  # the learner left the expert's path: start the next label afresh
+        low, high = env._low, env._high
+        acts = np.array([row[1].action for row in rows])
+        out.append({"observations": np.array([row[0] for row in rows], dtype=np.float32), "actions": acts,
+                    "actions_normalized": (2.0 * (acts - low) / (high - low) - 1.0).astype(np.float32),
+                    "expert_J": np.array([row[1].J for row in rows]), "states": np.array([row[2] for row in rows]),
+                    "steps": np.array([row[3] for row in rows]), "targets": np.array([row[4] for row in rows]),
+                    "expert_s": float(sum(row[1].solve_time_s for row in rows)),
+                    "converged": float(np.mean([row[1].converged for row in rows]))})
+    return out
+
+
+def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
+    if backend == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(labelled_episodes)
+        results = ray.get([remote.remote(j) for j in jobs])
+    elif backend == "local" and workers > 1:
+        from joblib import Parallel, delayed
+
+        results = Parallel(n_jobs=workers, backend="loky")(delayed(labelled_episodes)(j) for j in jobs)
+    elif backend == "local":
+        results = [labelled_episodes(j) for j in jobs]
+    else:
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    return [ep for batch in results for ep in batch]
+
+
+def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
+           env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
+           epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
+           eval_episodes: int = 20, net_arch: list | None = None) -> dict:
+    """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
+
+    Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
+    rounds 1..`rounds` add `episodes_per_round` learner episodes each (expert mixed in with β^i). After
+    every round the policy is refit on the whole aggregate (`epochs` passes, continuing from its weights)
+    and evaluated on the paper's start and on `eval_episodes` random starts (seeds disjoint from training).
+    """
+    import torch
+
+    from planners.rl.evaluate import evaluate_run
+    from planners.rl.setup import load_hyperparams, make_vec_env
+    from planners.rl.train import _build_model, fit_policy
+
+    if rounds < 0 or episodes_per_round < 1:
+        raise ValueError(f"rounds must be >= 0 and episodes_per_round >= 1, got {rounds}, {episodes_per_round}")
+    if not 0.0 <= beta <= 1.0:
+        raise ValueError(f"beta must be in [0, 1], got {beta}")
+    torch.manual_seed(seed)
+    torch.set_num_threads(1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    hp, env_cfg = load_hyperparams(env_id, algo)
+    if net_arch is not None:
+        hp["policy_kwargs"] = {"net_arch": net_arch}
+    kwargs = {**env_cfg, **(env_kwargs or {})}
+    kwargs.pop("reward_shaping", None)
+    env_kwargs_eval = {k: v for k, v in kwargs.items() if k != "randomize_start"}
+    venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
+    model = _build_model(algo, venv, hp, seed, None)
+    config = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
+              "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
+              "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
+              "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets")
+    data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
+    history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
+    seed_base = 1000 * (seed + 1)  # training episode seeds, disjoint from the evaluation seeds
+    for r in range(rounds + 1):
+        n_episodes = (initial_episodes or episodes_per_round) if r == 0 else episodes_per_round
+        chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
+        jobs = [{"env_id": env_id, "env_kwargs": env_kwargs_eval, "run_dir": str(out) if r > 0 else None,
+                 "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c)} for c in chunks if len(c)]
+        t0 = time.perf_counter()
+        episodes = _run_jobs(jobs, backend, workers)
+        label_wall = time.perf_counter() - t0
+        for ep in episodes:
+            for key in keys:
+                data[key].append(ep[key])
+            data["episode"].append(np.full(len(ep["actions"]), episode_id))
+            data["round"].append(np.full(len(ep["actions"]), r))
+            episode_id += 1
+            expert_s += ep["expert_s"]
+        obs = np.concatenate(data["observations"]).astype(np.float64)
+        acts = np.concatenate(data["actions_normalized"])
+        t0 = time.perf_counter()
+        net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed + r)
+        fit_s = time.perf_counter() - t0
+        model.save(out / "model.zip")
+        venv.save(str(out / "vecnormalize.pkl"))
+        torch.save(net.state_dict(), out / "policy.pt")
+        fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
+        rand = evaluate_run(out, episodes=eval_episodes, seed=EVAL_SEED_RANDOM, randomize_start=True)
+        rec = {"round": r, "beta": beta ** r, "labels": int(len(obs)), "new_labels": int(sum(len(e["actions"]) for e in episodes)),
+               "label_wall_s": label_wall, "expert_cpu_s": expert_s, "fit_s": fit_s, "final_mse": losses[-1],
+               "J_fixed": -fixed["return_mean"], "terminal_error_fixed": fixed["terminal_error_mean"],
+               "J_random_median": float(np.median(-np.array(rand["returns"]))),
+               "success_random": rand["success_rate"],
+               "labels_converged": float(np.mean([e["converged"] for e in episodes]))}
+        history.append(rec)
+        (out / "rounds.json").write_text(json.dumps(history, indent=1))
+        print(f"DAgger round {r}: {rec['labels']} labels, J {rec['J_fixed']:.5g} from the paper's start, random starts "
+              f"median J {rec['J_random_median']:.5g}, success {100 * rec['success_random']:.0f}%  "
+              f"(expert {expert_s:.0f} CPU-s so far)", flush=True)
+    np.savez_compressed(out / "dataset.npz", **{k: np.concatenate(v) for k, v in data.items()})
+    result = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
+              "labels": history[-1]["labels"], "expert_cpu_s": expert_s, "rounds": rounds,
+              "train_wall_s": time.perf_counter() - t_start}
+    (out / "result.json").write_text(json.dumps(result, indent=2))
+    return result

@@ -1,0 +1,77 @@
+"""Statistics for comparing learners and the planner (one module every experiment uses).
+
+Point estimates and intervals that a claim can rest on (Agarwal et al., "Deep RL at the edge of the
+statistical precipice", NeurIPS 2021, and their rliable library): the interquartile mean (IQM) over runs,
+stratified-bootstrap confidence intervals, performance profiles and the probability of improvement, and
+Wilson intervals for success rates. Scores here are normalized J*/J (1 = the planner's optimum, higher is
+better, 0 for a diverged episode), so that tasks with different cost scales can be pooled.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats as _st
+
+
+def iqm(values) -> float:
+    """The interquartile mean: the mean of the middle 50 % (scipy's trim_mean at 25 %)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    if v.size == 0:
+        raise ValueError("iqm of an empty sample")
+    return float(_st.trim_mean(v, 0.25))
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval for a binomial proportion (well-behaved at 0 % and 100 %)."""
+    if n <= 0:
+        raise ValueError(f"n must be >= 1, got {n}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, n={n}], got {successes}")
+    z = _st.norm.ppf(0.5 + confidence / 2)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def normalized_score(J, J_star) -> np.ndarray:
+    """J*/J elementwise (1 at the planner's optimum, → 0 as J grows; 0 where J is not finite or ≤ 0)."""
+    J = np.asarray(J, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.asarray(J_star, dtype=np.float64) / J
+    return np.where(np.isfinite(s) & (J > 0), s, 0.0)
+
+
+def interval_estimates(scores: dict, reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict:
+    """{name: {"iqm", "iqm_low", "iqm_high", "median", "mean"}} from scores {name: array (runs, tasks)},
+    with rliable's stratified bootstrap (tasks are strata) for the IQM interval."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    arrays = {k: np.atleast_2d(np.asarray(v, dtype=np.float64)) for k, v in scores.items()}
+    np.random.seed(seed)  # rliable draws from numpy's global generator
+    point, ci = rly.get_interval_estimates(arrays, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps,
+                                           confidence_interval_size=confidence)
+    return {k: {"iqm": float(point[k][0]), "iqm_low": float(ci[k][0, 0]), "iqm_high": float(ci[k][1, 0]),
+                "median": float(np.median(arrays[k])), "mean": float(np.mean(arrays[k]))} for k in arrays}
+
+
+def probability_of_improvement(x, y, reps: int = 2000, seed: int = 0) -> dict:
+    """P(X > Y) over runs (rliable's Mann-Whitney estimate, averaged over tasks) with a bootstrap interval;
+    x, y arrays (runs, tasks) of normalized scores."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    pair = {"x,y": (np.atleast_2d(np.asarray(x, dtype=np.float64)), np.atleast_2d(np.asarray(y, dtype=np.float64)))}
+    np.random.seed(seed)
+    point, ci = rly.get_interval_estimates(pair, metrics.probability_of_improvement, reps=reps)
+    low, high = np.ravel(ci["x,y"])
+    return {"p": float(np.ravel(point["x,y"])[0]), "low": float(low), "high": float(high)}
+
+
+def performance_profile(scores: dict, taus: np.ndarray) -> dict:
+    """{name: fraction of (run, task) scores > τ for each τ}: the score distribution (rliable's profile
+    without its bootstrap)."""
+    return {k: np.array([(np.asarray(v) > t).mean() for t in taus]) for k, v in scores.items()}

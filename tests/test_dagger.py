@@ -1,0 +1,88 @@
+"""DAgger with BO-DDP as the expert (issue 18.4): the aggregate grows, every label is the planner's action
+from its state (and matches a cold solve), the run directory evaluates like any other learner."""
+import json
+
+import numpy as np
+import pytest
+
+from planners.rl.dagger import dagger, expert_label
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagger")
+    dagger("BODDP-Car-v0", out, rounds=2, episodes_per_round=2, seed=0, env_kwargs={"w_t_over_w_e": 1.0, "horizon": 15},
+           epochs=5, eval_episodes=2, workers=2)
+    return out
+
+
+def test_the_aggregate_grows_every_round_and_the_run_directory_is_complete(run):
+    rounds = json.loads((run / "rounds.json").read_text())
+    assert [r["round"] for r in rounds] == [0, 1, 2] and [r["beta"] for r in rounds] == [1.0, 0.5, 0.25]
+    assert [r["labels"] for r in rounds] == [30, 60, 90]  # 2 episodes × 15 steps per round
+    assert all(b["expert_cpu_s"] > a["expert_cpu_s"] for a, b in zip(rounds, rounds[1:]))
+    for name in ("model.zip", "vecnormalize.pkl", "policy.pt", "config.json", "result.json", "dataset.npz"):
+        assert (run / name).exists(), name
+    data = np.load(run / "dataset.npz")
+    assert data["observations"].shape == (90, 9) and data["actions"].shape == (90, 3)
+    np.testing.assert_array_equal(np.bincount(data["round"]), [30, 30, 30])
+    assert json.loads((run / "result.json").read_text())["labels"] == 90
+
+
+def test_every_label_is_the_planners_action_from_its_state_and_matches_a_cold_solve(run):
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    data = np.load(run / "dataset.npz")
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, horizon=15).unwrapped
+    for i in range(0, 90, 7):
+        state, k, target = data["states"][i], int(data["steps"][i]), data["targets"][i]
+        obs = np.concatenate([state, state - target, [(15 - k) / 15]]).astype(np.float32)
+        np.testing.assert_array_equal(obs, data["observations"][i])  # the label belongs to this observation
+        cold, _ = expert_label(env, state, k, target)  # no warm start
+        assert data["expert_J"][i] == pytest.approx(cold.J, rel=1e-3)
+        low, high = env._low, env._high
+        np.testing.assert_allclose(data["actions_normalized"][i], 2 * (data["actions"][i] - low) / (high - low) - 1,
+                                   atol=1e-6)
+
+
+def test_a_dagger_run_evaluates_like_any_learner(run):
+    from planners.rl.evaluate import evaluate_run
+
+    ev = evaluate_run(run, episodes=2)
+    assert np.isfinite(ev["return_mean"]) and ev["episodes"] == 2
+
+
+def test_dagger_from_the_command_line(tmp_path, capsys):
+    from planners.cli import main
+
+    out = tmp_path / "d"
+    assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--wt-we", "1", "--rounds", "1", "--episodes-per-round",
+                 "1", "--epochs", "2", "--seed", "3", "--out", str(out), "--env-kwarg", "horizon=10"]) == 0
+    assert "dagger: 20 labels" in capsys.readouterr().out and (out / "dataset.npz").exists()
+
+
+def test_evaluate_writes_the_json_report(run, tmp_path, capsys):
+    from planners.cli import main
+
+    path = tmp_path / "ev.json"
+    assert main(["evaluate", str(run), "--episodes", "3", "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    keys = {"episodes", "return_mean", "return_std", "J_median", "J_iqm", "terminal_error_mean", "success_rate"}
+    assert set(report) == {"fixed", "random"} and all(set(v) == keys for v in report.values())
+    assert report["random"]["episodes"] == 3 and report["fixed"]["J_median"] == pytest.approx(-report["fixed"]["return_mean"])
+
+
+def test_statistics_against_known_values():
+    from planners.rl.stats import interval_estimates, iqm, normalized_score, wilson_interval
+
+    assert iqm([1, 2, 3, 4, 5, 6, 7, 100]) == 4.5  # the outlier is trimmed
+    lo, hi = wilson_interval(49, 50)
+    assert lo == pytest.approx(0.8950, abs=1e-4) and hi == pytest.approx(0.9965, abs=1e-4)  # textbook Wilson
+    assert wilson_interval(0, 10)[0] == 0.0
+    np.testing.assert_allclose(normalized_score([7.335, 14.67, np.inf, -1.0], 7.335), [1.0, 0.5, 0.0, 0.0])
+    rng = np.random.default_rng(0)
+    est = interval_estimates({"good": rng.uniform(0.8, 1.0, (10, 2)), "bad": rng.uniform(0.0, 0.2, (10, 2))}, reps=300)
+    assert est["good"]["iqm_low"] <= est["good"]["iqm"] <= est["good"]["iqm_high"]
+    assert est["bad"]["iqm_high"] < est["good"]["iqm_low"]
