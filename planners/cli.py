@@ -337,6 +337,16 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _minari(args) -> int:
+    if not Path(args.source).is_file():
+        return _usage_error(f"no such dataset file {args.source}")
+    from planners.rl.datasets import to_minari
+
+    ds = to_minari(args.source, args.id, args.env, _parse_kwargs(args.env_kwarg), root=args.root)
+    print(f"wrote Minari dataset {args.id}: {ds.total_episodes} episodes, {ds.total_steps} steps")
+    return 0
+
+
 def _compare(args) -> int:
     try:
         from experiments import rl_vs_ddp
@@ -441,6 +451,13 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--json", default=None, metavar="PATH",
                     help="write {fixed, random}: episodes, return mean/std, J median/IQM, terminal error, success rate")
     ev.set_defaults(func=_evaluate)
+    mi = sub.add_parser("minari", help="export demonstrations (bo-ddp demos) or a DAgger dataset.npz as a Minari dataset")
+    mi.add_argument("source", help="the .npz file")
+    mi.add_argument("--id", required=True, help="dataset id, e.g. boddp/car/bo-ddp-demos-v0")
+    mi.add_argument("--env", required=True, help="the env id the data came from")
+    mi.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE")
+    mi.add_argument("--root", default=None, help="datasets directory (default: Minari's, $MINARI_DATASETS_PATH)")
+    mi.set_defaults(func=_minari)
     cmp_ = sub.add_parser("compare", help="the RL-vs-BO-DDP sweep (experiments/rl_vs_ddp.py; options pass through)")
     cmp_.add_argument("rest", nargs=argparse.REMAINDER)
     cmp_.set_defaults(func=_compare)

@@ -86,3 +86,38 @@ def test_statistics_against_known_values():
     est = interval_estimates({"good": rng.uniform(0.8, 1.0, (10, 2)), "bad": rng.uniform(0.0, 0.2, (10, 2))}, reps=300)
     assert est["good"]["iqm_low"] <= est["good"]["iqm"] <= est["good"]["iqm_high"]
     assert est["bad"]["iqm_high"] < est["good"]["iqm_low"]
+
+
+def test_demonstrations_and_dagger_data_export_as_minari_datasets(run, tmp_path, capsys):
+    import gymnasium as gym
+    import minari
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.cli import main
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import collect_demonstrations
+
+    env = gym.make("BODDP-Car-v0", horizon=15, randomize_start=True)
+    demos = tmp_path / "demos.npz"
+    data = collect_demonstrations(env, BODDPPolicy(env), 2, 0, path=str(demos))
+    root = tmp_path / "minari"
+    for source, name in ((demos, "boddp/car/demos-v0"), (run / "dataset.npz", "boddp/car/dagger-v0")):
+        assert main(["minari", str(source), "--id", name, "--env", "BODDP-Car-v0", "--env-kwarg", "horizon=15",
+                     "--root", str(root)]) == 0
+    import os
+
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        demo_ds, dagger_ds = minari.load_dataset("boddp/car/demos-v0"), minari.load_dataset("boddp/car/dagger-v0")
+    finally:
+        os.environ.pop("MINARI_DATASETS_PATH")
+    assert demo_ds.total_episodes == 2 and demo_ds.total_steps == 30
+    ep = next(demo_ds.iterate_episodes())
+    assert ep.observations.shape == (16, 9) and ep.actions.shape == (15, 3)
+    assert ep.rewards.sum() == pytest.approx(data["returns"][0], rel=1e-9) and ep.terminations[-1]
+    assert dagger_ds.total_episodes == 6 and dagger_ds.total_steps == 90
+    dep = next(dagger_ds.iterate_episodes())
+    labels = np.load(run / "dataset.npz")
+    np.testing.assert_allclose(dep.actions, labels["actions"][:15], rtol=1e-6)  # the actions are the planner's labels
+    assert "executed_action" in dep.infos and "expert_J" in dep.infos
+    assert main(["minari", str(tmp_path / "none.npz"), "--id", "x/y-v0", "--env", "BODDP-Car-v0"]) == 2

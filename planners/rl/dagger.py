@@ -10,7 +10,8 @@ or on Ray with backend="ray".
 The run directory has the layout of the other learners (model.zip, vecnormalize.pkl, policy.pt,
 config.json, result.json), so `planners.rl.evaluate.evaluate_run` and `bo-ddp evaluate` work on it, plus
 dataset.npz (the aggregate: observations, physical and normalized actions, the expert's J from each
-state, the float64 states, step indices and targets, episode and round ids) and rounds.json (per round: labels, expert CPU seconds, evaluation).
+state, the float64 states, step indices and targets, the executed actions with their rewards, next
+observations and terminal flags, episode and round ids; `planners.rl.datasets.to_minari` exports it) and rounds.json (per round: labels, expert CPU seconds, evaluation).
 """
 from __future__ import annotations
 
@@ -67,7 +68,7 @@ def labelled_episodes(job: dict) -> list[dict]:
     out = []
     for e in range(job["episodes"]):
         obs, info = env.reset(seed=job["seed0"] + e, options={"randomize_start": True})
-        previous, rows, done = None, [], False
+        previous, rows, rewards, done = None, [], [], False
         while not done:
             label, previous = expert_label(env, info["state"], env.k, env.x_target, previous)
             use_expert = learner is None or rng.random() < job["beta"]
@@ -76,8 +77,9 @@ def labelled_episodes(job: dict) -> list[dict]:
             else:
                 a, _ = learner.predict(obs)
                 action = env._low + 0.5 * (np.asarray(a, dtype=np.float64) + 1.0) * (env._high - env._low)
-            rows.append((obs, label, info["state"], env.k, env.x_target.copy()))
-            obs, _, terminated, truncated, info = env.step(action)
+            rows.append((obs, label, info["state"], env.k, env.x_target.copy(), action))
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(reward)
             done = terminated or truncated
             if not use_expert:
                 previous = None  # the learner left the expert's path: start the next label afresh
@@ -87,6 +89,9 @@ def labelled_episodes(job: dict) -> list[dict]:
                     "actions_normalized": (2.0 * (acts - low) / (high - low) - 1.0).astype(np.float32),
                     "expert_J": np.array([row[1].J for row in rows]), "states": np.array([row[2] for row in rows]),
                     "steps": np.array([row[3] for row in rows]), "targets": np.array([row[4] for row in rows]),
+                    "executed_actions": np.array([row[5] for row in rows]), "rewards": np.array(rewards),
+                    "terminals": np.arange(len(rows)) == len(rows) - 1,
+                    "next_observations": np.array([row[0] for row in rows[1:]] + [obs], dtype=np.float32),
                     "expert_s": float(sum(row[1].solve_time_s for row in rows)),
                     "converged": float(np.mean([row[1].converged for row in rows]))})
     return out
@@ -149,7 +154,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
               "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
-    keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets")
+    keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
+            "executed_actions", "rewards", "terminals", "next_observations")
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
     history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
     seed_base = 1000 * (seed + 1)  # training episode seeds, disjoint from the evaluation seeds
