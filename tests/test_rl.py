@@ -77,3 +77,27 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     saved = json.loads((tmp_path / "rl_robustness.json").read_text())
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
+
+
+def test_rl_zoo3_conf_files_are_generated_from_the_project_hyperparameters():
+    from planners.rl.zoo import ALGOS, ZOO_DIR, conf_text
+
+    for algo in ALGOS:
+        assert (ZOO_DIR / f"{algo}.yml").read_text() == conf_text(algo), f"run python -m planners.rl.zoo ({algo})"
+
+
+def test_rl_zoo3_trains_with_the_project_conf_file(tmp_path):
+    import subprocess
+    import sys
+
+    pytest.importorskip("rl_zoo3", reason="rl-zoo3 is not installed")
+    from planners.rl.zoo import ZOO_DIR
+
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "BODDP-Car-v0", "--gym-packages",
+           "bo_ddp_gym", "--conf-file", str(ZOO_DIR / "ppo.yml"), "-n", "512", "--log-folder", str(tmp_path),
+           "--eval-freq", "-1", "--seed", "0"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    saved = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0.zip"))
+    config = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0/config.yml"))
+    assert saved and config and "NormalizedAction" in config[0].read_text() and "potential" in config[0].read_text()

@@ -195,3 +195,17 @@ def test_the_planner_policy_acts_on_the_native_vector_env_and_through_sb3():
     returns, _ = evaluate_policy(BODDPPolicy(venv, mode="feedback"), venv, n_eval_episodes=6, warn=False,
                                  return_episode_rewards=True)
     np.testing.assert_allclose(returns, expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("env_id", ["BODDP-Car-v0", "BODDP-Quadcopter-v0", "BODDP-CartPole-v0", "BODDP-Task-v0"])
+def test_sb3_env_checker_accepts_the_single_envs(env_id):
+    import warnings
+
+    from stable_baselines3.common.env_checker import check_env
+
+    from bo_ddp_gym.wrappers import make_sb3_env
+
+    kwargs = {"model": bo_ddp_gym.Car()} if env_id == "BODDP-Task-v0" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # SB3's checker reports problems as warnings: none may appear
+        check_env(make_sb3_env(env_id, **kwargs), warn=True)
