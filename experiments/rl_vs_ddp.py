@@ -126,7 +126,9 @@ def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
             import ray
         except ImportError:
             raise SystemExit("--backend ray needs the optional extra: pip install -e '.[ray]'") from None
-        ray.init(ignore_reinit_error=True)
+        if not ray.is_initialized():  # a local instance unless RAY_ADDRESS points at a cluster
+            ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else max(workers, 1), include_dashboard=False,
+                     log_to_driver=False)
         remote = ray.remote(num_cpus=1)(run_one)
         return ray.get([remote.remote(j) for j in jobs])
     if workers <= 1:

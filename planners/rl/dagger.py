@@ -101,8 +101,11 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
     if backend == "ray":
         import ray
 
-        if not ray.is_initialized():
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        if not ray.is_initialized():  # a local instance unless RAY_ADDRESS points at a cluster
+            import os
+
+            ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else max(workers, 1), include_dashboard=False,
+                     log_to_driver=False)
         remote = ray.remote(labelled_episodes)
         results = ray.get([remote.remote(j) for j in jobs])
     elif backend == "local" and workers > 1:
