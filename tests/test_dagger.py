@@ -121,3 +121,18 @@ def test_demonstrations_and_dagger_data_export_as_minari_datasets(run, tmp_path,
     np.testing.assert_allclose(dep.actions, labels["actions"][:15], rtol=1e-6)  # the actions are the planner's labels
     assert "executed_action" in dep.infos and "expert_J" in dep.infos
     assert main(["minari", str(tmp_path / "none.npz"), "--id", "x/y-v0", "--env", "BODDP-Car-v0"]) == 2
+
+
+def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
+    from experiments import dagger_study
+
+    summary = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])
+    out = tmp_path / "car-1"
+    assert (out / "study.md").exists() and (out / "rounds.png").read_bytes()[:4] == b"\x89PNG"
+    assert summary["seeds"] == [0, 1] and len(summary["J_fixed"]) == 2
+    r = summary["score"]["random"]
+    assert 0 <= r["iqm_low"] <= r["iqm"] <= r["iqm_high"] <= 1
+    lo, hi = summary["success_random_wilson95"]
+    assert 0 <= lo <= summary["success_random"] <= hi <= 1
+    again = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])  # restart: nothing re-trained
+    assert again["J_fixed"] == summary["J_fixed"]

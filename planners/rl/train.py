@@ -130,10 +130,13 @@ def predicted_actions(model, algo: str, x):
 
 
 def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs: int, lr: float, seed: int,
-               batch: int = 256) -> tuple:
+               batch: int = 256, decay: bool = True) -> tuple:
     """Regress the policy's deterministic action on `acts` (normalized, (M, m+1)) at `obs` (raw, (M, d)):
     the observation statistics of `venv` (VecNormalize) are set to the data's own, frozen; Adam on the mean
-    squared error. Returns (network, per-epoch last-batch losses). Used by BC and by every DAgger round."""
+    squared error, its learning rate annealed from `lr` to 0 over the fit (cosine) when `decay`, so that the
+    weights end at a minimum of the data's loss rather than wherever the last minibatches left them
+    (measured: without it DAgger's J from the paper's start jumped by ~15 % between rounds). Returns
+    (network, per-epoch last-batch losses). Used by BC and by every DAgger round."""
     import torch
 
     venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
@@ -141,6 +144,8 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
     y = torch.as_tensor(np.clip(acts, -1, 1), dtype=torch.float32)
     net = policy_network(model, algo)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    steps = epochs * ((len(x) + batch - 1) // batch)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1)) if decay else None
     losses = []
     rng = np.random.default_rng(seed)
     for _ in range(epochs):
@@ -151,6 +156,8 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
             opt.zero_grad()
             loss.backward()
             opt.step()
+            if sched is not None:
+                sched.step()
         losses.append(loss.item())
     return net, losses
 

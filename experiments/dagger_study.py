@@ -1,0 +1,172 @@
+"""DAgger with BO-DDP as the expert on a headline cell, over training seeds, reported with rliable (issue 18).
+
+    python experiments/dagger_study.py [--system car] [--seeds 10] [--workers 2] [--out results/dagger]
+
+Each training seed is a restartable run directory (a finished seed is skipped). Every seed's final policy
+is evaluated on the paper's start and on the same 50 random starts (common random numbers: env seeds
+60000 + i), and the planner is solved from each of those starts for its J*; the normalized score is
+J*/J per start (1 = the planner's optimum). Writes study.json, study.md and rounds.png (J against labels
+and against expert CPU-seconds, per seed, with BO-DDP's J as the reference line).
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+CELLS = {"car": ("BODDP-Car-v0", 1.0), "quadcopter": ("BODDP-Quadcopter-v0", 199.0)}
+SETTINGS = {"rounds": 8, "episodes_per_round": 20, "initial_episodes": 50, "epochs": 100, "net_arch": [256, 256],
+            "beta": 0.5}
+EVAL_RANDOM, N_RANDOM, EVAL_FIXED = 60_000, 50, 50_000
+
+
+def reference(env_id: str, ratio: float, out: Path) -> dict:
+    """BO-DDP's J from the paper's start and from each common random start (cached in reference.json)."""
+    path = out / "reference.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make(env_id, w_t_over_w_e=ratio)
+    policy = BODDPPolicy(env, mode="open_loop")
+    fixed = rollout(env, policy, seed=EVAL_FIXED)
+    rand = [rollout(env, policy, seed=EVAL_RANDOM + i, options={"randomize_start": True}) for i in range(N_RANDOM)]
+    ref = {"J_fixed": -fixed.episode_return, "J_random": [-t.episode_return for t in rand],
+           "terminal_error_random": [t.terminal_error for t in rand]}
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(ref, indent=1))
+    return ref
+
+
+def evaluate_seed(run_dir: Path) -> dict:
+    from planners.rl.evaluate import evaluate_run
+
+    path = run_dir / "final_eval.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    fixed = evaluate_run(run_dir, episodes=1, seed=EVAL_FIXED)
+    rand = [evaluate_run(run_dir, episodes=1, seed=EVAL_RANDOM + i, randomize_start=True) for i in range(N_RANDOM)]
+    ev = {"J_fixed": -fixed["return_mean"], "terminal_error_fixed": fixed["terminal_error_mean"],
+          "J_random": [-r["return_mean"] for r in rand], "terminal_error_random": [r["terminal_error_mean"] for r in rand],
+          "inference_ms_per_step": fixed["inference_ms_per_step"]}
+    path.write_text(json.dumps(ev, indent=1))
+    return ev
+
+
+def summarize(runs: dict, ref: dict, tol: float = 0.1) -> dict:
+    from planners.rl.stats import interval_estimates, iqm, normalized_score, wilson_interval
+
+    seeds = sorted(runs)
+    J_fixed = np.array([runs[s]["J_fixed"] for s in seeds])
+    scores_random = np.array([normalized_score(runs[s]["J_random"], ref["J_random"]) for s in seeds])  # (seeds, starts)
+    scores_fixed = normalized_score(J_fixed, ref["J_fixed"])[:, None]
+    est = interval_estimates({"fixed": scores_fixed, "random": scores_random})
+    successes = int(sum(np.sum(np.array(runs[s]["terminal_error_random"]) < tol) for s in seeds))
+    n = len(seeds) * N_RANDOM
+    lo, hi = wilson_interval(successes, n)
+    return {"seeds": seeds, "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),
+            "gap_fixed_iqm": iqm(J_fixed) / ref["J_fixed"] - 1, "score": est,
+            "success_random": successes / n, "success_random_wilson95": [lo, hi],
+            "planner_success_random": float(np.mean(np.array(ref["terminal_error_random"]) < tol))}
+
+
+def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, settings: dict) -> None:
+    from planners.plotting import pyplot, save_figure
+
+    s = summary
+    f, r = s["score"]["fixed"], s["score"]["random"]
+    lines = [f"DAgger with BO-DDP labels, {system} at w_t/w_e = {ratio:g}, {len(s['seeds'])} training seeds "
+             f"(settings: {json.dumps(settings)}).", "",
+             "| measure | value |", "|---|---|",
+             f"| J from the paper's start: IQM over seeds (BO-DDP J*) | {s['J_fixed_iqm']:.4f} ({s['J_star_fixed']:.4f}), "
+             f"gap {100 * s['gap_fixed_iqm']:+.2f} % |",
+             f"| J per seed | {', '.join(f'{j:.4f}' for j in s['J_fixed'])} |",
+             f"| normalized score J*/J, paper's start: IQM [95 % CI] | {f['iqm']:.4f} [{f['iqm_low']:.4f}, {f['iqm_high']:.4f}] |",
+             f"| normalized score J*/J, {N_RANDOM} common random starts: IQM [95 % CI] | {r['iqm']:.4f} "
+             f"[{r['iqm_low']:.4f}, {r['iqm_high']:.4f}] |",
+             f"| success (terminal error < 0.1) over the random starts [Wilson 95 %] | {100 * s['success_random']:.1f} % "
+             f"[{100 * s['success_random_wilson95'][0]:.1f}, {100 * s['success_random_wilson95'][1]:.1f}] "
+             f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |"]
+    (out / "study.md").write_text("\n".join(lines) + "\n")
+    (out / "study.json").write_text(json.dumps(summary, indent=1))
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for seed in s["seeds"]:
+        rounds = json.loads((runs_dir / f"seed_{seed}" / "rounds.json").read_text())
+        J = [rec["J_fixed"] for rec in rounds]
+        axes[0].plot([rec["labels"] for rec in rounds], J, "o-", ms=3, alpha=0.7)
+        axes[1].plot([rec["expert_cpu_s"] for rec in rounds], J, "o-", ms=3, alpha=0.7)
+    for ax, label in zip(axes, ("planner labels (aggregate size)", "expert CPU-seconds")):
+        ax.axhline(s["J_star_fixed"], color="k", ls="--", lw=1, label="BO-DDP J*")
+        ax.set_yscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("J from the paper's start")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}: each line one training seed")
+    save_figure(fig, out / "rounds.png")
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", choices=list(CELLS), default="car")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--workers", type=int, default=2, help="labelling worker processes per run")
+    parser.add_argument("--backend", choices=["local", "ray"], default="local")
+    parser.add_argument("--quick", action="store_true", help="2 rounds of 2 episodes, N = 15, 2 seeds (the tests)")
+    parser.add_argument("--out", type=Path, default=Path("results/dagger"))
+    args = parser.parse_args(argv)
+    from planners.rl.dagger import dagger
+
+    env_id, ratio = CELLS[args.system]
+    settings = dict(SETTINGS)
+    env_kwargs = {"w_t_over_w_e": ratio}
+    if args.quick:
+        global N_RANDOM
+        N_RANDOM = 3
+        settings.update(rounds=1, episodes_per_round=2, initial_episodes=2, epochs=3, net_arch=[32, 32])
+        env_kwargs["horizon"] = 15
+        args.seeds = min(args.seeds, 2)
+    out = args.out / f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+    runs = {}
+    for seed in range(args.seeds):
+        run_dir = out / f"seed_{seed}"
+        if not (run_dir / "result.json").exists():
+            dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
+                   workers=args.workers, backend=args.backend, **settings)
+        runs[seed] = evaluate_seed(run_dir)
+        print(f"seed {seed}: J {runs[seed]['J_fixed']:.5g}", flush=True)
+    ref = reference(env_id, ratio, out) if not args.quick else _quick_reference(env_id, env_kwargs, out)
+    summary = summarize(runs, ref)
+    summary["settings"] = settings
+    write(summary, out, args.system, ratio, out, settings)
+    print((out / "study.md").read_text())
+    return summary
+
+
+def _quick_reference(env_id: str, env_kwargs: dict, out: Path) -> dict:
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make(env_id, **env_kwargs)
+    policy = BODDPPolicy(env, mode="open_loop")
+    rand = [rollout(env, policy, seed=EVAL_RANDOM + i, options={"randomize_start": True}) for i in range(N_RANDOM)]
+    return {"J_fixed": -rollout(env, policy, seed=EVAL_FIXED).episode_return,
+            "J_random": [-t.episode_return for t in rand], "terminal_error_random": [t.terminal_error for t in rand]}
+
+
+if __name__ == "__main__":
+    main()
