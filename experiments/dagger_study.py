@@ -125,6 +125,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--quick", action="store_true", help="2 rounds of 2 episodes, N = 15, 2 seeds (the tests)")
     parser.add_argument("--out", type=Path, default=Path("results/dagger"))
+    parser.add_argument("--summarize", action="store_true", help="only evaluate and report the seeds that have finished")
     args = parser.parse_args(argv)
     from planners.rl.dagger import dagger
 
@@ -141,6 +142,8 @@ def main(argv=None) -> dict:
     runs = {}
     for seed in range(args.seeds):
         run_dir = out / f"seed_{seed}"
+        if args.summarize and not (run_dir / "result.json").exists():
+            continue
         if not (run_dir / "result.json").exists():
             dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
                    workers=args.workers, backend=args.backend, **settings)

@@ -111,9 +111,12 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS))
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("results/rl_defaults"))
+    parser.add_argument("--summarize", action="store_true", help="only tabulate the runs that have finished")
     args = parser.parse_args(argv)
     jobs = [{"config": c, "seed": s, "steps": args.steps, "dir": str(args.out / slug(c) / f"seed{s}")}
             for s in args.seeds for c in args.configs]
+    if args.summarize:
+        jobs = [j for j in jobs if (Path(j["dir"]) / "eval.json").exists()]
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as pool:
             records = list(pool.map(run, jobs))

@@ -101,3 +101,16 @@ def test_rl_zoo3_trains_with_the_project_conf_file(tmp_path):
     saved = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0.zip"))
     config = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0/config.yml"))
     assert saved and config and "NormalizedAction" in config[0].read_text() and "potential" in config[0].read_text()
+
+
+def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
+    pytest.importorskip("optuna", reason="optuna is not installed")
+    from experiments import tune
+
+    args = ["--quick", "--trials", "2", "--steps", "512", "--out", str(tmp_path)]
+    study = tune.main(args)
+    assert len(study.trials) == 2
+    record = json.loads((tmp_path / "search.json").read_text())
+    assert len(record["trials"]) == 2 and record["best"]["J"] > 0
+    assert (tmp_path / "search.csv").read_text().count("\n") == 3 and (tmp_path / "search.png").exists()
+    assert len(tune.main(args).trials) == 2  # restarted: the finished trials are not run again

@@ -43,11 +43,12 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
 def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0, env_kwargs: dict | None = None,
           eval_freq: int | None = None, n_eval_episodes: int = 5, init_from: str | Path | None = None,
           demos: str | Path | None = None, progress_bar: bool = False, tensorboard: bool = False,
-          checkpoint_freq: int | None = None, hyperparams: dict | None = None) -> dict:
+          checkpoint_freq: int | None = None, hyperparams: dict | None = None, after_eval=None) -> dict:
     """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
     `demos` seeds the replay buffer); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
     "learning_rate": "lin_3e-4", "normalize": {"clip_reward": 1e9}}). Returns the result dict also
-    written to result.json."""
+    written to result.json. `after_eval`: an SB3 callback run after every evaluation (its parent's
+    last_mean_reward is the unshaped return from the paper's start); returning False stops training."""
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
     if algo not in ALGOS:
@@ -69,7 +70,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         _seed_replay_buffer(model, Path(demos))
     freq = eval_freq or max(timesteps // 10, 1000)
     callbacks = [EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
-                              log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0)]
+                              log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0,
+                              callback_after_eval=after_eval)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
     t0 = time.perf_counter()

@@ -1,0 +1,139 @@
+"""Hyperparameter search with a stated budget (issue 18.2): Optuna TPE with median pruning, training seeds only.
+
+    python experiments/tune.py --algo ppo --env BODDP-Car-v0 --ratio 1 --trials 40 --steps 300000 \
+        [--out results/tuning] [--storage sqlite:///results/tuning/ppo-car.db]
+
+Each trial trains one agent (training seed 0) for --steps env steps on the native vector env, reporting
+J from the paper's start (unshaped, evaluated by the training run's own evaluation env, never on the
+comparison's evaluation seeds) at 5 points so that the median pruner can stop weak trials early. The objective is log J (J spans
+orders of magnitude). The study is restartable through its storage (a finished trial is never re-run).
+Writes search.json and search.csv (every trial: parameters, J, state) and search.png (J per trial, best so
+far); the best parameters are printed in the YAML format of planners/rl/hyperparams/*.yml.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+
+QUICK = {"n_envs": 2, "n_steps": 64, "batch_size": 64}  # --quick: a tiny rollout, so the tests take seconds
+
+
+def sample(trial, algo: str, quick: bool = False) -> tuple[dict, dict]:
+    """(hyperparameter overrides, env keyword overrides) of one trial."""
+    env = {"reward_shaping": trial.suggest_categorical("reward_shaping", ["none", "potential"])}
+    env["reward_shaping"] = None if env["reward_shaping"] == "none" else env["reward_shaping"]
+    clip = trial.suggest_categorical("clip_reward", [10.0, 1e9])
+    width = trial.suggest_categorical("width", [64, 128, 256])
+    lr = trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True)
+    hp: dict = {"normalize": {"clip_reward": clip}}
+    if algo == "ppo":
+        hp |= {"n_envs": trial.suggest_categorical("n_envs", [4, 8, 16]),
+               "n_steps": trial.suggest_categorical("n_steps", [256, 512, 1024, 2048]),
+               "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
+               "n_epochs": trial.suggest_categorical("n_epochs", [5, 10, 20]),
+               "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98, 1.0]),
+               "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-2, log=True),
+               "learning_rate": f"lin_{lr}" if trial.suggest_categorical("lr_schedule", ["lin", "const"]) == "lin" else lr,
+               "policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [width, width]}}}
+        if quick:
+            hp |= QUICK
+    else:
+        hp |= {"learning_rate": lr, "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
+               "learning_starts": trial.suggest_categorical("learning_starts", [100, 1000, 5000]),
+               "tau": trial.suggest_categorical("tau", [0.005, 0.02]),
+               "policy_kwargs": {"net_arch": [width, width]}}
+    return hp, env
+
+
+def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path, quick: bool = False) -> float:
+    """Train one trial, reporting log J after each of 5 evaluations (the median pruner may stop it)."""
+    import optuna
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from planners.rl.train import train
+
+    hp, env = sample(trial, algo, quick)
+    if quick:
+        env["horizon"] = 20
+    reports: list[float] = []
+
+    class Report(BaseCallback):
+        def _on_step(self) -> bool:
+            J = -float(self.parent.last_mean_reward)
+            reports.append(math.log(max(J, 1e-12)))
+            trial.report(reports[-1], step=len(reports))
+            return not trial.should_prune()
+
+    train(algo, env_id, out / "trials" / f"trial_{trial.number}", steps, seed=0,
+          env_kwargs={"w_t_over_w_e": ratio, **env}, hyperparams=hp, eval_freq=max(steps // 5, 1),
+          n_eval_episodes=1, after_eval=Report())
+    if trial.should_prune():
+        raise optuna.TrialPruned()
+    return reports[-1]
+
+
+def write(study, out: Path) -> None:
+    from planners.plotting import pyplot, save_figure
+
+    rows = [{"number": t.number, "state": t.state.name, "J": math.exp(t.value) if t.value is not None else None,
+             "params": t.params} for t in study.trials]
+    (out / "search.json").write_text(json.dumps({"best": rows[study.best_trial.number] if study.best_trial else None,
+                                                 "trials": rows}, indent=1, default=str))
+    keys = sorted({k for r in rows for k in r["params"]})
+    lines = [",".join(["number", "state", "J"] + keys)]
+    lines += [",".join([str(r["number"]), r["state"], "" if r["J"] is None else f"{r['J']:.6g}"]
+                       + [str(r["params"].get(k, "")) for k in keys]) for r in rows]
+    (out / "search.csv").write_text("\n".join(lines) + "\n")
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    done = [r for r in rows if r["J"] is not None]
+    ax.semilogy([r["number"] for r in done], [r["J"] for r in done], "o", label="completed trial")
+    best = np.minimum.accumulate([r["J"] for r in done]) if done else []
+    ax.semilogy([r["number"] for r in done], best, "-", label="best so far")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("J from the paper's start (tuning seed)")
+    ax.legend()
+    save_figure(fig, out / "search.png")
+
+
+def main(argv=None):
+    import optuna
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", choices=["ppo", "sac", "td3"], default="ppo")
+    parser.add_argument("--env", default="BODDP-Car-v0")
+    parser.add_argument("--ratio", type=float, default=1.0)
+    parser.add_argument("--trials", type=int, default=40)
+    parser.add_argument("--steps", type=int, default=300_000, help="env steps per trial")
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--storage", default=None, help="an Optuna storage URL (default: sqlite in --out)")
+    parser.add_argument("--quick", action="store_true", help="tiny rollouts and N = 20 (what the tests run)")
+    args = parser.parse_args(argv)
+    system = "car" if "Car" in args.env else "quadcopter"
+    out = args.out or Path("results/tuning") / f"{args.algo}-{system}-{args.ratio:g}"
+    out.mkdir(parents=True, exist_ok=True)
+    storage = args.storage or f"sqlite:///{out / 'study.db'}"
+    study = optuna.create_study(study_name=out.name, storage=storage, load_if_exists=True, direction="minimize",
+                                sampler=optuna.samplers.TPESampler(seed=0),
+                                pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=1))
+    remaining = args.trials - len([t for t in study.trials if t.state.is_finished()])
+    if remaining > 0:
+        study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick),
+                       n_trials=remaining)
+    write(study, out)
+    print(f"best J {math.exp(study.best_value):.5g} with {json.dumps(study.best_params)}")
+    return study
+
+
+if __name__ == "__main__":
+    main()
