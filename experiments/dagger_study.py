@@ -64,8 +64,8 @@ def evaluate_seed(run_dir: Path) -> dict:
     return ev
 
 
-def summarize(runs: dict, ref: dict, tol: float = 0.1) -> dict:
-    from planners.rl.stats import interval_estimates, iqm, normalized_score, wilson_interval
+def summarize(runs: dict, ref: dict, tol: float = 0.1, runs_dir: Path | None = None) -> dict:
+    from planners.rl.stats import interval_estimates, iqm, normalized_score, plateau, wilson_interval
 
     seeds = sorted(runs)
     J_fixed = np.array([runs[s]["J_fixed"] for s in seeds])
@@ -75,7 +75,11 @@ def summarize(runs: dict, ref: dict, tol: float = 0.1) -> dict:
     successes = int(sum(np.sum(np.array(runs[s]["terminal_error_random"]) < tol) for s in seeds))
     n = len(seeds) * N_RANDOM
     lo, hi = wilson_interval(successes, n)
-    return {"seeds": seeds, "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),
+    flat = []
+    for s in seeds if runs_dir is not None else []:
+        rounds = json.loads((runs_dir / f"seed_{s}" / "rounds.json").read_text())
+        flat.append(plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"])
+    return {"seeds": seeds, "flat_seeds": flat, "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),
             "gap_fixed_iqm": iqm(J_fixed) / ref["J_fixed"] - 1, "score": est,
             "success_random": successes / n, "success_random_wilson95": [lo, hi],
             "planner_success_random": float(np.mean(np.array(ref["terminal_error_random"]) < tol))}
@@ -97,7 +101,9 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
              f"[{r['iqm_low']:.4f}, {r['iqm_high']:.4f}] |",
              f"| success (terminal error < 0.1) over the random starts [Wilson 95 %] | {100 * s['success_random']:.1f} % "
              f"[{100 * s['success_random_wilson95'][0]:.1f}, {100 * s['success_random_wilson95'][1]:.1f}] "
-             f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |"]
+             f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |",
+             f"| learning curve flat at the end (J within 2 % over the last 20 % of labels) | "
+             f"{sum(s['flat_seeds'])} of {len(s['flat_seeds'])} seeds |"]
     (out / "study.md").write_text("\n".join(lines) + "\n")
     (out / "study.json").write_text(json.dumps(summary, indent=1))
     plt = pyplot()
@@ -150,7 +156,7 @@ def main(argv=None) -> dict:
         runs[seed] = evaluate_seed(run_dir)
         print(f"seed {seed}: J {runs[seed]['J_fixed']:.5g}", flush=True)
     ref = reference(env_id, ratio, out) if not args.quick else _quick_reference(env_id, env_kwargs, out)
-    summary = summarize(runs, ref)
+    summary = summarize(runs, ref, runs_dir=out)
     summary["settings"] = settings
     write(summary, out, args.system, ratio, out, settings)
     print((out / "study.md").read_text())

@@ -68,6 +68,8 @@ def reference_J() -> float:
 
 
 def write(records: list[dict], out: Path, J_star: float) -> None:
+    from planners.rl.stats import plateau
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,17 +78,25 @@ def write(records: list[dict], out: Path, J_star: float) -> None:
     lines = [f"PPO on {ENV_ID}, w_t/w_e = {RATIO:g}, {records[0]['steps']:,} env steps per run; BO-DDP J* = "
              f"{J_star:.4f}. J from the paper's start (median over seeds, each seed's value), the median J over "
              f"{N_RANDOM} random starts and the success rate (terminal error < 0.1) there.", "",
-             "| configuration | seeds | J, paper's start: median (per seed) | J / J* | random starts: median J | success |",
-             "|---|---|---|---|---|---|"]
+             "| configuration | seeds | J, paper's start: median (per seed) | J / J* | random starts: median J | success "
+             "| curve flat at the end (seeds) |",
+             "|---|---|---|---|---|---|---|"]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for config in CONFIGS:
         rows = [r for r in records if r["config"] == config]
         if not rows:
             continue
         J = np.array([r["J_fixed"] for r in rows])
+        flats = []
+        for r in rows:
+            path = out / slug(config) / f"seed{r['seed']}" / "evaluations.npz"
+            if path.exists():
+                ev = np.load(path)
+                flats.append(plateau(ev["timesteps"], -ev["results"].mean(axis=1))["flat"])
         lines.append(f"| {config} | {len(rows)} | {np.median(J):.4g} ({', '.join(f'{j:.3g}' for j in J)}) | "
                      f"{np.median(J) / J_star:.3g} | {np.median([r['J_random_median'] for r in rows]):.4g} | "
-                     f"{100 * np.mean([r['success_random'] for r in rows]):.0f} % |")
+                     f"{100 * np.mean([r['success_random'] for r in rows]):.0f} % | "
+                     f"{sum(flats)} of {len(flats)} |")
         for i, r in enumerate(rows):
             path = out / slug(config) / f"seed{r['seed']}" / "evaluations.npz"
             if path.exists():

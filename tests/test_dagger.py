@@ -136,3 +136,14 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert 0 <= lo <= summary["success_random"] <= hi <= 1
     again = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])  # restart: nothing re-trained
     assert again["J_fixed"] == summary["J_fixed"]
+
+
+def test_the_plateau_criterion():
+    from planners.rl.stats import plateau
+
+    t = np.linspace(1e5, 1e6, 10)
+    flat = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.15, 10.05, 10.0])   # tail 10.15, 10.05, 10.0: 1.5 %
+    assert flat["flat"] and flat["spread"] == pytest.approx(0.015)
+    assert not plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.5, 10.0, 9.0])["flat"]   # still improving
+    oscillating = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.0, 8.0, 10.0])
+    assert not oscillating["flat"] and oscillating["best_in_tail"] == 8.0 and oscillating["spread"] == pytest.approx(0.2)
