@@ -114,3 +114,11 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     assert len(record["trials"]) == 2 and record["best"]["J"] > 0
     assert (tmp_path / "search.csv").read_text().count("\n") == 3 and (tmp_path / "search.png").exists()
     assert len(tune.main(args).trials) == 2  # restarted: the finished trials are not run again
+
+
+def test_an_algorithm_entry_can_override_the_env_section():
+    from planners.rl.setup import load_hyperparams
+
+    hp, env = load_hyperparams("BODDP-Car-v0", "ppo")
+    assert env["reward_shaping"] is None and env["randomize_start"] is True and "env_kwargs" not in hp
+    assert load_hyperparams("BODDP-Car-v0", "sac")[1]["reward_shaping"] == "potential"

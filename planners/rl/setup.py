@@ -11,14 +11,17 @@ ALGOS = ("ppo", "sac", "td3")
 
 
 def load_hyperparams(env_id: str, algo: str) -> tuple[dict, dict]:
-    """(algorithm hyperparameters, env settings) for env_id from hyperparams/<env_id>.yml."""
+    """(algorithm hyperparameters, env settings) for env_id from hyperparams/<env_id>.yml: the file's `env`
+    section, overridden by the algorithm entry's own `env_kwargs` (as rl-zoo3 spells it)."""
     path = HYPERPARAMS_DIR / f"{env_id}.yml"
     if not path.exists():
         raise ValueError(f"no hyperparameters for {env_id!r} (looked for {path})")
     data = yaml.safe_load(path.read_text())
     if algo not in data:
         raise ValueError(f"no {algo!r} entry in {path}; entries: {sorted(k for k in data if k != 'env')}")
-    return copy.deepcopy(data[algo]), copy.deepcopy(data.get("env", {}))
+    hp = copy.deepcopy(data[algo])
+    env = {**copy.deepcopy(data.get("env", {})), **hp.pop("env_kwargs", {})}
+    return hp, env
 
 
 def schedule(value):

@@ -8,6 +8,13 @@
 # - normalize: VecNormalize on observations and rewards (rewards span 1e-3 … 1e4 here).
 # - randomize_start: train on the randomized start distribution, evaluate on disjoint seeds.
 ppo:
+  # Measured 2026-12-16 (experiments/rl_defaults.py, results/rl_defaults: 1M env steps, training seeds 0 and
+  # 1, w_t/w_e = 1): without the potential shaping J from the paper's start is 28.9 / 29.7 against 58.6 /
+  # 57.9 with it (success over 50 random starts 90 / 88 % against 64 / 58 %), so PPO trains unshaped. With
+  # shaping, VecNormalize divides by a return std ~9x larger and the last-metre signal drowns. 8 envs x 1024
+  # steps, batch 512, lr 3e-4 -> 0 and a 256x256 value net were not reliably better at this budget (24.4 and
+  # 131 on the two seeds; 24.0 and 49.3 without reward clipping): kept as measured, not adopted.
+  env_kwargs: {reward_shaping: null}
   n_envs: 4
   policy: MlpPolicy
   n_steps: 512

@@ -16,7 +16,7 @@ BODDP-Car-v0:
   env_wrapper:
   - bo_ddp_gym.wrappers.NormalizedAction
   env_kwargs:
-    reward_shaping: potential
+    reward_shaping: null
     randomize_start: true
 BODDP-Quadcopter-v0:
   n_timesteps: 1000000.0
