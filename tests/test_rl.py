@@ -100,7 +100,8 @@ def test_rl_zoo3_trains_with_the_project_conf_file(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     saved = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0.zip"))
     config = list(tmp_path.glob("ppo/BODDP-Car-v0_*/BODDP-Car-v0/config.yml"))
-    assert saved and config and "NormalizedAction" in config[0].read_text() and "potential" in config[0].read_text()
+    text = config[0].read_text()
+    assert saved and config and "NormalizedAction" in text and "reward_shaping" in text and "randomize_start" in text
 
 
 def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
