@@ -14,6 +14,8 @@ import json
 import math
 import re
 import sys
+
+import numpy as np
 from pathlib import Path
 from typing import Callable
 
@@ -102,6 +104,58 @@ def best_learners(results: Path, system: str, folder: str) -> str:
     return "Learned contenders by mean J from the fixed start, best first:\n\n" + "\n".join(out) + "\n"
 
 
+def _fmt_ratio(r: float) -> str:
+    return "∞" if math.isinf(r) else _sig(r, 3)
+
+
+def headline_optimality(results: Path) -> str:
+    """One row per (system, ratio): the paper's J-equivalent points, IPOPT's and BO-DDP's J, the gap and time."""
+    lines = ["| system | w_t/w_e | IPOPT J | BO-DDP J | gap to IPOPT | converged | BO-DDP [s] | IPOPT [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, folder in (("car", "car"), ("quadcopter", "quad")):
+        for row in _json(results / folder / "solve.json"):
+            b, n = row["bo_ddp"], row["nlp"]
+            lines.append(f"| {name} | {_fmt_ratio(row['ratio'])} | {n['J']:.6g} | {b['J']:.6g} | {b['gap']:+.1e} | "
+                         f"{'yes' if b['converged'] else 'no'} | {b['solve_time_s']:.3f} | {n['solve_time_s']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def headline_speed(results: Path) -> str:
+    """Table I's two main contenders and the env throughput."""
+    t = _json(results / "paper" / "table1.json")["rows"]
+    ours, jax = t["Taylor, compiled C (ours)"], t["RK4 + jax.jit(vmap(jacfwd(jacfwd)))"]
+    envs = _json(results / "env_step.json")["envs"]
+    lines = ["| what | ours | reference | ratio |", "|---|---|---|---|",
+             f"| F, F_z, F_zz along a quadcopter trajectory (Table I, N = 200) | {1e3 * ours['median_s']:.2f} ms "
+             f"(Taylor, C) | {1e3 * jax['median_s']:.2f} ms (RK4 + jitted JAX) | {jax['median_s'] / ours['median_s']:.1f}× |"]
+    for env_id, r in envs.items():
+        lines.append(f"| {env_id} env steps/s | {r['native_1024']:,.0f} (native vector env, K = 1024) | "
+                     f"{r['single_raw']:,.0f} (one env) | {r['native_1024_over_single']:.0f}× |")
+    return "\n".join(lines) + "\n"
+
+
+def headline_rl(results: Path) -> str:
+    """The DAgger study's headline and the best PPO configuration of the defaults study."""
+    s = _json(results / "dagger" / "car-1" / "study.json")
+    r = s["score"]["random"]
+    d = _json(results / "rl_defaults" / "defaults.json")
+    by_config: dict = {}
+    for run in d["runs"]:
+        by_config.setdefault(run["config"], []).append(run)
+    best = min(by_config, key=lambda c: float(np.median([x["J_fixed"] for x in by_config[c]])))
+    runs = by_config[best]
+    J = float(np.median([x["J_fixed"] for x in runs]))
+    lines = ["| car, w_t/w_e = 1 | J from the paper's start | J*/J over 50 random starts (IQM [95 % CI]) | success |",
+             "|---|---|---|---|",
+             f"| BO-DDP (the planner) | {s['J_star_fixed']:.4f} | 1 | {100 * s['planner_success_random']:.0f} % |",
+             f"| DAgger, BO-DDP labels ({len(s['seeds'])} seeds) | {s['J_fixed_iqm']:.4f} (IQM, "
+             f"{100 * s['gap_fixed_iqm']:+.2f} %) | {r['iqm']:.3f} [{r['iqm_low']:.3f}, {r['iqm_high']:.3f}] | "
+             f"{100 * s['success_random']:.0f} % |",
+             f"| PPO, best defaults so far ({len(runs)} seeds, {runs[0]['steps']:,} steps: {best}) | {J:.4g} (median) | – | "
+             f"{100 * float(np.mean([x['success_random'] for x in runs])):.0f} % |"]
+    return "\n".join(lines) + "\n"
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
     "table3": lambda r: _md(r / "quad" / "solve.md", drop_title=True),
@@ -111,6 +165,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "stopping": stopping_ablation,
     "robustness": lambda r: _md(r / "robustness" / "robustness.md"),
     "envstep": lambda r: _md(r / "env_step.md"),
+    "rl-defaults": lambda r: _md(r / "rl_defaults" / "defaults.md"),
+    "dagger-car": lambda r: _md(r / "dagger" / "car-1" / "study.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
     "rl-best": lambda r: best_learners(r, "car", "rl"),
     "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),
@@ -125,7 +181,31 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
                              "N/2 solve with each step split in two, or from the neighbouring ratio):\n\n"
                            + _md(r / "paper" / "beyond.md"),
     "warm-horizon": warm_horizon_summary,
+    "headline-optimality": headline_optimality,
+    "headline-speed": headline_speed,
+    "headline-rl": headline_rl,
 }
+
+# figures the docs show, copied from the result files that experiments write (docs/ must be self-contained
+# for `mkdocs build --strict`); `python -m experiments.blocks` refreshes them, tests/test_blocks.py checks them
+FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png",
+           "docs/img/rl_defaults_learning_curves.png": "results/rl_defaults/learning_curves.png",
+           "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
+           "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png"}
+
+
+def sync_figures(root: Path = ROOT) -> list[str]:
+    """Copy every figure of FIGURES whose source differs; returns the copied destinations."""
+    import shutil
+
+    copied = []
+    for dest, source in FIGURES.items():
+        d, s_ = root / dest, root / source
+        if s_.exists() and (not d.exists() or d.read_bytes() != s_.read_bytes()):
+            d.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(s_, d)
+            copied.append(dest)
+    return copied
 
 
 def render(text: str, results: Path = ROOT / "results") -> tuple[str, list[str]]:
@@ -157,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
         stale += [f"{page}: {name}" for name in changed]
         if changed and not args.check:
             page.write_text(new)
+    if not args.check:
+        stale += [f"figure {d}" for d in sync_figures()]
     for line in stale:
         print(("stale " if args.check else "updated ") + line)
     return 1 if (stale and args.check) else 0

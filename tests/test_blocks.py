@@ -19,9 +19,10 @@ def test_generated_blocks_match_the_committed_results(page):
 def test_the_readme_carries_the_blocks_and_an_edited_result_shows_up(tmp_path):
     import shutil
 
-    text = (ROOT / "README.md").read_text()
-    names = {m.group("name") for m in BLOCK.finditer(text)}
-    assert {"table1", "table1-summary", "table2acc", "table3", "reseed", "warm-horizon", "rlquad-best"} <= names
+    names = {m.group("name") for page in PAGES for m in BLOCK.finditer(page.read_text())}
+    assert {"table1", "table1-summary", "table2acc", "table3", "reseed", "warm-horizon", "rlquad-best",
+            "headline-optimality", "headline-speed", "headline-rl", "dagger-car"} <= names
+    text = (ROOT / "docs" / "models.md").read_text() + (ROOT / "docs" / "reproduce.md").read_text()
     results = tmp_path / "results"
     shutil.copytree(ROOT / "results", results, ignore=shutil.ignore_patterns("*.png", "*.zip", "monitor*"))
     table = results / "paper" / "table1.md"
