@@ -110,12 +110,13 @@ def _fmt_ratio(r: float) -> str:
 
 def headline_optimality(results: Path) -> str:
     """One row per (system, ratio): the paper's J-equivalent points, IPOPT's and BO-DDP's J, the gap and time."""
-    lines = ["| system | w_t/w_e | IPOPT J | BO-DDP J | gap to IPOPT | converged | BO-DDP [s] | IPOPT [s] |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| system | w_t/w_e | paper E / T | BO-DDP E / T | IPOPT J | BO-DDP J | gap to IPOPT | converged | "
+             "BO-DDP [s] | IPOPT [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, folder in (("car", "car"), ("quadcopter", "quad")):
         for row in _json(results / folder / "solve.json"):
-            b, n = row["bo_ddp"], row["nlp"]
-            lines.append(f"| {name} | {_fmt_ratio(row['ratio'])} | {n['J']:.6g} | {b['J']:.6g} | {b['gap']:+.1e} | "
+            b, n, p = row["bo_ddp"], row["nlp"], row["paper"]
+            lines.append(f"| {name} | {_fmt_ratio(row['ratio'])} | {p['energy']:.4g} / {p['time']:.3g} | "
+                         f"{b['energy']:.4g} / {b['time']:.3g} | {n['J']:.6g} | {b['J']:.6g} | {b['gap']:+.1e} | "
                          f"{'yes' if b['converged'] else 'no'} | {b['solve_time_s']:.3f} | {n['solve_time_s']:.1f} |")
     return "\n".join(lines) + "\n"
 
