@@ -56,9 +56,9 @@ def evaluate_seed(run_dir: Path) -> dict:
     if path.exists():
         return json.loads(path.read_text())
     fixed = evaluate_run(run_dir, episodes=1, seed=EVAL_FIXED)
-    rand = [evaluate_run(run_dir, episodes=1, seed=EVAL_RANDOM + i, randomize_start=True) for i in range(N_RANDOM)]
+    rand = evaluate_run(run_dir, episodes=N_RANDOM, seed=EVAL_RANDOM, randomize_start=True)  # seeds EVAL_RANDOM + i
     ev = {"J_fixed": -fixed["return_mean"], "terminal_error_fixed": fixed["terminal_error_mean"],
-          "J_random": [-r["return_mean"] for r in rand], "terminal_error_random": [r["terminal_error_mean"] for r in rand],
+          "J_random": [-r for r in rand["returns"]], "terminal_error_random": rand["terminal_errors"],
           "inference_ms_per_step": fixed["inference_ms_per_step"]}
     path.write_text(json.dumps(ev, indent=1))
     return ev

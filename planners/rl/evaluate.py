@@ -67,6 +67,6 @@ def summarize(trajs: list, tol: float = 0.1) -> dict:
     return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
             "J_median": float(np.median(-R)), "J_iqm": iqm(-R),
             "energy_mean": float(np.mean([t.energy for t in trajs])), "time_mean": float(np.mean([t.time for t in trajs])),
-            "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()),
+            "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()), "terminal_errors": E.tolist(),
             "success_rate": float(np.mean(E < tol)),
             "inference_ms_per_step": 1000 * sum(t.inference_time_s for t in trajs) / steps, "episodes": len(trajs)}
