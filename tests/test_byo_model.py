@@ -171,6 +171,26 @@ def test_models_load_from_module_and_file_and_plan_through_the_cli(tmp_path, cap
     assert cli(["rollout", "BODDP-Task-v0", "--model", f"{src}:Uni", "--env-kwarg", "horizon=10"]) == 0
 
 
+def test_a_model_file_with_postponed_annotations_and_params_loads(tmp_path):
+    """A model file written as a package module is (`from __future__ import annotations` and a frozen
+    Params dataclass): dataclasses resolves the annotations through sys.modules, so the file must be
+    registered there while it runs (it was not: AttributeError inside dataclasses)."""
+    src = tmp_path / "spring_file_model.py"
+    src.write_text("from __future__ import annotations\nimport dataclasses\nimport numpy as np, sympy\n"
+                   "from bo_ddp_gym import DynamicsModel\n"
+                   "@dataclasses.dataclass(frozen=True)\nclass SpringParams:\n    k: float = 2.0\n"
+                   "class Spring(DynamicsModel):\n    name = 'spring_file_test'\n    state_names = ('q', 'v')\n"
+                   "    control_names = ('f',)\n    Params = SpringParams\n"
+                   "    def _vector_field(self, x, u):\n        return [x[1], -sympy.Float(self.params.k) * x[0] + u[0]]\n"
+                   "    x_start = property(lambda s: np.zeros(2))\n    x_target = property(lambda s: np.array([1.0, 0]))\n"
+                   "    u_lower = property(lambda s: np.array([-1.0]))\n    u_upper = property(lambda s: np.array([1.0]))\n")
+    model = make_model(f"{src}:Spring", k=3.0)
+    assert model.params.k == 3.0 and type(model).__module__ == "spring_file_model"
+    import pickle
+
+    assert pickle.loads(pickle.dumps(model)) == model   # pickle finds the class by its module's name
+
+
 def test_a_plan_whose_steps_are_all_rejected_at_a_minimum_is_converged():
     """The damped pendulum swing-up at ratio 1 ends with every step rejected while μ climbs to μ_max (the
     remaining decrease is below round-off): converged when no projected-gradient step lowers J."""

@@ -18,6 +18,7 @@ def model_class(spec: str) -> type[DynamicsModel]:
                          "or path/to/boat.py:Boat)")
     import importlib
     import importlib.util
+    import sys
     from pathlib import Path
 
     if module_name.endswith(".py"):
@@ -26,7 +27,18 @@ def model_class(spec: str) -> type[DynamicsModel]:
             raise ValueError(f"model {spec!r}: no such file {path}")
         mod_spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(mod_spec)
-        mod_spec.loader.exec_module(module)
+        # registered before it runs, as `import` does: dataclasses (with `from __future__ import annotations`)
+        # and pickle look the module up by name
+        previous = sys.modules.get(path.stem)
+        sys.modules[path.stem] = module
+        try:
+            mod_spec.loader.exec_module(module)
+        except BaseException:
+            if previous is None:
+                sys.modules.pop(path.stem, None)
+            else:
+                sys.modules[path.stem] = previous
+            raise
     else:
         try:
             module = importlib.import_module(module_name)
