@@ -1,6 +1,7 @@
 """Acceptance of the solver on the paper's problems: BO-DDP vs its iLQR variant vs the NLP optimum.
 
-Car: w_t/w_e ∈ {0, 0.33, 1, 3, ∞}, cold start (U₀ = 0, τ₀ = 50 ms, N = 100). Quadcopter:
+Car: w_t/w_e ∈ {0, 0.33, 1, 3, ∞}, cold start (U₀ = 0, τ₀ = 50 ms, N = 100; the paper's initialization, one
+start: not the solver's default multi-start over τ₀, benchmarks/zoo.py). Quadcopter:
 {0, 9, 199, 999, ∞} with the warm start of eq. (10). The NLP (CasADi/IPOPT, `nlp` extra) solves exactly
 the same discretized problem from two initial guesses (the default one and the BO-DDP plan) and keeps
 the better. Times are medians of --reps solves (one thread). Because the w_e = 0 cases are chaotic in
@@ -42,7 +43,8 @@ def start_spread(starts: int) -> list[float]:
 def run_case(system: str, ratio: float, reps: int, max_iter: int, with_nlp: bool, nlp_wall: float = 60.0,
              reuse_nlp: dict | None = None, starts: int = 5) -> dict:
     problem = (car_problem if system == "car" else quadcopter_problem)(ratio)
-    kw = {"warm_start": system == "quadcopter", "max_iter": max_iter}
+    # the paper's initialization, one start (τ₀ given, so not the solver's cold multi-start over τ₀)
+    kw = {"warm_start": system == "quadcopter", "max_iter": max_iter, "tau_starts": ()}
     if system == "car":
         kw["U0"] = np.zeros((problem.task.horizon, problem.task.m))
     runs = [solve(problem, **kw) for _ in range(reps)]

@@ -70,6 +70,8 @@ def _plan(args) -> int:
     overrides = {}
     if args.horizon is not None:
         overrides["horizon"] = args.horizon
+    if args.tau_max is not None:
+        overrides["tau_max"] = args.tau_max   # τ₀ = τ_max/2 and the trust region follow
     if args.start is not None:
         overrides["x_start"] = args.start
     if args.target is not None:
@@ -110,6 +112,7 @@ def _plan(args) -> int:
     print(f"  time Σ τ        {res.time:.4f} s   ({int(np.sum(res.T == 0))} steps at τ = 0)")
     print(f"  |x_N − target|  {res.terminal_error:.3g}")
     print(f"  KKT residual    {res.kkt_residual:.2g}   (relative first-order gap; 0 at a constrained optimum)")
+    print(f"  integration     {res.integration_error:.2g}   (end state against the plan with every step split in 16)")
     ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
     print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
     print(f"  solve time      {res.solve_time_s:.3f} s (+ {res.load_time_s:.2f} s loading kernels; wall "
@@ -118,7 +121,8 @@ def _plan(args) -> int:
         out = {"system": args.system, "w_e": task.w_e, "w_t": task.w_t, "w_f": task.w_f, "cost": res.cost,
                "energy": res.energy, "time": res.time, "terminal_error": res.terminal_error,
                "iterations": res.iterations, "converged": res.converged, "reason": res.reason,
-               "kkt_residual": res.kkt_residual, "solve_time_s": res.solve_time_s,
+               "kkt_residual": res.kkt_residual, "integration_error": res.integration_error,
+               "starts": res.starts, "solve_time_s": res.solve_time_s,
                "load_time_s": res.load_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)
@@ -126,6 +130,10 @@ def _plan(args) -> int:
     if args.plot:
         plot_plan(res, task, args.plot)
         print(f"  wrote {args.plot}")
+    if res.integration_error > max(10 * res.terminal_error, 1e-3):
+        print(f"warning: the Taylor steps are inaccurate for this plan (end state {res.integration_error:.2g} from the "
+              "sub-stepped rollout): J is the discretized problem's, not the physical one; lower --tau-max or raise "
+              "--order", file=sys.stderr)
     if not res.converged:
         print(f"warning: the plan did not converge: {res.reason}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
@@ -387,6 +395,7 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--wt", type=float, default=None)
     plan.add_argument("--wf", type=float, default=None)
     plan.add_argument("--horizon", type=int, default=None)
+    plan.add_argument("--tau-max", type=float, default=None, help="longest step τ_max in s (default 0.1)")
     plan.add_argument("--start", type=_floats, default=None, help="comma-separated start state")
     plan.add_argument("--target", type=_floats, default=None, help="comma-separated target state")
     plan.add_argument("--order", type=int, default=4, help="Taylor order p")

@@ -76,3 +76,21 @@ def descent_probe(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray 
         if np.isfinite(Jn):
             best = max(best, (J - Jn) / max(abs(J), 1e-300))
     return float(best)
+
+
+def integration_error(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray | None = None,
+                      substeps: int = 16) -> float:
+    """How far the plan's end state is from where the dynamics really take it: ‖x_N − x̃_N‖, with x̃ the
+    rollout of the same controls with every step split into `substeps` equal sub-steps of the same
+    order-p Taylor flow (its error shrinks as substeps^−p, so x̃ is the exact flow to far below the
+    plan's own error). The discretized problem of eq. (9) is what the solver (and the NLP reference)
+    optimize; where τ_max is long for the system's speed, an optimum can exploit the truncation of the
+    Taylor step (measured: the planar quadrotor's minimum-time NLP optimum ends 0.29 m from its target
+    under the exact flow, 8e-5 under the Taylor step). A value large against the terminal error says
+    the plan's J is not the physical one: lower τ_max (and raise N) or raise the flow's order."""
+    task = problem.task
+    X = problem.flow.rollout(task.x_start, U, T) if X is None else X
+    Uf = np.repeat(np.asarray(U, dtype=np.float64), substeps, axis=0)
+    Tf = np.repeat(np.asarray(T, dtype=np.float64) / substeps, substeps)
+    fine = problem.flow.rollout(task.x_start, Uf, Tf)
+    return float(np.linalg.norm(fine[-1] - X[-1]))

@@ -66,6 +66,17 @@ class SolverOptions:
     stall_window: int = 30
     tol_probe: float = 5e-6
     reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
+    # Cold starts (T0 not given): the solve is repeated from uniform initial steps τ₀ = f·τ_max for each f here
+    # besides the task's tau_init, and the best plan is kept (the lowest J among the converged ones, else the
+    # lowest J). The initial total time N·τ₀ decides which local minimum the iterations end in on problems
+    # with several (a swing-up has one per number of pumps): on the pendulum of benchmarks/zoo.py the default
+    # τ₀ = τ_max/2 alone ends 5-44 % above the best of the three at 4 of 8 cases (docs/solver.md). () = one start.
+    tau_starts: tuple = (0.3, 0.8)
+    # A default control guess (U0 not given) at which ∂J/∂u vanishes (max_t,j |∂J/∂u_tj|·width_j < saddle_tol·|J|:
+    # a symmetric start, e.g. a unicycle at rest with its target beside it) is a saddle no gradient-based step
+    # leaves; it is moved by saddle_offset of the box's half-width on every control first
+    saddle_tol: float = 1e-9
+    saddle_offset: float = 0.01
     warm_start: bool = False           # Algorithm 1 step 1: DDP on eq. (10) with τ fixed first
     w_e1: float = 1e-2
     w_f1: float = 5000.0
@@ -90,7 +101,12 @@ class SolverOptions:
 
         for name in ("max_iter", "barrier_max_iter", "barrier_polish_iter", "stall_window", "warm_start_max_iter"):
             count(name, 1)
-        for name in ("tol_grad", "tol_fun", "tol_stall", "tol_probe", "mu_min", "z_min"):
+        starts = np.asarray(self.tau_starts, dtype=np.float64)
+        if starts.ndim != 1 or not np.all(np.isfinite(starts)) or np.any(starts <= 0) or np.any(starts > 1):
+            raise ValueError(f"tau_starts must be a sequence of fractions of tau_max in (0, 1], got {self.tau_starts!r}")
+        if not 0 <= self.saddle_offset < 1:
+            raise ValueError(f"saddle_offset must be in [0, 1), got {self.saddle_offset!r}")
+        for name in ("tol_grad", "tol_fun", "tol_stall", "tol_probe", "mu_min", "z_min", "saddle_tol"):
             real(name, positive=False)
         real("mu_init", positive=False)  # 0: start unregularized (exact Newton steps; the LQ test)
         for name in ("reg_u", "reg_floor", "w_e1", "w_f1"):
@@ -155,6 +171,8 @@ class SolveResult:
     problem: Problem | None = dataclasses.field(default=None, repr=False, compare=False)
     load_time_s: float = 0.0           # loading the compiled solver kernels (numba's cache) in this solve: the
     #                                    first solve in a process only
+    starts: list = dataclasses.field(default_factory=list)  # cold starts (SolverOptions.tau_starts): tau0, J,
+    #                                    iterations, converged of each; iterations above counts them all
 
     @functools.cached_property
     def kkt_residual(self) -> float:
@@ -162,10 +180,28 @@ class SolveResult:
         use, so solves that never ask (MPC re-plans every step) do not pay for its adjoint pass."""
         return math.nan if self.problem is None else kkt_residual(self.problem, self.U, self.T, self.X)
 
+    @functools.cached_property
+    def integration_error(self) -> float:
+        """planners.optimality.integration_error: ‖x_N − x̃_N‖ against the plan rolled out with every step
+        split in 16 (a check that the Taylor steps are accurate enough for J to be the physical cost);
+        computed on first use."""
+        if self.problem is None:
+            return math.nan
+        from planners.optimality import integration_error
+
+        return integration_error(self.problem, self.U, self.T, self.X)
+
     def summary(self) -> str:
         ws = f", warm start {self.warm_start.iterations} it" if self.warm_start is not None else ""
         if self.stages:
             ws += f", {len(self.stages)} interior-point stages {sum(st['iterations'] for st in self.stages)} it"
+        if len(self.starts) > 1:
+            ws += f", best of {len(self.starts)} starts (τ₀ = {self.time / max(len(self.T), 1):.3g} s mean step)"
+        ie = self.integration_error
+        if ie > max(10 * self.terminal_error, 1e-3):
+            ws += (f"; WARNING: the Taylor steps are inaccurate here (end state {ie:.2g} from the sub-stepped rollout, "
+                   f"terminal error {self.terminal_error:.2g}): J is the discretized problem's, not the physical one; "
+                   f"lower tau_max or raise the order")
         return (f"J = {self.cost:.6g}  energy = {self.energy:.6g}  time = {self.time:.4g} s  "
                 f"|x_N − x_target| = {self.terminal_error:.3g}  KKT residual = {self.kkt_residual:.2g}  "
                 f"{self.iterations} iterations{ws}  {self.solve_time_s:.3g} s  "
@@ -201,8 +237,10 @@ def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, **option_overrides) -> SolveResult:
-    """Algorithm 1. U0 defaults to u_ref clipped into the box (0 for the car, hover for the quadcopter),
-    T0 to τ_init (50 ms). With options.warm_start, first minimize eq. (10) with τ fixed at T0."""
+    """Algorithm 1. U0 defaults to u_ref clipped into the box (0 for the car, hover for the quadcopter; moved
+    off a saddle, see SolverOptions.saddle_tol), T0 to τ_init (τ_max/2) and, when T0 is not given, also to
+    the other starts of SolverOptions.tau_starts, keeping the best plan. With options.warm_start, first
+    minimize eq. (10) with τ fixed at T0."""
     if not isinstance(problem, Problem):
         hint = " (a Task: use Problem.from_task(task))" if type(problem).__name__ == "Task" else ""
         raise TypeError(f"solve takes a planners.Problem, got {type(problem).__name__}{hint}")
@@ -215,6 +253,30 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     U, T = _check_initial(problem, U0, T0)
     load = _load_kernels(options, problem.flow)
     start = time.perf_counter()
+    note = ""
+    if U0 is None:
+        U, note = _break_symmetry(problem, U, T, options)
+    task = problem.task
+    taus = [float(T[0])] if T0 is not None or problem.warm_start else \
+        list(dict.fromkeys([task.tau_init] + [f * task.tau_max for f in options.tau_starts]))
+    runs = [_solve_from(problem, U, T if T0 is not None else np.full(task.horizon, tau0), options) for tau0 in taus]
+    pool = [i for i, r in enumerate(runs) if r.converged] or list(range(len(runs)))
+    best = min(pool, key=lambda i: runs[i].cost)
+    result = runs[best]
+    if len(runs) > 1:
+        result.starts = [{"tau0": tau0, "J": r.cost, "iterations": r.iterations, "converged": r.converged}
+                         for tau0, r in zip(taus, runs)]
+        result.iterations = sum(r.iterations for r in runs)
+        result.reason += f"; best of {len(runs)} starts (τ₀ = {taus[best]:.4g} s)"
+    result.reason += note
+    result.solve_time_s = time.perf_counter() - start
+    result.load_time_s = load
+    return result
+
+
+def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverOptions) -> SolveResult:
+    """One start: the warm start of eq. (10) if asked for, then the box-QP iterations and/or the
+    interior-point stages (SolverOptions.barrier)."""
     warm = None
     if options.warm_start and not problem.warm_start:
         ws_problem = problem.for_warm_start(options.w_e1, options.w_f1)
@@ -228,9 +290,24 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
         if mode == "fallback" and not result.converged:
             result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
-    result.solve_time_s = time.perf_counter() - start
-    result.load_time_s = load
     return result
+
+
+def _break_symmetry(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions) -> tuple[np.ndarray, str]:
+    """(U, note): the default guess moved by opt.saddle_offset of the half-width of the box on every control
+    when ∂J/∂u vanishes there (SolverOptions.saddle_tol), else unchanged."""
+    if opt.saddle_offset == 0 or problem.warm_start:
+        return U, ""
+    from planners.optimality import cost_gradient
+
+    task = problem.task
+    X = problem.flow.rollout(task.x_start, U, T)
+    G = cost_gradient(problem, U, T, X)[:, :-1]
+    width = task.u_upper - task.u_lower
+    if float(np.max(np.abs(G) * width)) >= opt.saddle_tol * max(abs(problem.cost(X, U, T)), 1e-300):
+        return U, ""
+    moved = np.clip(U + opt.saddle_offset * 0.5 * width, task.u_lower, task.u_upper)
+    return moved, f"; the default control guess was a saddle (∂J/∂u = 0): moved by {opt.saddle_offset:g} of the half-box"
 
 
 def _load_kernels(options: SolverOptions, flow) -> float:
@@ -287,8 +364,12 @@ def _interior_point(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverO
         stages.append({"barrier": weight, "iterations": r.iterations, "cost": r.cost, "reason": r.reason})
         U, T = r.U, r.T
     polish_cap = max(1, min(opt.barrier_polish_iter, budget))
-    result = _ddp(problem, U, task.apply_tau_rule(T), dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False,
-                  stall=True)
+    T_rule = task.apply_tau_rule(T)
+    with np.errstate(all="ignore"):
+        if not np.all(np.isfinite(problem.flow.rollout(task.x_start, U, T_rule))):
+            T_rule = T   # zeroing the short steps sends this plan's rollout to NaN (measured on the acrobot): polish
+            #              from the stage's plan; the polish's forward passes apply rule (11) step by step
+    result = _ddp(problem, U, T_rule, dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False, stall=True)
     if not result.converged and result.iterations == polish_cap:
         result.reason = f"polish iteration limit ({polish_cap}) after {len(stages)} interior-point stages"
     result.iterations += sum(st["iterations"] for st in stages)

@@ -211,6 +211,6 @@ def test_a_plan_whose_steps_are_all_rejected_at_a_minimum_is_converged():
     from planners.optimality import descent_probe
 
     problem = Problem.from_task(make_task(Swing(), w_t_over_w_e=1.0))
-    plan = solve(problem)
+    plan = solve(problem, tau_starts=())   # the start from τ_max/2 is the one that ends this way
     assert plan.converged and plan.reason.startswith("no acceptable step at a first-order minimum"), plan.reason
     assert descent_probe(problem, plan.U, plan.T, plan.X) < 5e-6 and plan.terminal_error < 0.01

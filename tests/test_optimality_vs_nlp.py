@@ -50,8 +50,8 @@ def test_minimum_time_plans_stop_converged_at_or_below_the_committed_ipopt_optim
 
 def test_the_descent_probe_tells_a_stall_at_the_optimum_from_a_stuck_plan():
     problem = quadcopter_problem(math.inf)
-    good = solve(problem, warm_start=True)
-    stuck = solve(problem, warm_start=True, barrier="off")  # the box-QP iterations alone: ~8 % above
+    good = solve(problem, warm_start=True, tau_starts=())
+    stuck = solve(problem, warm_start=True, barrier="off", tau_starts=())   # one start each  # the box-QP iterations alone: ~8 % above
     assert stuck.cost > 1.03 * good.cost
     default_tol = 5e-6
     assert descent_probe(problem, good.U, good.T, good.X) < default_tol < descent_probe(problem, stuck.U, stuck.T, stuck.X)

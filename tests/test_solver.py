@@ -101,7 +101,8 @@ def test_second_order_terms_of_a_linear_model_are_its_tau_blocks_and_change_the_
 @pytest.fixture(scope="module")
 def car_solution():
     costs = []
-    res = solve(car_problem(1.0, horizon=40, tau_init=0.08), max_iter=60, callback=lambda rec: costs.append(rec))
+    res = solve(car_problem(1.0, horizon=40, tau_init=0.08), max_iter=60, callback=lambda rec: costs.append(rec),
+                tau_starts=())
     return res, costs
 
 
@@ -136,11 +137,11 @@ def test_env_replay_of_a_plan_returns_minus_its_cost(car_solution):
 
 
 def test_iteration_trust_region_limits_tau_moves():
-    res = solve(car_problem(1.0, horizon=20), max_iter=1)
+    res = solve(car_problem(1.0, horizon=20), max_iter=1, tau_starts=())
     assert res.history[0].accepted
     moves = res.T - 0.05
     assert np.all(np.abs(moves) <= 0.005 + 1e-15) and moves.max() >= 0.005 - 1e-12  # grows; the region binds
-    shrink = solve(car_problem(math.inf, horizon=20, w_f=0.0), max_iter=1, barrier="off")  # J = Στ: all shrink
+    shrink = solve(car_problem(math.inf, horizon=20, w_f=0.0), max_iter=1, barrier="off", tau_starts=())  # J = Στ: all shrink
     moves = shrink.T - 0.05
     assert np.all(np.abs(moves) <= 0.005 + 1e-15) and moves.min() <= -0.005 + 1e-12
 
@@ -173,7 +174,7 @@ def test_zero_step_reseeding_lowers_the_hamiltonian_and_saves_iterations():
 
     problem = car_problem(1.0)
     task = problem.task
-    partial = solve(problem, max_iter=40, U0=np.zeros((100, 2)))
+    partial = solve(problem, max_iter=40, U0=np.zeros((100, 2)), tau_starts=())
     U, T = partial.U.copy(), partial.T.copy()
     T[::4] = 0.0  # force zero steps
     X = problem.flow.rollout(task.x_start, U, T)
@@ -195,8 +196,8 @@ def test_zero_step_reseeding_lowers_the_hamiltonian_and_saves_iterations():
     assert np.all(H_after <= H_before) and np.any(H_after < H_before - 1e-6 * np.abs(H_before))
     assert np.array_equal(U[T > 0], before[T > 0])  # only τ = 0 steps move (J unchanged)
     # and on the paper's car at ratio 1 it is what keeps the iteration count low (83 vs ~760 without)
-    with_reseed = solve(problem, U0=np.zeros((100, 2)))
-    without = solve(problem, U0=np.zeros((100, 2)), reseed_zero_steps=False)
+    with_reseed = solve(problem, U0=np.zeros((100, 2)), tau_starts=())   # one start from the paper's τ₀
+    without = solve(problem, U0=np.zeros((100, 2)), reseed_zero_steps=False, tau_starts=())
     assert with_reseed.converged and with_reseed.iterations < 200 < 400 < without.iterations
 
 
@@ -398,7 +399,7 @@ def test_minimum_time_problem_reaches_the_bang_bang_optimum(barrier):
 
 def test_interior_point_stages_keep_the_plan_inside_the_box_and_lower_each_barrier_problem():
     problem = car_problem(math.inf, horizon=30)
-    res = solve(problem, max_iter=400)  # w_e = 0: barrier "auto" is on
+    res = solve(problem, max_iter=400, tau_starts=())  # w_e = 0: barrier "auto" is on
     weights = [st["barrier"] for st in res.stages]
     assert weights == sorted(weights, reverse=True) and len(weights) == 5
     assert res.iterations == sum(st["iterations"] for st in res.stages) + sum(h.barrier == 0 for h in res.history)
@@ -408,7 +409,7 @@ def test_interior_point_stages_keep_the_plan_inside_the_box_and_lower_each_barri
     t = problem.task
     assert np.all(res.U >= t.u_lower) and np.all(res.U <= t.u_upper)
     assert np.all(res.T >= 0) and np.all(res.T <= t.tau_max) and np.all((res.T == 0) | (res.T > t.tau_min))
-    off = solve(problem, max_iter=400, barrier="off")
+    off = solve(problem, max_iter=400, barrier="off", tau_starts=())
     assert off.stages == [] and res.cost < off.cost
 
 
@@ -431,7 +432,7 @@ def test_interior_point_fallback_rescues_a_stalled_box_qp_solve():
     from planners.problem import cartpole_problem
 
     problem = cartpole_problem(1.0)
-    off, auto = solve(problem, barrier="off", max_iter=500), solve(problem, max_iter=500)
+    off, auto = solve(problem, barrier="off", max_iter=500, tau_starts=()), solve(problem, max_iter=500, tau_starts=())
     assert not off.converged and auto.stages
     assert auto.cost < off.cost * (1 - 1e-3)  # box-QP alone stalls 4e-3 above IPOPT's 23.155; auto is at 4e-5
     casadi = pytest.importorskip("casadi", reason="the `nlp` extra is not installed")  # noqa: F841

@@ -1,0 +1,122 @@
+"""The solver's defaults on systems it was not tuned on (issue 19): benchmarks/systems models from the
+solver's defaults against independent answers (Pontryagin's bang-bang time, IPOPT), the cold-start
+multi-start and the saddle break."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks.systems.double_integrator import DoubleIntegrator
+from benchmarks.systems.pendulum import Pendulum
+from benchmarks.systems.unicycle import Unicycle
+from bo_ddp_gym import TaylorFlow, make_task
+from planners import Problem, SolverOptions, solve
+
+
+@pytest.fixture(scope="module")
+def flows():
+    return {cls.name: TaylorFlow(cls(), order=4) for cls in (DoubleIntegrator, Pendulum, Unicycle)}
+
+
+@pytest.mark.parametrize("start", [[1.0, 0.0], [2.0, 1.0], [-1.5, 0.5]])
+def test_minimum_time_double_integrator_matches_pontryagins_bang_bang_time(flows, start):
+    """At w_t/w_e = ∞ the optimum of ẍ = u, |u| ≤ 1 is bang-bang with one switch; its time is known in closed
+    form. The plan's time may undercut it only by what the terminal penalty w_f·‖e‖² buys (≪ 1e-3 s)."""
+    model = DoubleIntegrator()
+    task = make_task(model, w_t_over_w_e=math.inf, x_start=start)
+    plan = solve(Problem(task, flows[model.name]))
+    t_star = model.minimum_time(np.asarray(start))
+    assert plan.converged, plan.reason
+    assert plan.time == pytest.approx(t_star, abs=1e-3)
+    saturated = np.abs(plan.U[:, 0]) > 0.99
+    assert plan.T[saturated].sum() > 0.98 * plan.time       # bang-bang for 98 % of the time (the rest: ~1 ms steps)
+    long = plan.T > 0.01
+    assert np.sum(np.diff(np.sign(plan.U[long, 0])) != 0) == 1   # one switch
+
+
+def test_minimum_time_formula_is_pontryagins():
+    """The reference itself: t* = v + 2·sqrt(p + v²/2) above the switching curve (1 → 2 s, (2, 1) → 1 + 2·sqrt 2.5)."""
+    m = DoubleIntegrator()
+    assert m.minimum_time([1.0, 0.0]) == pytest.approx(2.0)
+    assert m.minimum_time([2.0, 1.0]) == pytest.approx(1 + 2 * math.sqrt(2.5))
+    assert m.minimum_time([-1.0, 0.0]) == pytest.approx(2.0)
+    assert DoubleIntegrator(max_accel=4.0).minimum_time([4.0, 0.0]) == pytest.approx(2.0)
+
+
+def test_a_symmetric_default_guess_is_moved_off_its_saddle(flows):
+    """A unicycle at rest with its target 1 m to its side: at U = 0, ∂J/∂u = 0 exactly (driving or turning alone
+    does not move it sideways), so the iterations never leave it. The default guess is moved off it first."""
+    task = make_task(Unicycle(), w_t_over_w_e=1.0)
+    problem = Problem(task, flows["unicycle"])
+    plan = solve(problem)
+    assert "saddle" in plan.reason and plan.converged
+    assert plan.terminal_error < 0.01
+    stuck = solve(problem, saddle_offset=0.0, tau_starts=())
+    assert stuck.terminal_error > 0.9        # the old behaviour: it never leaves the start
+    given = solve(problem, U0=np.zeros((task.horizon, task.m)))
+    assert "saddle" not in given.reason      # a guess the user gives is used as given
+
+
+def test_a_default_guess_with_a_gradient_is_not_moved(flows):
+    task = make_task(Unicycle(), w_t_over_w_e=1.0, x_target=[2.0, 1.0, math.pi / 2])
+    assert "saddle" not in solve(Problem(task, flows["unicycle"]), tau_starts=()).reason
+
+
+def test_cold_solves_keep_the_best_of_the_tau_starts(flows):
+    """The pendulum swing-up has one local minimum per pump count; which one a solve ends in depends on the
+    initial total time. The default solve is the best of the single-start solves from each τ₀, and counts
+    all their iterations."""
+    task = make_task(Pendulum(), w_t_over_w_e=1.0)
+    problem = Problem(task, flows["pendulum"])
+    plan = solve(problem)
+    fractions = [0.5, *SolverOptions().tau_starts]
+    singles = [solve(problem, T0=np.full(task.horizon, f * task.tau_max)) for f in fractions]
+    assert [s["tau0"] for s in plan.starts] == pytest.approx([f * task.tau_max for f in fractions])
+    assert plan.cost == pytest.approx(min(s.cost for s in singles if s.converged), rel=1e-12)
+    assert plan.iterations == sum(s.iterations for s in singles)
+    assert all(s.starts == [] for s in singles)          # a given T0 is one start
+    assert max(s.cost for s in singles) > 1.02 * plan.cost   # the starts really end in different minima here
+    one = solve(problem, tau_starts=())
+    assert one.cost == pytest.approx(singles[0].cost, rel=1e-12) and one.starts == []
+
+
+@pytest.mark.parametrize("bad", [{"tau_starts": (0.0,)}, {"tau_starts": (1.5,)}, {"tau_starts": (math.nan,)},
+                                 {"saddle_offset": 1.0}, {"saddle_offset": -0.1}, {"saddle_tol": -1.0}])
+def test_bad_multistart_options_name_the_value(bad):
+    name = next(iter(bad))
+    with pytest.raises(ValueError, match=name):
+        SolverOptions(**bad)
+
+
+def test_unicycle_parallel_park_reaches_the_nlp_optimum(flows):
+    """The case the saddle break is for, against IPOPT from the off-centre guess that leaves the saddle."""
+    pytest.importorskip("casadi")
+    from planners.nlp import solve_nlp
+
+    task = make_task(Unicycle(), w_t_over_w_e=1.0)
+    plan = solve(Problem(task, flows["unicycle"]))
+    half = 0.5 * (task.u_upper - task.u_lower)
+    nlp = solve_nlp(task, U0=np.tile(0.1 * half, (task.horizon, 1)))
+    assert nlp.terminal_error < 0.01
+    assert plan.cost <= nlp.cost * (1 + 1e-3)
+
+
+def test_integration_error_flags_a_plan_that_exploits_the_taylor_step():
+    """The planar quadrotor's minimum-time plan at τ_max = 0.1 s puts its time into a few long steps where the
+    order-4 Taylor step is far from the flow; at τ_max = 0.02 s (N = 500, the same 10 s budget) it is not."""
+    from benchmarks.systems.planar_quadrotor import PlanarQuadrotor
+    from planners.optimality import integration_error
+
+    model = PlanarQuadrotor()
+    flow = TaylorFlow(model, order=4)
+    target = [-1.0, 2.0, 0.0, 0.0, 0.0, 0.0]
+    coarse = solve(Problem(make_task(model, w_t_over_w_e=math.inf, x_target=target), flow), tau_starts=())
+    assert coarse.integration_error > 10 * coarse.terminal_error and coarse.integration_error > 1e-3
+    assert "WARNING: the Taylor steps are inaccurate" in coarse.summary()
+    # the check itself: a sub-stepped rollout of an accurate plan agrees with the plan
+    fine_task = make_task(model, w_t_over_w_e=1.0, horizon=200, tau_max=0.02, x_target=target)
+    fine = solve(Problem(fine_task, flow), tau_starts=())
+    assert fine.integration_error < 1e-3 and "WARNING" not in fine.summary()
+    assert integration_error(fine.problem, fine.U, fine.T, substeps=1) == 0.0
