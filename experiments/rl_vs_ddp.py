@@ -3,8 +3,8 @@
 One restartable sweep: each (system, ratio, contender, seed) is a run directory under --out; a run whose
 result.json and eval.json exist is skipped. Runs go to local worker processes (default) or, with
 --backend ray, to a Ray cluster. Evaluation uses seeds disjoint from training, on the paper's fixed start
-and on the randomized-start distribution; returns are −J (unshaped). Writes comparison.json/.md and
-learning-curve PNGs.  python experiments/rl_vs_ddp.py [--quick] [--seeds 5] [--out results/rl]
+and on 50 random starts common to every contender; returns are −J (unshaped). Reported with rliable's
+statistics (`table`). Writes comparison.json/.md, learning-curve and performance-profile PNGs.  python experiments/rl_vs_ddp.py [--quick] [--seeds 5] [--out results/rl]
 """
 from __future__ import annotations
 
@@ -33,10 +33,12 @@ def _ratio_name(r: float) -> str:
 
 
 def budgets(quick: bool, ppo_steps: int = 200_000, off_policy_steps: int = 20_000) -> dict:
+    """Training budgets and the evaluation: the paper's start (deterministic: one episode) and `eval` random
+    starts common to every contender (env seeds EVAL_SEED_RANDOM + i: common random numbers)."""
     if quick:
-        return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 2}
+        return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 3}
     return {"ppo": ppo_steps, "sac": off_policy_steps, "td3": off_policy_steps, "bc_demos": 50, "bc_epochs": 300,
-            "bc-sac": off_policy_steps, "eval": 10}
+            "bc-sac": off_policy_steps, "eval": 50}
 
 
 def run_one(job: dict) -> dict:
@@ -61,7 +63,7 @@ def run_one(job: dict) -> dict:
         env = gym.make(env_id, **env_kwargs)
         policy = BODDPPolicy(env, mode=name.split("-", 2)[2])
         t0 = time.perf_counter()
-        fixed = summarize([rollout(env, policy, seed=EVAL_SEED_FIXED + i) for i in range(n_eval)])
+        fixed = summarize([rollout(env, policy, seed=EVAL_SEED_FIXED)])
         rand = summarize([rollout(env, policy, seed=EVAL_SEED_RANDOM + i, options={"randomize_start": True})
                           for i in range(n_eval)])
         train = {"timesteps": 0, "train_wall_s": 0.0, "planning_s": time.perf_counter() - t0}
@@ -81,7 +83,7 @@ def run_one(job: dict) -> dict:
                                   env_kwargs=env_kwargs)
                 train = train_rl("sac", env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
                                  init_from=out / "bc", demos=demos)
-        fixed = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_FIXED)
+        fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "train": train, "fixed_start": fixed,
               "random_start": rand}
@@ -175,8 +177,16 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
 
 
 def table(records: list[dict]) -> tuple[list[dict], str]:
+    """One row per (system, ratio, contender), reported as rliable recommends (Agarwal et al. 2021): J from
+    the paper's start as the interquartile mean over training seeds; the normalized score J*/J per random
+    start (J* the BO-DDP open-loop plan's J from that same start, so 1 = the planner's optimum) as the IQM
+    over seeds × starts with a 95 % stratified-bootstrap interval; success (terminal error < 0.1) over all
+    seed-start pairs with a Wilson interval; and the probability that the contender scores above BO-DDP's
+    feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only."""
+    from planners.rl.stats import interval_estimates, iqm, normalized_score, probability_of_improvement, wilson_interval
+
     rows = []
-    groups = {}
+    groups: dict = {}
     for r in records:
         groups.setdefault((r["system"], r["ratio"], r["contender"]), []).append(r)
     for (system, ratio, contender), rs in groups.items():
@@ -186,28 +196,79 @@ def table(records: list[dict]) -> tuple[list[dict], str]:
         ddp = groups.get((system, ratio, "bo-ddp-open_loop"))
         ddp_R = ddp[0]["fixed_start"]["return_mean"] if ddp else float("nan")
         R, Rs = stat("fixed_start", "return_mean")
-        rows.append({"system": system, "ratio": ratio, "contender": contender, "seeds": len(rs),
-                     "return_fixed": R, "return_fixed_std": Rs, "gap_to_bo_ddp": (-R) / (-ddp_R) - 1 if ddp else None,
-                     "return_random": stat("random_start", "return_mean")[0],
-                     "return_random_std": stat("random_start", "return_mean")[1],
-                     "energy": stat("fixed_start", "energy_mean")[0], "time": stat("fixed_start", "time_mean")[0],
-                     "terminal_error": stat("fixed_start", "terminal_error_mean")[0],
-                     "success_fixed": stat("fixed_start", "success_rate")[0],
-                     "success_random": stat("random_start", "success_rate")[0],
-                     "env_steps": int(np.mean([x["train"].get("timesteps", 0) for x in rs])),
-                     "train_wall_s": float(np.mean([x["train"].get("train_wall_s", 0.0) for x in rs])),
-                     "inference_ms_per_step": stat("fixed_start", "inference_ms_per_step")[0]})
-    lines = ["| system | w_t/w_e | contender | seeds | return, fixed start | J / J_BO-DDP − 1 | return, random starts | "
-             "energy | time [s] | terminal error | success fixed / random | env steps | train [s] | ms/step |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        J_fixed = np.array([-x["fixed_start"]["return_mean"] for x in rs])
+        row = {"system": system, "ratio": ratio, "contender": contender, "seeds": len(rs),
+               "return_fixed": R, "return_fixed_std": Rs, "J_fixed_iqm": iqm(J_fixed),
+               "J_fixed_range": [float(J_fixed.min()), float(J_fixed.max())],
+               "gap_to_bo_ddp": iqm(J_fixed) / (-ddp_R) - 1 if ddp else None,
+               "return_random": stat("random_start", "return_mean")[0],
+               "return_random_std": stat("random_start", "return_mean")[1],
+               "energy": stat("fixed_start", "energy_mean")[0], "time": stat("fixed_start", "time_mean")[0],
+               "terminal_error": stat("fixed_start", "terminal_error_mean")[0],
+               "success_fixed": stat("fixed_start", "success_rate")[0],
+               "success_random": stat("random_start", "success_rate")[0],
+               "env_steps": int(np.mean([x["train"].get("timesteps", 0) for x in rs])),
+               "train_wall_s": float(np.mean([x["train"].get("train_wall_s", 0.0) for x in rs])),
+               "inference_ms_per_step": stat("fixed_start", "inference_ms_per_step")[0]}
+        errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
+        successes, n = int(np.sum(errors < 0.1)), int(errors.size)
+        row["success_random_wilson95"] = list(wilson_interval(successes, n))
+        row["random_starts"] = int(errors.shape[1])
+        if ddp:
+            J_star = -np.array(ddp[0]["random_start"]["returns"])
+            scores = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in rs])
+            row["score_random"] = interval_estimates({"s": scores})["s"]
+            fb = groups.get((system, ratio, "bo-ddp-feedback"))
+            if fb and contender != "bo-ddp-feedback":
+                fb_scores = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in fb])
+                row["p_better_than_feedback"] = probability_of_improvement(scores, fb_scores)
+        rows.append(row)
+    lines = ["| system | w_t/w_e | contender | seeds | J, paper's start: IQM (range) | J / J_BO-DDP − 1 | "
+             "score J*/J, random starts: IQM [95 % CI] | success, random starts [95 %] | P(above BO-DDP feedback) | "
+             "env steps | train [s] | ms/step |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         gap = f"{r['gap_to_bo_ddp']:+.2g}" if r["gap_to_bo_ddp"] is not None else "-"
+        sc = r.get("score_random")
+        score = f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}]" if sc else "-"
+        lo, hi = r["success_random_wilson95"]
+        pi = r.get("p_better_than_feedback")
+        poi = f"{pi['p']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]" if pi else "-"
         lines.append(f"| {r['system']} | {_ratio_name(r['ratio'])} | {r['contender']} | {r['seeds']} | "
-                     f"{r['return_fixed']:.4g} ± {r['return_fixed_std']:.2g} | {gap} | "
-                     f"{r['return_random']:.4g} ± {r['return_random_std']:.2g} | {r['energy']:.3g} | {r['time']:.3g} | "
-                     f"{r['terminal_error']:.3g} | {100 * r['success_fixed']:.0f}% / {100 * r['success_random']:.0f}% | "
-                     f"{r['env_steps']} | {r['train_wall_s']:.0f} | {r['inference_ms_per_step']:.2f} |")
+                     f"{r['J_fixed_iqm']:.4g} ({r['J_fixed_range'][0]:.3g}-{r['J_fixed_range'][1]:.3g}) | {gap} | "
+                     f"{score} | {100 * r['success_random']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] of "
+                     f"{r['seeds'] * r['random_starts']} | {poi} | {r['env_steps']} | {r['train_wall_s']:.0f} | "
+                     f"{r['inference_ms_per_step']:.2f} |")
     return rows, "\n".join(lines) + "\n"
+
+
+def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
+    """Performance profiles (rliable): the fraction of (seed, random start) scores J*/J above τ, per cell."""
+    from planners.plotting import pyplot, save_figure
+    from planners.rl.stats import normalized_score, performance_profile
+
+    cells = sorted({(r["system"], r["ratio"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 3.8), squeeze=False)
+    taus = np.linspace(0.0, 1.05, 106)
+    for ax, (system, ratio) in zip(axes[0], cells):
+        ddp = [x for x in records if (x["system"], x["ratio"], x["contender"]) == (system, ratio, "bo-ddp-open_loop")]
+        if not ddp:
+            continue
+        J_star = -np.array(ddp[0]["random_start"]["returns"])
+        scores = {}
+        for contender in CONTENDERS:
+            rs = [x for x in records if (x["system"], x["ratio"], x["contender"]) == (system, ratio, contender)]
+            if rs:
+                scores[contender] = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in rs])
+        for name, frac in performance_profile(scores, taus).items():
+            ax.plot(taus, frac, label=name)
+        ax.set_xlabel("normalized score τ (J*/J)")
+        ax.set_ylabel("fraction of runs × starts with score > τ")
+        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    save_figure(fig, out / "profiles.png")
 
 
 def main(argv=None) -> list[dict]:
@@ -233,6 +294,7 @@ def main(argv=None) -> list[dict]:
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)
     learning_curves(records, jobs, args.out)
+    profiles(rows, records, args.out)
     print(md)
     print(f"sweep took {time.perf_counter() - t0:.0f} s")
     return rows

@@ -48,6 +48,13 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert (tmp_path / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     for r in rows:
         assert np.isfinite(r["return_fixed"]) and 0 <= r["success_fixed"] <= 1
+        assert r["random_starts"] == 3 and 0 <= r["success_random_wilson95"][0] <= r["success_random"]
+        sc = r["score_random"]
+        assert sc["iqm_low"] <= sc["iqm"] <= sc["iqm_high"]
+    by = {r["contender"]: r for r in rows}
+    assert by["bo-ddp-open_loop"]["score_random"]["iqm"] == pytest.approx(1.0)   # J*/J* on every common start
+    assert "p" in by["ppo"]["p_better_than_feedback"] and "p_better_than_feedback" not in by["bo-ddp-feedback"]
+    assert (tmp_path / "profiles.png").read_bytes()[:4] == b"\x89PNG"
     stamp = {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
     rl_vs_ddp.main(args)  # finished runs are skipped, not redone
     assert stamp == {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
