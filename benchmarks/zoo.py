@@ -159,7 +159,8 @@ def run_case(system: str, ratio: float, case: str, cache_dir: Path, wall: float,
                       "time": plan.time, "integration_error": plan.integration_error,
                       "starts": plan.starts},
            "nlp": {"J": best["J"], "guess": which, "all": {k: v["J"] for k, v in ref.items()},
-                   "terminal_error": best["terminal_error"], "integration_error": best["integration_error"]},
+                   "terminal_error": best["terminal_error"], "integration_error": best["integration_error"],
+                   "status": best["status"]},
            "gap": plan.cost / best["J"] - 1 if math.isfinite(best["J"]) else math.nan}   # NaN: no IPOPT optimum
     if system == "double_integrator" and math.isinf(ratio):
         row["bang_bang_time"] = task.model.minimum_time(task.x_start - task.x_target)
@@ -193,7 +194,9 @@ def summarize(rows: list[dict]) -> dict:
             "worst_gap": float(np.nanmax([r["gap"] for r in rows])), "below_ipopt": sum(r["gap"] < 0 for r in rows),
             "no_ipopt_optimum": [f"{r['system']} {r['ratio']:g} {r['case']}" for r in rows if not math.isfinite(r["gap"])],
             "nlp_optimum_inaccurate": [f"{r['system']} {r['ratio']:g} {r['case']}" for r in rows if inaccurate(r["nlp"])],
-            "bo_ddp_inaccurate": [f"{r['system']} {r['ratio']:g} {r['case']}" for r in rows if inaccurate(r["bo_ddp"])]}
+            "bo_ddp_inaccurate": [f"{r['system']} {r['ratio']:g} {r['case']}" for r in rows if inaccurate(r["bo_ddp"])],
+            "ipopt_unsolved": [f"{r['system']} {r['ratio']:g} {r['case']}" for r in rows
+                               if r["nlp"].get("status") not in ("Solve_Succeeded", "Solved_To_Acceptable_Level")]}
 
 
 def table(rows: list[dict]) -> str:
@@ -205,7 +208,8 @@ def table(rows: list[dict]) -> str:
              f"below it at finite w_t/w_e, 0.5 % at ∞); {s['converged']} converged, {s['below_ipopt']} below IPOPT; "
              f"{its}; worst gap {100 * s['worst_gap']:+.2f} %. "
              f"Integration error (end state against the plan with every step split in 16): marked † where it exceeds "
-             f"max(10 × the terminal error, 1e-3), i.e. the discretized optimum is not the physical one.", "",
+             f"max(10 × the terminal error, 1e-3), i.e. the discretized optimum is not the physical one. \"unsolved\": IPOPT "
+             f"stopped without success (wall time or iteration limit) at its best guess.", "",
              "| system | w_t/w_e | case | BO-DDP J | IPOPT J (guess) | gap | iterations (per start) | time (s) | converged "
              "| integration error BO-DDP / IPOPT |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -214,8 +218,9 @@ def table(rows: list[dict]) -> str:
         mark = "" if targets_met(r) else " ✗"
         ie = (f"{b['integration_error']:.1g}{' †' if inaccurate(b) else ''} / "
               f"{nl['integration_error']:.1g}{' †' if inaccurate(nl) else ''}")
+        unsolved = "" if nl.get("status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level", None) else ", unsolved"
         lines.append(f"| {r['system']} | {r['ratio']:g} | {r['case']} | {b['J']:.6g} | {nl['J']:.6g} "
-                     f"({nl['guess']}) | {100 * r['gap']:+.3f} %{mark} | {b['iterations']} ({per_start_iterations(r):.0f}) | "
+                     f"({nl['guess']}{unsolved}) | {100 * r['gap']:+.3f} %{mark} | {b['iterations']} ({per_start_iterations(r):.0f}) | "
                      f"{b['solve_time_s']:.3g} | {'yes' if b['converged'] else 'no'} | {ie} |")
     di = [r for r in rows if "bang_bang_time" in r]
     if di:
@@ -259,8 +264,20 @@ def main(argv=None) -> dict:
     parser.add_argument("--refresh-nlp", action="store_true", help="redo the cached IPOPT solves")
     parser.add_argument("--nlp-guesses", nargs="+", choices=GUESSES, default=list(GUESSES),
                         help="IPOPT initial guesses to run (the rest are used if cached)")
+    parser.add_argument("--resummarize", action="store_true",
+                        help="only rebuild the summary, table and figure from zoo.json and the IPOPT cache")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.resummarize:
+        result = json.loads((args.out / "zoo.json").read_text())
+        for r in result["rows"]:
+            cached = json.loads((args.out / "nlp" / f"{_key(r['system'], r['ratio'], r['case'])}.json").read_text())
+            r["nlp"]["status"] = cached[r["nlp"]["guess"]]["status"]
+        result["summary"] = summarize(result["rows"])
+        (args.out / "zoo.json").write_text(json.dumps(result, indent=1))
+        (args.out / "zoo.md").write_text(table(result["rows"]))
+        plot(result["rows"], args.out / "gaps.png")
+        return result
     rows, t0 = [], time.perf_counter()
     for system in args.systems:
         for ratio in args.ratios:

@@ -157,7 +157,42 @@ def headline_rl(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def zoo_summary(results: Path) -> str:
+    """The zoo's outcome in one paragraph: targets met, the misses by name and gap, the flagged plans."""
+    z = _json(results / "zoo" / "zoo.json")
+    s, rows = z["summary"], z["rows"]
+
+    def met(r: dict) -> bool:
+        return r["bo_ddp"]["converged"] and not math.isnan(r["gap"]) and r["gap"] <= (0.005 if math.isinf(r["ratio"]) else 0.001)
+
+    def why(r: dict) -> str:
+        gap = "no IPOPT optimum" if math.isnan(r["gap"]) else f"{100 * r['gap']:+.2f} %"
+        return f"{r['system']} {_fmt_ratio(r['ratio'])} {r['case']} ({gap}{'' if r['bo_ddp']['converged'] else ', not converged'})"
+
+    misses = [why(r) for r in rows if not met(r)]
+    text = (f"**{s['met']} of {s['cases']} cases meet the target** ({s['converged']} converged; {s['below_ipopt']} end "
+            f"below the best IPOPT optimum). Median iterations at finite ratios: "
+            f"{s['median_iterations_finite']:g} for a whole solve (all cold starts), "
+            f"{s['median_iterations_per_start_finite']:.0f} per start (target ≤ 200).")
+    if misses:
+        text += f" Misses: {'; '.join(misses)}."
+    if s.get("ipopt_unsolved"):
+        text += (f" IPOPT stopped without success (wall time or iterations) at its best guess at "
+                 f"{len(s['ipopt_unsolved'])} case{'s' if len(s['ipopt_unsolved']) != 1 else ''}: "
+                 f"{', '.join(s['ipopt_unsolved'])}; there the reference is weak.")
+    if s.get("nlp_optimum_inaccurate"):
+        text += (f" IPOPT's optimum is not the physical one (integration error †) at "
+                 f"{len(s['nlp_optimum_inaccurate'])} case{'s' if len(s['nlp_optimum_inaccurate']) != 1 else ''}: "
+                 f"{', '.join(s['nlp_optimum_inaccurate'])}.")
+    return text + "\n"
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
+    "zoo": lambda r: _md(r / "zoo" / "zoo.md"),
+    "zoo-summary": zoo_summary,
+    "zoo-variants": lambda r: _md(r / "zoo" / "variants.md"),
+    "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
+    "discretization": lambda r: _md(r / "zoo" / "discretization.md"),
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
     "table3": lambda r: _md(r / "quad" / "solve.md", drop_title=True),
     "table1": lambda r: _md(r / "paper" / "table1.md"),
@@ -190,6 +225,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
 # figures the docs show, copied from the result files that experiments write (docs/ must be self-contained
 # for `mkdocs build --strict`); `python -m experiments.blocks` refreshes them, tests/test_blocks.py checks them
 FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png",
+           "docs/img/zoo_gaps.png": "results/zoo/gaps.png",
+           "docs/img/horizon.png": "results/horizon/horizon.png",
            "docs/img/rl_defaults_learning_curves.png": "results/rl_defaults/learning_curves.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png"}

@@ -40,7 +40,7 @@ def test_the_bring_your_own_model_page_runs_as_written(tmp_path, monkeypatch, ca
                     assert argv[0] == "bo-ddp", line
                     assert cli(argv[1:]) == 0, line
                     ran["bash"] += 1
-    assert ran == {"file": 1, "python": 4, "bash": 3}
+    assert ran == {"file": 1, "python": 5, "bash": 3}
     assert (tmp_path / "pendulum.png").read_bytes()[:4] == b"\x89PNG" and (tmp_path / "plan.png").exists()
     sys.modules.pop("pendulum", None)
 
