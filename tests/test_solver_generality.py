@@ -120,3 +120,16 @@ def test_integration_error_flags_a_plan_that_exploits_the_taylor_step():
     fine = solve(Problem(fine_task, flow), tau_starts=())
     assert fine.integration_error < 1e-3 and "WARNING" not in fine.summary()
     assert integration_error(fine.problem, fine.U, fine.T, substeps=1) == 0.0
+
+
+def test_bo_ddp_plan_warns_about_inaccurate_taylor_steps_and_tau_max_fixes_it(capsys):
+    """The cart-pole swing-up at τ_max = 0.1 s ends ~1.8 from where the flow takes its controls; the CLI
+    says so on stderr (exit 0: the plan itself converged), and --tau-max with --horizon gives a plan
+    without the warning."""
+    from planners.cli import main as cli
+
+    assert cli(["plan", "cartpole", "--wt-we", "3"]) == 0
+    captured = capsys.readouterr()
+    assert "warning: the Taylor steps are inaccurate" in captured.err and "integration" in captured.out
+    assert cli(["plan", "cartpole", "--wt-we", "3", "--horizon", "400", "--tau-max", "0.025"]) == 0
+    assert "Taylor steps are inaccurate" not in capsys.readouterr().err
