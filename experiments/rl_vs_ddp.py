@@ -1,7 +1,8 @@
 """RL against BO-DDP on the same reward: PPO, SAC, TD3, BC and BC-seeded SAC vs BO-DDP open loop/feedback.
 
 One restartable sweep: each (system, ratio, contender, seed) is a run directory under --out; a run whose
-result.json and eval.json exist is skipped. Runs go to local worker processes (default) or, with
+eval.json exists is skipped, and a learner killed mid-training continues from its last evaluation's
+saved state (planners.rl.train, resume=True). Runs go to local worker processes (default) or, with
 --backend ray, to a Ray cluster. Evaluation uses seeds disjoint from training, on the paper's fixed start
 and on 50 random starts common to every contender; returns are −J (unshaped). Reported with rliable's
 statistics (`table`). Writes comparison.json/.md, learning-curve and performance-profile PNGs.  python experiments/rl_vs_ddp.py [--quick] [--seeds 5] [--out results/rl]
@@ -71,7 +72,7 @@ def run_one(job: dict) -> dict:
         from planners.rl.train import behaviour_cloning, train as train_rl
 
         if name in RL:
-            train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs)
+            train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs, resume=True)
         else:
             demos = out / "demos.npz"
             _demos(env_id, env_kwargs, b["bc_demos"], seed, demos)
@@ -82,7 +83,7 @@ def run_one(job: dict) -> dict:
                 behaviour_cloning(env_id, demos, out / "bc", algo="sac", epochs=b["bc_epochs"], seed=seed,
                                   env_kwargs=env_kwargs)
                 train = train_rl("sac", env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
-                                 init_from=out / "bc", demos=demos)
+                                 init_from=out / "bc", demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "train": train, "fixed_start": fixed,

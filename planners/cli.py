@@ -309,7 +309,7 @@ def _train(args) -> int:
     else:
         res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
                     init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
-                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq)
+                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq, resume=args.resume)
     ev = evaluate_run(args.out, episodes=5)
     print(f"{args.algo} on {args.env}: {res.get('timesteps', 0)} env steps in {time.perf_counter() - t0:.1f} s -> {args.out}")
     print(f"  evaluation (5 episodes, fixed start): return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}, "
@@ -444,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--init-from", default=None, help="a BC run directory to initialize the policy from")
     tr.add_argument("--bc-policy", default="ppo", choices=["ppo", "sac", "td3"])
     tr.add_argument("--checkpoint-freq", type=int, default=None)
+    tr.add_argument("--resume", action="store_true",
+                    help="continue from OUT/resume (saved at every evaluation) to --timesteps in all")
     tr.add_argument("--tensorboard", action="store_true")
     tr.add_argument("--no-progress", action="store_true")
     tr.add_argument("--rounds", type=int, default=8, help="dagger: rounds after the BC round")

@@ -130,3 +130,34 @@ def test_an_algorithm_entry_can_override_the_env_section():
     hp, env = load_hyperparams("BODDP-Car-v0", "ppo")
     assert env["reward_shaping"] is None and env["randomize_start"] is True and "env_kwargs" not in hp
     assert load_hyperparams("BODDP-Car-v0", "sac")[1]["reward_shaping"] == "potential"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
+    """A run stopped after its second evaluation (as a kill would stop it, one checkpoint interval later)
+    continues from out/resume to the full budget: the step count adds up, the learning curve keeps the
+    first segment's evaluations, and SAC gets its replay buffer back."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from planners.rl.train import train
+
+    class StopAfterTwo(BaseCallback):
+        def _on_step(self) -> bool:
+            return self.n_calls < 2
+
+    hp = {"ppo": {"n_envs": 2, "n_steps": 128, "batch_size": 64, "n_epochs": 1},
+          "sac": {"n_envs": 1, "learning_starts": 100, "batch_size": 32}}[algo]
+    kw = dict(env_kwargs={"horizon": 10}, eval_freq=512, n_eval_episodes=1, hyperparams=hp, seed=3)
+    first = train(algo, "BODDP-Car-v0", tmp_path, 2048, after_eval=StopAfterTwo(), **kw)
+    assert 1024 <= first["timesteps"] < 2048 and first["resumed_from"] == 0
+    state = json.loads((tmp_path / "resume" / "state.json").read_text())
+    assert state["num_timesteps"] == first["timesteps"]
+    if algo == "sac":
+        assert (tmp_path / "resume" / "replay_buffer.pkl").stat().st_size > 0
+    before = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()
+    second = train(algo, "BODDP-Car-v0", tmp_path, 2048, resume=True, **kw)
+    assert second["resumed_from"] == first["timesteps"] and second["timesteps"] >= 2048
+    after = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()
+    assert after[:len(before)] == before and len(after) > len(before) and after == sorted(after)
+    fresh = train(algo, "BODDP-Car-v0", tmp_path / "fresh", 1024, resume=True, **kw)   # nothing to resume: a new run
+    assert fresh["resumed_from"] == 0

@@ -1,7 +1,8 @@
 """Train PPO / SAC / TD3 on a bo_ddp_gym env, or clone BO-DDP demonstrations (behaviour cloning).
 
 A run directory holds: model.zip, vecnormalize.pkl (observation statistics, beside the model), config.json,
-monitor.monitor.csv (episodes of all training envs), evaluations.npz (the evaluation callback's learning curve), checkpoints/ and result.json.
+monitor.monitor.csv (episodes of all training envs), evaluations.npz (the evaluation callback's learning curve), checkpoints/,
+resume/ (the latest full state, from which `train(..., resume=True)` continues) and result.json.
 """
 from __future__ import annotations
 
@@ -40,16 +41,66 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     return _algo_class(algo)(policy, venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard, **hp)
 
 
+RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
+
+
+def _resume_callback(out: Path, venv, freq: int):
+    """An SB3 callback that saves everything a run needs to continue (model.zip with its optimizer,
+    vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count) into out/resume
+    every `freq` env steps, each file written to a temporary name and renamed, state.json last."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ResumeCheckpoint(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.last = 0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self.last >= freq:
+                self.last = self.num_timesteps
+                save_resume_state(self.model, venv, out)
+            return True
+
+    return ResumeCheckpoint()
+
+
+def save_resume_state(model, venv, out: Path) -> None:
+    """Write out/resume atomically enough that an interrupted write leaves the previous state usable."""
+    import os
+
+    d = out / RESUME
+    d.mkdir(parents=True, exist_ok=True)
+    model.save(d / "model.tmp.zip")
+    venv.save(str(d / "vecnormalize.tmp.pkl"))
+    files = [("model.tmp.zip", "model.zip"), ("vecnormalize.tmp.pkl", "vecnormalize.pkl")]
+    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
+        model.save_replay_buffer(d / "replay_buffer.tmp.pkl")
+        files.append(("replay_buffer.tmp.pkl", "replay_buffer.pkl"))
+    for tmp, final in files:
+        os.replace(d / tmp, d / final)
+    (d / "state.tmp.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
+    os.replace(d / "state.tmp.json", d / "state.json")
+
+
 def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0, env_kwargs: dict | None = None,
           eval_freq: int | None = None, n_eval_episodes: int = 5, init_from: str | Path | None = None,
           demos: str | Path | None = None, progress_bar: bool = False, tensorboard: bool = False,
-          checkpoint_freq: int | None = None, hyperparams: dict | None = None, after_eval=None) -> dict:
+          checkpoint_freq: int | None = None, hyperparams: dict | None = None, after_eval=None,
+          resume: bool = False) -> dict:
     """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
     `demos` seeds the replay buffer); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
     "learning_rate": "lin_3e-4", "normalize": {"clip_reward": 1e9}}). Returns the result dict also
     written to result.json. `after_eval`: an SB3 callback run after every evaluation (its parent's
-    last_mean_reward is the unshaped return from the paper's start); returning False stops training."""
+    last_mean_reward is the unshaped return from the paper's start); returning False stops training.
+
+    Resumable runs: every evaluation (or every `checkpoint_freq` steps) the run's full state is saved in
+    out/resume (model with optimizer, observation/return statistics, SAC/TD3's replay buffer, the step
+    count). With `resume=True` a run whose out/resume exists continues from there to `timesteps` in all
+    (the learning-rate schedules see the whole run; evaluations.npz keeps the earlier evaluations),
+    so a sweep killed at any point loses at most one checkpoint interval. The continuation is not
+    bit-identical to an uninterrupted run (the envs restart from fresh episodes)."""
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
@@ -63,20 +114,40 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
-    model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
-    if init_from is not None:
-        _load_bc(model, venv, Path(init_from))
-    if demos is not None and algo in ("sac", "td3"):
-        _seed_replay_buffer(model, Path(demos))
+    state_file = out / RESUME / "state.json"
+    resumed_from = 0
+    if resume and state_file.exists():
+        resumed_from = int(json.loads(state_file.read_text())["num_timesteps"])
+        model = _algo_class(algo).load(out / RESUME / "model.zip", env=venv, device="cpu",
+                                       tensorboard_log=str(out / "tb") if tensorboard else None)
+        stats = VecNormalize.load(str(out / RESUME / "vecnormalize.pkl"), venv.venv)
+        venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
+        if (out / RESUME / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(out / RESUME / "replay_buffer.pkl")
+    else:
+        model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
+        if init_from is not None:
+            _load_bc(model, venv, Path(init_from))
+        if demos is not None and algo in ("sac", "td3"):
+            _seed_replay_buffer(model, Path(demos))
     freq = eval_freq or max(timesteps // 10, 1000)
-    callbacks = [EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
+    evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
                               log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0,
-                              callback_after_eval=after_eval)]
+                              callback_after_eval=after_eval)
+    if resumed_from and (out / "evaluations.npz").exists():   # keep the curve of the earlier segment(s)
+        earlier = np.load(out / "evaluations.npz")
+        keep = earlier["timesteps"] <= resumed_from
+        evaluation.evaluations_timesteps = earlier["timesteps"][keep].tolist()
+        evaluation.evaluations_results = earlier["results"][keep].tolist()
+        evaluation.evaluations_length = earlier["ep_lengths"][keep].tolist()
+    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar)
+    model.learn(total_timesteps=max(timesteps - resumed_from, 0), callback=callbacks, progress_bar=progress_bar,
+                reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
+    save_resume_state(model, venv, out)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
@@ -84,7 +155,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
               "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     result = {"algo": algo, "env_id": env_id, "seed": seed, "timesteps": int(model.num_timesteps),
-              "train_wall_s": wall, "steps_per_s": model.num_timesteps / wall}
+              "train_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
+              "resumed_from": resumed_from}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
