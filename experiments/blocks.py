@@ -203,6 +203,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "envstep": lambda r: _md(r / "env_step.md"),
     "rl-defaults": lambda r: _md(r / "rl_defaults" / "defaults.md"),
     "dagger-car": lambda r: _md(r / "dagger" / "car-1" / "study.md"),
+    "dagger-quad": lambda r: _md(r / "dagger" / "quadcopter-199" / "study.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
     "rl-best": lambda r: best_learners(r, "car", "rl"),
     "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),
@@ -226,6 +227,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
 # for `mkdocs build --strict`); `python -m experiments.blocks` refreshes them, tests/test_blocks.py checks them
 FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png",
            "docs/img/zoo_gaps.png": "results/zoo/gaps.png",
+           "docs/img/dagger_quadcopter-199_rounds.png": "results/dagger/quadcopter-199/rounds.png",
            "docs/img/horizon.png": "results/horizon/horizon.png",
            "docs/img/rl_defaults_learning_curves.png": "results/rl_defaults/learning_curves.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
