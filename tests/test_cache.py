@@ -40,7 +40,7 @@ def test_a_damaged_cache_file_is_rebuilt_with_one_warning(tmp_path, damage):
     assert backend == "c" and built == "True"
     kind, how = damage.split("-", 1)
     target = {"so": files(tmp_path, ".so"), "c": files(tmp_path, ".c"), "py": files(tmp_path, ".py"),
-              "manifest": files(tmp_path, "g12.manifest.json")}[kind][0]
+              "manifest": files(tmp_path, f"g{build.GENERATOR_VERSION}.manifest.json")}[kind][0]
     data = target.read_bytes()
     target.write_bytes({"truncated-4k": data[:4096], "empty": b"", "garbage": os.urandom(len(data)),
                         "truncated": data[: len(data) // 2]}[how])
@@ -188,4 +188,8 @@ def test_constants_and_supported_functions_generate(tmp_path, monkeypatch):
     flow = TaylorFlow(model, order=1)
     np.testing.assert_allclose(flow.step(np.array([0.3]), np.array([0.2]), 0.1),
                                [0.3 + 0.1 * (np.pi * np.sin(0.3) + np.e * 0.2 + np.sqrt(2))], rtol=1e-14)
+    import shutil
+
+    if shutil.which("cc") or shutil.which("gcc"):   # the constants compile (v_sqrt(2.0) did not: numpy fallback)
+        assert flow.backend == "c"
     build.clear_loaded()

@@ -31,7 +31,7 @@ from bo_ddp_gym.integrators.cache import (cache_dir, check_manifest, fallback_ca
 from bo_ddp_gym.integrators.symbolic import augmented_symbols, taylor_terms
 from bo_ddp_gym.models.base import DynamicsModel
 
-GENERATOR_VERSION = "12"  # 12: manifests beside the cache files
+GENERATOR_VERSION = "13"  # 13: constant subexpressions (sqrt(2)) printed as numbers; 12: manifests
 LANES = 4  # batch elements per vector in the derivative kernel (4 doubles: one AVX2 register)
 
 

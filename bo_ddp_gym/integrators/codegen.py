@@ -34,8 +34,8 @@ class Printer:
     def __call__(self, e) -> str:
         if isinstance(e, se.Symbol):
             return self.names[e]
-        if e.is_Number:
-            return self.number(e)
+        if e.is_Number or not e.free_symbols:   # a constant such as sqrt(2) or sin(1): its value (the vector
+            return self.number(e)               # helpers take vectors, so v_sqrt(2.0) would not compile)
         if isinstance(e, se.Add):
             return "(" + " + ".join(self(a) for a in e.args) + ")"
         if isinstance(e, se.Mul):
