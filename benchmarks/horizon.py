@@ -30,6 +30,7 @@ if str(ROOT) not in sys.path:
 RATIOS = {"car": [0.0, 0.33, 1.0, 3.0, math.inf], "quadcopter": [0.0, 9.0, 199.0, 999.0, math.inf]}
 HORIZONS = [50, 100, 200, 400, 800, 1600]
 BUDGET_S = 10.0
+_FLOWS: dict = {}
 
 
 def run(system: str, ratio: float, horizon: int) -> dict:
@@ -39,7 +40,9 @@ def run(system: str, ratio: float, horizon: int) -> dict:
     from planners.solver import solve
 
     task = TASKS[system](ratio, horizon=horizon, tau_max=BUDGET_S / horizon)
-    plan = solve(Problem(task, _flow(system, TaylorFlow, task.model)))
+    if system not in _FLOWS:   # one flow per system for all its horizons and ratios
+        _FLOWS[system] = TaylorFlow(task.model, order=4)
+    plan = solve(Problem(task, _FLOWS[system]))
     chosen = min((s for s in plan.starts if s["converged"]), key=lambda s: s["J"], default=None) if plan.starts else None
     it_chosen = chosen["iterations"] if chosen else plan.iterations
     return {"system": system, "ratio": ratio, "horizon": horizon, "J": plan.cost, "iterations": plan.iterations,
@@ -49,13 +52,6 @@ def run(system: str, ratio: float, horizon: int) -> dict:
             "terminal_error": plan.terminal_error, "time": plan.time, "starts": plan.starts}
 
 
-_FLOWS: dict = {}
-
-
-def _flow(system, TaylorFlow, model):
-    if system not in _FLOWS:
-        _FLOWS[system] = TaylorFlow(model, order=4)
-    return _FLOWS[system]
 
 
 def table(rows: list[dict]) -> str:
@@ -102,6 +98,12 @@ def plot(rows: list[dict], path: Path) -> None:
     save_figure(fig, path)
 
 
+def write(rows: list[dict], out: Path) -> None:
+    """horizon.md and horizon.png (horizon.json is written as the rows come)."""
+    (out / "horizon.md").write_text(table(rows))
+    plot(rows, out / "horizon.png")
+
+
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", choices=list(RATIOS), default=list(RATIOS))
@@ -113,8 +115,7 @@ def main(argv=None) -> list[dict]:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.replot:
         rows = json.loads((args.out / "horizon.json").read_text())
-        (args.out / "horizon.md").write_text(table(rows))
-        plot(rows, args.out / "horizon.png")
+        write(rows, args.out)
         return rows
     rows = []
     for system in args.systems:
@@ -126,8 +127,7 @@ def main(argv=None) -> list[dict]:
                       f"({r['iterations_chosen_start']:4d})  {r['solve_time_s']:7.2f} s  "
                       f"{'ok' if r['converged'] else 'NOT CONVERGED'}  ({r['reason'][:60]})", flush=True)
                 (args.out / "horizon.json").write_text(json.dumps(rows, indent=1))
-    (args.out / "horizon.md").write_text(table(rows))
-    plot(rows, args.out / "horizon.png")
+    write(rows, args.out)
     print(table(rows))
     return rows
 

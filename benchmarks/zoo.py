@@ -167,10 +167,15 @@ def run_case(system: str, ratio: float, case: str, cache_dir: Path, wall: float,
     return row
 
 
+def meets_target(ratio: float, gap: float, converged: bool) -> bool:
+    """Issue 19's target for one case: converged, and within 0.1 % of IPOPT (0.5 % at ∞) or below it
+    (a NaN gap, no IPOPT optimum, does not meet it)."""
+    return bool(converged and gap <= (0.005 if math.isinf(ratio) else 0.001))
+
+
 def targets_met(row: dict) -> bool:
-    """Issue 19's target for one case: converged, and within 0.1 % of IPOPT (0.5 % at ∞) or below it."""
-    tol = 0.005 if math.isinf(row["ratio"]) else 0.001
-    return bool(row["bo_ddp"]["converged"] and row["gap"] <= tol)
+    """meets_target for a zoo row."""
+    return meets_target(row["ratio"], row["gap"], row["bo_ddp"]["converged"])
 
 
 def inaccurate(rec: dict) -> bool:
@@ -254,6 +259,13 @@ def plot(rows: list[dict], path: Path) -> None:
     save_figure(fig, path)
 
 
+def write(result: dict, out: Path) -> None:
+    """zoo.json, zoo.md and gaps.png of a result {"rows", "summary", ...}."""
+    (out / "zoo.json").write_text(json.dumps(result, indent=1))
+    (out / "zoo.md").write_text(table(result["rows"]))
+    plot(result["rows"], out / "gaps.png")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", choices=list(SYSTEMS), default=list(SYSTEMS))
@@ -274,9 +286,7 @@ def main(argv=None) -> dict:
             cached = json.loads((args.out / "nlp" / f"{_key(r['system'], r['ratio'], r['case'])}.json").read_text())
             r["nlp"]["status"] = cached[r["nlp"]["guess"]]["status"]
         result["summary"] = summarize(result["rows"])
-        (args.out / "zoo.json").write_text(json.dumps(result, indent=1))
-        (args.out / "zoo.md").write_text(table(result["rows"]))
-        plot(result["rows"], args.out / "gaps.png")
+        write(result, args.out)
         return result
     rows, t0 = [], time.perf_counter()
     for system in args.systems:
@@ -294,9 +304,7 @@ def main(argv=None) -> dict:
         kept = [r for r in json.loads(previous.read_text())["rows"] if r["system"] not in args.systems]
         rows = sorted(kept + rows, key=lambda r: list(SYSTEMS).index(r["system"]) if r["system"] in SYSTEMS else 99)
     result = {"rows": rows, "summary": summarize(rows), "wall_s": time.perf_counter() - t0}
-    (args.out / "zoo.json").write_text(json.dumps(result, indent=1))
-    (args.out / "zoo.md").write_text(table(rows))
-    plot(rows, args.out / "gaps.png")
+    write(result, args.out)
     print(table(rows))
     return result
 

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.zoo import RATIOS, SYSTEMS, _key, best_nlp, make_case  # noqa: E402
+from benchmarks.zoo import RATIOS, SYSTEMS, _key, best_nlp, make_case, meets_target  # noqa: E402
 
 VARIANTS = {
     "defaults": {},
@@ -72,8 +72,7 @@ def main(argv=None) -> dict:
                     for v in row["variants"].values()), flush=True)
     summary = {}
     for name in args.variants:
-        met = [v["converged"] and v["gap"] <= (0.005 if math.isinf(r["ratio"]) else 0.001)
-               for r in rows for v in [r["variants"][name]]]
+        met = [meets_target(r["ratio"], r["variants"][name]["gap"], r["variants"][name]["converged"]) for r in rows]
         finite = [r["variants"][name]["iterations"] for r in rows if not math.isinf(r["ratio"])]
         gaps = [r["variants"][name]["gap"] for r in rows]
         summary[name] = {"met": int(sum(met)), "cases": len(rows), "median_iterations_finite": float(np.median(finite)),

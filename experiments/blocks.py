@@ -159,17 +159,16 @@ def headline_rl(results: Path) -> str:
 
 def zoo_summary(results: Path) -> str:
     """The zoo's outcome in one paragraph: targets met, the misses by name and gap, the flagged plans."""
+    from benchmarks.zoo import targets_met
+
     z = _json(results / "zoo" / "zoo.json")
     s, rows = z["summary"], z["rows"]
-
-    def met(r: dict) -> bool:
-        return r["bo_ddp"]["converged"] and not math.isnan(r["gap"]) and r["gap"] <= (0.005 if math.isinf(r["ratio"]) else 0.001)
 
     def why(r: dict) -> str:
         gap = "no IPOPT optimum" if math.isnan(r["gap"]) else f"{100 * r['gap']:+.2f} %"
         return f"{r['system']} {_fmt_ratio(r['ratio'])} {r['case']} ({gap}{'' if r['bo_ddp']['converged'] else ', not converged'})"
 
-    misses = [why(r) for r in rows if not met(r)]
+    misses = [why(r) for r in rows if not targets_met(r)]
     text = (f"**{s['met']} of {s['cases']} cases meet the target** ({s['converged']} converged; {s['below_ipopt']} end "
             f"below the best IPOPT optimum). Median iterations at finite ratios: "
             f"{s['median_iterations_finite']:g} for a whole solve (all cold starts), "

@@ -177,6 +177,13 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     save_figure(fig, out / "learning_curves.png")
 
 
+def _scores(records: list[dict], J_star: np.ndarray) -> np.ndarray:
+    """Normalized scores J*/J, shape (seeds, random starts), of a cell's records on the common starts."""
+    from planners.rl.stats import normalized_score
+
+    return np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in records])
+
+
 def table(records: list[dict]) -> tuple[list[dict], str]:
     """One row per (system, ratio, contender), reported as rliable recommends (Agarwal et al. 2021): J from
     the paper's start as the interquartile mean over training seeds; the normalized score J*/J per random
@@ -184,7 +191,7 @@ def table(records: list[dict]) -> tuple[list[dict], str]:
     over seeds × starts with a 95 % stratified-bootstrap interval; success (terminal error < 0.1) over all
     seed-start pairs with a Wilson interval; and the probability that the contender scores above BO-DDP's
     feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only."""
-    from planners.rl.stats import interval_estimates, iqm, normalized_score, probability_of_improvement, wilson_interval
+    from planners.rl.stats import interval_estimates, iqm, probability_of_improvement, wilson_interval
 
     rows = []
     groups: dict = {}
@@ -217,12 +224,11 @@ def table(records: list[dict]) -> tuple[list[dict], str]:
         row["random_starts"] = int(errors.shape[1])
         if ddp:
             J_star = -np.array(ddp[0]["random_start"]["returns"])
-            scores = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in rs])
+            scores = _scores(rs, J_star)
             row["score_random"] = interval_estimates({"s": scores})["s"]
             fb = groups.get((system, ratio, "bo-ddp-feedback"))
             if fb and contender != "bo-ddp-feedback":
-                fb_scores = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in fb])
-                row["p_better_than_feedback"] = probability_of_improvement(scores, fb_scores)
+                row["p_better_than_feedback"] = probability_of_improvement(scores, _scores(fb, J_star))
         rows.append(row)
     lines = ["| system | w_t/w_e | contender | seeds | J, paper's start: IQM (range) | J / J_BO-DDP − 1 | "
              "score J*/J, random starts: IQM [95 % CI] | success, random starts [95 %] | P(above BO-DDP feedback) | "
@@ -246,7 +252,7 @@ def table(records: list[dict]) -> tuple[list[dict], str]:
 def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
     """Performance profiles (rliable): the fraction of (seed, random start) scores J*/J above τ, per cell."""
     from planners.plotting import pyplot, save_figure
-    from planners.rl.stats import normalized_score, performance_profile
+    from planners.rl.stats import performance_profile
 
     cells = sorted({(r["system"], r["ratio"]) for r in rows}, key=lambda k: (k[0], k[1]))
     plt = pyplot()
@@ -261,7 +267,7 @@ def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
         for contender in CONTENDERS:
             rs = [x for x in records if (x["system"], x["ratio"], x["contender"]) == (system, ratio, contender)]
             if rs:
-                scores[contender] = np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in rs])
+                scores[contender] = _scores(rs, J_star)
         for name, frac in performance_profile(scores, taus).items():
             ax.plot(taus, frac, label=name)
         ax.set_xlabel("normalized score τ (J*/J)")

@@ -208,7 +208,8 @@ class SolveResult:
                 f"{'converged' if self.converged else 'NOT converged'} ({self.reason})")
 
 
-def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
+def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(U, T, X) of the initial guess, checked (shapes, finiteness, bounds, a finite rollout X)."""
     t = problem.task
     N, m = t.horizon, t.m
     U = np.array(np.clip(t.u_ref, t.u_lower, t.u_upper) if U0 is None else U0, dtype=np.float64)
@@ -233,7 +234,7 @@ def _check_initial(problem: Problem, U0, T0) -> tuple[np.ndarray, np.ndarray]:
     if bad.size:
         raise ValueError(f"the initial guess does not give a finite trajectory from x_start = "
                          f"{np.array2string(t.x_start, precision=4)}: the state is not finite from step {bad[0]} on")
-    return U, T
+    return U, T, X
 
 
 def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, **option_overrides) -> SolveResult:
@@ -250,12 +251,12 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     if unknown:
         raise TypeError(f"unknown solver option(s) {unknown}; see planners.SolverOptions")
     options = dataclasses.replace(options or SolverOptions(), **option_overrides)
-    U, T = _check_initial(problem, U0, T0)
+    U, T, X0 = _check_initial(problem, U0, T0)
     load = _load_kernels(options, problem.flow)
     start = time.perf_counter()
     note = ""
     if U0 is None:
-        U, note = _break_symmetry(problem, U, T, options)
+        U, note = _break_symmetry(problem, U, T, X0, options)
     task = problem.task
     taus = [float(T[0])] if T0 is not None or problem.warm_start else \
         list(dict.fromkeys([task.tau_init] + [f * task.tau_max for f in options.tau_starts]))
@@ -293,15 +294,15 @@ def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverO
     return result
 
 
-def _break_symmetry(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions) -> tuple[np.ndarray, str]:
-    """(U, note): the default guess moved by opt.saddle_offset of the half-width of the box on every control
-    when ∂J/∂u vanishes there (SolverOptions.saddle_tol), else unchanged."""
+def _break_symmetry(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray,
+                    opt: SolverOptions) -> tuple[np.ndarray, str]:
+    """(U, note): the default guess (rolled out to X) moved by opt.saddle_offset of the half-width of the box
+    on every control when ∂J/∂u vanishes there (SolverOptions.saddle_tol), else unchanged."""
     if opt.saddle_offset == 0 or problem.warm_start:
         return U, ""
     from planners.optimality import cost_gradient
 
     task = problem.task
-    X = problem.flow.rollout(task.x_start, U, T)
     G = cost_gradient(problem, U, T, X)[:, :-1]
     width = task.u_upper - task.u_lower
     if float(np.max(np.abs(G) * width)) >= opt.saddle_tol * max(abs(problem.cost(X, U, T)), 1e-300):
