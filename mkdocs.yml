@@ -7,8 +7,10 @@ nav:
   - Home: index.md
   - Models and the Taylor flow: models.md
   - The BO-DDP solver: solver.md
+  - The solver on unseen systems: generality.md
   - Environments: environments.md
   - The planner as a policy: policy.md
+  - Real-time MPC: mpc.md
   - RL baselines and the comparison: rl.md
   - Reproducing the paper: reproduce.md
   - Bring your own system: byo_model.md

@@ -4,9 +4,11 @@
         [--out results/tuning] [--storage sqlite:///results/tuning/ppo-car.db]
 
 Each trial trains one agent (training seed 0) for --steps env steps on the native vector env, reporting
-J from the paper's start (unshaped, evaluated by the training run's own evaluation env, never on the
-comparison's evaluation seeds) at 5 points so that the median pruner can stop weak trials early. The objective is log J (J spans
-orders of magnitude). The study is restartable through its storage (a finished trial is never re-run).
+J from the paper's start (unshaped, evaluated by the training run's own evaluation env) at 5 points so that
+the median pruner can stop weak trials early. A completed trial's objective is log of the mean J over the
+paper's start and --random-starts random starts drawn from TUNING_SEED (never the comparison's evaluation
+seeds 60000+, experiments/rl_vs_ddp.py), so that the search does not fit the one fixed start; J spans orders
+of magnitude, hence the log. The study is restartable through its storage (a finished trial is never re-run).
 Writes search.json and search.csv (every trial: parameters, J, state) and search.png (J per trial, best so
 far); the best parameters are printed in the YAML format of planners/rl/hyperparams/*.yml.
 """
@@ -25,6 +27,7 @@ import numpy as np  # noqa: E402
 
 
 
+TUNING_SEED = 30_000  # random starts of the objective: disjoint from training (0+) and the comparison (60000+)
 QUICK = {"n_envs": 2, "n_steps": 64, "batch_size": 64}  # --quick: a tiny rollout, so the tests take seconds
 
 
@@ -55,8 +58,10 @@ def sample(trial, algo: str, quick: bool = False) -> tuple[dict, dict]:
     return hp, env
 
 
-def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path, quick: bool = False) -> float:
-    """Train one trial, reporting log J after each of 5 evaluations (the median pruner may stop it)."""
+def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path, quick: bool = False,
+              random_starts: int = 10) -> float:
+    """Train one trial, reporting log J from the paper's start after each of 5 evaluations (the median pruner
+    may stop it); a finished trial scores log mean J over the paper's start and `random_starts` random ones."""
     import optuna
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -74,19 +79,29 @@ def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path
             trial.report(reports[-1], step=len(reports))
             return not trial.should_prune()
 
-    train(algo, env_id, out / "trials" / f"trial_{trial.number}", steps, seed=0,
+    run = out / "trials" / f"trial_{trial.number}"
+    train(algo, env_id, run, steps, seed=0,
           env_kwargs={"w_t_over_w_e": ratio, **env}, hyperparams=hp, eval_freq=max(steps // 5, 1),
           n_eval_episodes=1, after_eval=Report())
     if trial.should_prune():
         raise optuna.TrialPruned()
-    return reports[-1]
+    if random_starts <= 0:
+        return reports[-1]
+    from planners.rl.evaluate import evaluate_run
+
+    fixed = -np.array(evaluate_run(run, episodes=1)["returns"])
+    rand = -np.array(evaluate_run(run, episodes=random_starts, seed=TUNING_SEED, randomize_start=True)["returns"])
+    J = np.concatenate([fixed, rand])
+    trial.set_user_attr("J_fixed", float(fixed[0]))
+    trial.set_user_attr("J_random_mean", float(rand.mean()))
+    return math.log(max(float(J.mean()), 1e-12))
 
 
 def write(study, out: Path) -> None:
     from planners.plotting import pyplot, save_figure
 
     rows = [{"number": t.number, "state": t.state.name, "J": math.exp(t.value) if t.value is not None else None,
-             "params": t.params} for t in study.trials]
+             **t.user_attrs, "params": t.params} for t in study.trials]
     (out / "search.json").write_text(json.dumps({"best": rows[study.best_trial.number] if study.best_trial else None,
                                                  "trials": rows}, indent=1, default=str))
     keys = sorted({k for r in rows for k in r["params"]})
@@ -101,7 +116,7 @@ def write(study, out: Path) -> None:
     best = np.minimum.accumulate([r["J"] for r in done]) if done else []
     ax.semilogy([r["number"] for r in done], best, "-", label="best so far")
     ax.set_xlabel("trial")
-    ax.set_ylabel("J from the paper's start (tuning seed)")
+    ax.set_ylabel("objective: mean J, paper's start + random tuning starts")
     ax.legend()
     save_figure(fig, out / "search.png")
 
@@ -116,6 +131,8 @@ def main(argv=None):
     parser.add_argument("--trials", type=int, default=40)
     parser.add_argument("--steps", type=int, default=300_000, help="env steps per trial")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--random-starts", type=int, default=10,
+                        help="random starts (seeds 30000+) in a finished trial's objective; 0: the paper's start only")
     parser.add_argument("--storage", default=None, help="an Optuna storage URL (default: sqlite in --out)")
     parser.add_argument("--quick", action="store_true", help="tiny rollouts and N = 20 (what the tests run)")
     args = parser.parse_args(argv)
@@ -128,7 +145,8 @@ def main(argv=None):
                                 pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=1))
     remaining = args.trials - len([t for t in study.trials if t.state.is_finished()])
     if remaining > 0:
-        study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick),
+        study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick,
+                                             args.random_starts),
                        n_trials=remaining)
     write(study, out)
     print(f"best J {math.exp(study.best_value):.5g} with {json.dumps(study.best_params)}")

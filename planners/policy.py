@@ -30,6 +30,7 @@ import numpy as np
 
 from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
+from planners.realtime import real_time_iteration
 from planners.solver import SolveResult, SolverOptions, solve
 
 MODES = ("open_loop", "feedback", "mpc")
@@ -102,7 +103,10 @@ class BODDPPolicy:
     - mpc: re-plan over the remaining steps at every step from the current state, warm-started from the
       shifted previous plan, at most `mpc_max_iter` iterations (box-QP iterations only: the interior-point
       stages of a w_e = 0 solve would first pull the plan off its bang-bang bounds); `planning_times`
-      records each solve.
+      records each solve. real_time=True makes each re-plan a real-time iteration
+      (planners.realtime.real_time_iteration: the shifted plan and its gains, `mpc_max_iter` iterations,
+      default 1, μ carried from plan to plan); the default (False) solves every re-plan to convergence
+      within mpc_max_iter (default 20) iterations.
 
     env: a bo_ddp_gym env (possibly wrapped), a Gymnasium vector env or an SB3 VecEnv of them (all with the
     same task). Actions are float64 in the action space of that env (of each env index), inside its box.
@@ -113,9 +117,13 @@ class BODDPPolicy:
     """
 
     def __init__(self, env, mode: str = "feedback", options: SolverOptions | None = None, warm_start: bool | None = None,
-                 mpc_max_iter: int = 20, exact_state: bool = True) -> None:
+                 mpc_max_iter: int | None = None, exact_state: bool = True, real_time: bool = False) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if not isinstance(real_time, (bool, np.bool_)):
+            raise TypeError(f"real_time must be True or False, got {real_time!r}")
+        if mpc_max_iter is None:
+            mpc_max_iter = 1 if real_time else 20
         if isinstance(mpc_max_iter, bool) or not isinstance(mpc_max_iter, (int, np.integer)) or mpc_max_iter < 1:
             raise ValueError(f"mpc_max_iter must be an integer >= 1, got {mpc_max_iter!r}")
         chains = _env_chains(env)
@@ -131,6 +139,7 @@ class BODDPPolicy:
         self.options = options or SolverOptions()
         self.warm_start = (self.env.model.name == "quadcopter") if warm_start is None else warm_start
         self.mpc_max_iter = int(mpc_max_iter)
+        self.real_time = bool(real_time)
         task = self.env.task
         flow = self.env.flow if self.env.integrator == "taylor" else None
         self.problem = Problem.from_task(task, order=self.env.order) if flow is None else Problem(task, flow)
@@ -229,7 +238,8 @@ class BODDPPolicy:
         elif not (follows or repeats):  # no plan for this episode yet: plan from here over the rest
             slot = _Slot(self._solve(x, target, k, None, self.options.max_iter, False), k, k)
         elif self.mode == "mpc" and follows:
-            slot = _Slot(self._solve(x, target, k, slot, self.mpc_max_iter, False), k, k)
+            replan = self._real_time_iteration if self.real_time else self._solve
+            slot = _Slot(replan(x, target, k, slot, self.mpc_max_iter, False), k, k)
         slot.last_k = k
         self._slots[index] = slot
         p, j = slot.plan, k - slot.offset
@@ -251,6 +261,17 @@ class BODDPPolicy:
         t0 = time.perf_counter()
         barrier = self.options.barrier if shift_from is None else "off"
         plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm, barrier=barrier)
+        self.planning_times.append(time.perf_counter() - t0)
+        return plan
+
+
+    def _real_time_iteration(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot, max_iter: int,
+                             warm: bool) -> SolveResult:
+        """A re-plan over the remaining N − k steps from x by real-time iterations from `shift_from`'s plan."""
+        task = self.env.task.replace(horizon=self.env.task.horizon - k, x_start=x, x_target=target)
+        t0 = time.perf_counter()
+        plan = real_time_iteration(Problem(task, self.problem.flow), shift_from.plan, k - shift_from.offset, max_iter,
+                                   self.options)
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 

@@ -173,6 +173,9 @@ class SolveResult:
     #                                    first solve in a process only
     starts: list = dataclasses.field(default_factory=list)  # cold starts (SolverOptions.tau_starts): tau0, J,
     #                                    iterations, converged of each; iterations above counts them all
+    mu: float = math.nan               # the Levenberg-Marquardt μ of the last backward pass that succeeded (the
+    #                                    damping the problem needed near this plan; a real-time re-plan,
+    #                                    planners.realtime, starts one notch below it)
 
     @functools.cached_property
     def kkt_residual(self) -> float:
@@ -423,6 +426,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     k_ff = np.zeros((N, m + 1))
     K_fb = np.zeros((N, m + 1, n))
     converged, reason = False, "iteration limit"
+    mu_ok = math.nan
     derivatives_stale = True
     run_backward, run_forward = _passes(opt.backend, flow)
     reg, scaled = _regularization(opt, task)
@@ -452,6 +456,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         if not bp.ok:
             reason = f"regularization exceeded mu_max={opt.mu_max:g} in the backward pass"
             break
+        mu_ok = mu
         grad = float(np.mean(np.max(np.abs(bp.k) / (np.abs(np.concatenate([U, T[:, None]], 1)) + 1.0), axis=1)))
         if grad < opt.tol_grad and mu < opt.mu_converge_max:
             k_ff, K_fb = bp.k, bp.K
@@ -524,7 +529,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history,
-                       problem=problem)
+                       problem=problem, mu=mu_ok)
 
 
 def _regularization(opt: SolverOptions, task) -> tuple[np.ndarray, bool]:

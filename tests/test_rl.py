@@ -115,11 +115,14 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     pytest.importorskip("optuna", reason="optuna is not installed")
     from experiments import tune
 
-    args = ["--quick", "--trials", "2", "--steps", "512", "--out", str(tmp_path)]
+    args = ["--quick", "--trials", "2", "--steps", "512", "--random-starts", "2", "--out", str(tmp_path)]
     study = tune.main(args)
     assert len(study.trials) == 2
     record = json.loads((tmp_path / "search.json").read_text())
     assert len(record["trials"]) == 2 and record["best"]["J"] > 0
+    for t in record["trials"]:  # the objective is mean J over the paper's start and the 2 random tuning starts
+        assert t["J"] == pytest.approx((t["J_fixed"] + 2 * t["J_random_mean"]) / 3, rel=1e-9)
+        assert t["J_random_mean"] != pytest.approx(t["J_fixed"], rel=1e-6)
     assert (tmp_path / "search.csv").read_text().count("\n") == 3 and (tmp_path / "search.png").exists()
     assert len(tune.main(args).trials) == 2  # restarted: the finished trials are not run again
 

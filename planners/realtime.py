@@ -1,0 +1,136 @@
+"""Real-time iterations (RTI) for receding-horizon BO-DDP: a re-plan of a few BO-DDP iterations only.
+
+    plan = real_time_iteration(problem, previous, shift=1, iterations=1)
+
+In the spirit of acados' real-time iteration (Diehl, Bock & Schlöder 2005): at a re-plan the previous plan,
+shifted by the steps taken, is already close to the optimum from the new state, so instead of solving to
+convergence the re-plan takes one (or a few) BO-DDP iterations from it:
+
+1. warm start with the shifted plan *and its gains*: the nominal is the closed-loop rollout
+   û_k = [ū_k, τ̄_k] + K_k·(x_k − x̄_k) from the new start (the forward pass of planners.forward at α = 0),
+   which already corrects a disturbance to first order (an open-loop shift re-plays the old controls
+   from the wrong state and leaves the whole correction to the iterations);
+2. each iteration as in planners.solver._ddp: derivatives of the flow, the box-QP backward pass with the
+   Levenberg-Marquardt μ raised (Tassa's growing factor) until every free block is positive definite, a line-search forward pass
+   accepted on actual vs expected reduction, rule (11) inside the forward pass; μ is carried from plan to
+   plan: a re-plan starts one notch (SolverOptions.mu_factor) below the μ of the previous plan's last
+   successful backward pass (SolveResult.mu) instead of at SolverOptions.mu_init — restarting at μ = 1
+   cost the car at w_t/w_e = ∞ five failed backward passes per re-plan (μ ~ 700 is needed there), and a
+   re-plan that starts at the optimum was rejected step after step while μ climbed;
+3. it stops early, converged, when the expected reduction of the backward pass is below
+   SolverOptions.tol_fun·|J| (the shifted plan was already optimal), ends a line search once the step's
+   expected reduction falls below that tolerance (at w_t/w_e = ∞ a plan at its optimum otherwise tried all
+   11 step sizes at every re-plan) and never runs the work a re-plan does
+   not read (the KKT residual, the final-gain pass, multi-starts, interior-point stages).
+
+The gains returned are those of the last backward pass, computed about the nominal before its accepted
+step (one iteration old, as in any RTI scheme); the policy uses them only to warm-start the next re-plan.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from planners.problem import Problem
+from planners.solver import SolveResult, SolverOptions, _passes, _regularization, _step_bounds
+
+
+def shifted(plan: SolveResult, shift: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(X, U, T, K) of `plan` from its step `shift` on: the previous plan seen from `shift` steps later."""
+    if not 0 <= shift < len(plan.T):
+        raise ValueError(f"shift must be in [0, {len(plan.T)}) (the plan's steps), got {shift}")
+    return plan.X[shift:], plan.U[shift:], plan.T[shift:], plan.K[shift:]
+
+
+def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, feedback: bool = True,
+                       backend: str = "auto") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X, U, T) a re-plan starts its iterations from: the closed-loop rollout of `previous`'s plan shifted by
+    `shift` steps from problem.task.x_start with its gains, û_k = [ū_k, τ̄_k] + K_k·(x_k − x̄_k) clipped to
+    the box and rule (11) applied (feedback=True; the open-loop shift if that rollout is not finite), or
+    the shifted controls replayed open loop (feedback=False)."""
+    task, flow = problem.task, problem.flow
+    X0, U0, T0, K0 = shifted(previous, shift)
+    N, m = len(T0), task.m
+    if N != task.horizon:
+        raise ValueError(f"the problem has {task.horizon} steps but the plan shifted by {shift} has {N} left")
+    if feedback:
+        _, run_forward = _passes(backend, flow)
+        X, U, T = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), K0, 0.0, task.u_lower,
+                              task.u_upper, np.zeros(N), np.full(N, task.tau_max), task.tau_min)
+        if np.all(np.isfinite(X)):
+            return X, U, T
+    return flow.rollout(task.x_start, U0, T0), U0.copy(), T0.copy()
+
+
+def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1, iterations: int = 1,
+                        options: SolverOptions | None = None, feedback: bool = True) -> SolveResult:
+    """A re-plan of `problem` (its x_start is the new state, its horizon the steps left) from `previous`
+    shifted by `shift` steps: at most `iterations` BO-DDP iterations (module docstring).
+
+    previous: the last plan (any SolveResult with X (N'+1, n), U (N', m), T (N',), K (N', m+1, n));
+    previous.mu (the μ of its last successful backward pass), if finite, sets the μ the iterations start
+    from (previous.mu / options.mu_factor; NaN: options.mu_init). The problem's horizon must equal the
+    steps the shifted plan has left. feedback=False warm-starts with the shifted controls
+    alone (the open-loop shift; for the measurements of docs/mpc.md). Returns a SolveResult whose
+    `iterations` counts the backward passes taken, `converged` says the expected reduction fell below
+    options.tol_fun·|J| and `mu` is the μ of its last successful backward pass; `history` is empty."""
+    opt = options or SolverOptions()
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    task, flow = problem.task, problem.flow
+    m, N = task.m, task.horizon
+    start = time.perf_counter()
+    run_backward, run_forward = _passes(opt.backend, flow)
+    reg, scaled = _regularization(opt, task)
+    lo, hi = task.u_lower, task.u_upper
+    X, U, T = warm_start_nominal(problem, previous, shift, feedback, opt.backend)
+    J = problem.cost(X, U, T)
+    mu = previous.mu / opt.mu_factor if math.isfinite(previous.mu) else opt.mu_init  # one notch below the last
+    k_ff, K_fb = np.zeros((N, m + 1)), previous.K[shift:]
+    dmu, mu_ok = 1.0, math.nan
+    converged, reason, done = False, "iteration limit (real-time iteration)", 0
+    for done in range(1, iterations + 1):
+        _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
+        lz, lzz = problem.stage_derivatives(U, T)
+        Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
+        tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, False)
+        while True:  # Tassa's schedule: μ grows by a factor that itself grows while the pass keeps failing
+            bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
+            if bp.ok or mu > opt.mu_max:
+                break
+            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
+            mu = max(mu * dmu, opt.mu_min)
+        if not bp.ok:
+            reason = f"regularization exceeded mu_max={opt.mu_max:g} in the backward pass (real-time iteration)"
+            break
+        mu_ok = mu
+        k_ff, K_fb = bp.k, bp.K
+        if -(bp.dV[0] + bp.dV[1]) < opt.tol_fun * abs(J):
+            converged, reason = True, "small expected reduction (real-time iteration)"
+            break
+        accepted = False
+        for alpha in opt.alphas:
+            expected = -(alpha * bp.dV[0] + alpha ** 2 * bp.dV[1])
+            if expected < opt.tol_fun * abs(J):
+                break   # the shorter steps left cannot gain more than the stopping tolerance: no step this time
+            Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, lo, hi, tau_lo, tau_hi, task.tau_min)
+            if not np.all(np.isfinite(Xn)):
+                continue
+            Jn = problem.cost(Xn, Un, Tn)
+            actual = J - Jn
+            if actual > 0 and (expected <= 0 or actual / expected > opt.z_min):
+                accepted = True
+                break
+        if accepted:
+            X, U, T, J = Xn, Un, Tn, Jn
+            dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
+            mu = mu * dmu if mu * dmu > opt.mu_min else 0.0
+        else:
+            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
+            mu = max(mu * dmu, opt.mu_min)
+    d = X[-1] - task.x_target
+    return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
+                       time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged, reason=reason,
+                       iterations=done, solve_time_s=time.perf_counter() - start, history=[], problem=problem, mu=mu_ok)

@@ -1,0 +1,155 @@
+"""Real-time iterations for MPC (issue 16): planners.realtime against full solves, and the policy's real_time mode."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import bo_ddp_gym  # noqa: F401
+from planners.policy import BODDPPolicy
+from planners.problem import Problem, car_problem
+from planners.realtime import real_time_iteration, shifted, warm_start_nominal
+from planners.rollouts import rollout
+from planners.solver import SolverOptions, solve
+
+
+@pytest.fixture(scope="module")
+def car_plan():
+    """The car at w_t/w_e = 1 (N = 100) solved to convergence, and its problem."""
+    problem = car_problem(1.0)
+    plan = solve(problem, tau_starts=())
+    assert plan.converged
+    return problem, plan
+
+
+def _replan_problem(problem: Problem, x: np.ndarray, shift: int) -> Problem:
+    task = problem.task.replace(horizon=problem.task.horizon - shift, x_start=x)
+    return Problem(task, problem.flow)
+
+
+def test_a_replan_on_the_planned_state_stops_at_once_with_the_shifted_plan(car_plan):
+    problem, plan = car_plan
+    p = _replan_problem(problem, plan.X[1], 1)
+    r = real_time_iteration(p, plan, shift=1, iterations=5)
+    assert r.converged and r.iterations == 1 and "small expected reduction" in r.reason
+    np.testing.assert_allclose(r.U, plan.U[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.T, plan.T[1:], rtol=0, atol=1e-12)
+    # the shifted plan's cost-to-go: J minus the first stage's cost
+    first = problem.task.w_e * float(np.sum((plan.U[0] - problem.task.u_ref) ** 2)) * plan.T[0] + problem.task.w_t * plan.T[0]
+    assert r.cost == pytest.approx(plan.cost - first, rel=1e-9)
+
+
+def test_iterations_from_a_disturbed_state_reach_the_full_solve(car_plan):
+    problem, plan = car_plan
+    x = plan.X[10] + np.array([0.05, -0.04, 0.03, 0.02])
+    p = _replan_problem(problem, x, 10)
+    reference = solve(p, U0=plan.U[10:], T0=plan.T[10:], barrier="off")
+    assert reference.converged
+    for feedback in (True, False):
+        costs = [real_time_iteration(p, plan, 10, i, feedback=feedback).cost for i in (1, 2, 5, 300)]
+        assert all(a >= b - 1e-12 for a, b in zip(costs, costs[1:])), costs  # more iterations never end higher
+        assert costs[-1] == pytest.approx(reference.cost, rel=1e-6)
+    assert costs[0] > reference.cost * (1 + 1e-6)  # one iteration from the open-loop shift is not the optimum
+
+
+def test_the_feedback_warm_start_corrects_a_disturbance_to_first_order(car_plan):
+    problem, plan = car_plan
+    x = plan.X[10] + np.array([0.02, -0.02, 0.01, 0.01])
+    p = _replan_problem(problem, x, 10)
+    optimum = solve(p, U0=plan.U[10:], T0=plan.T[10:], barrier="off").cost
+    closed = problem.cost(*warm_start_nominal(p, plan, 10, feedback=True))
+    open_ = problem.cost(*warm_start_nominal(p, plan, 10, feedback=False))
+    assert optimum <= closed < open_
+    assert closed - optimum < 0.2 * (open_ - optimum)  # first order: the gap shrinks by far more than half
+
+
+def test_the_compiled_and_numpy_passes_give_the_same_real_time_plan(car_plan):
+    problem, plan = car_plan
+    x = plan.X[5] + 0.01
+    p = _replan_problem(problem, x, 5)
+    a = real_time_iteration(p, plan, 5, 3)
+    b = real_time_iteration(p, plan, 5, 3, options=SolverOptions(backend="numpy"))
+    np.testing.assert_allclose(a.U, b.U, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.T, b.T, rtol=0, atol=1e-12)
+    assert a.cost == pytest.approx(b.cost, rel=1e-10) and a.mu == b.mu
+
+
+def test_mu_is_carried_from_plan_to_plan(car_plan):
+    problem, plan = car_plan
+    p = _replan_problem(problem, plan.X[10] + 0.03, 10)
+    runs = {mu: real_time_iteration(p, dataclasses.replace(plan, mu=mu), 10, 1, feedback=False)
+            for mu in (0.0, math.nan, 1e6)}
+    assert np.abs(runs[0.0].U - runs[math.nan].U).max() > 1e-6   # μ = 0 carried, not mu_init = 1
+    start = plan.U[10:]
+    moved = {mu: np.abs(r.U - start).max() for mu, r in runs.items()}
+    assert moved[1e6] < 0.5 * moved[0.0]                            # μ = 1e6 / 1.6 carried: a damped step
+    assert runs[1e6].mu == 1e6 / 1.6                               # the μ its backward pass succeeded with
+    assert math.isfinite(plan.mu)  # solve() records the μ its iterations ended with
+
+
+def test_bad_arguments_are_named(car_plan):
+    problem, plan = car_plan
+    p = _replan_problem(problem, plan.X[1], 1)
+    with pytest.raises(ValueError, match="iterations must be an integer >= 1, got 0"):
+        real_time_iteration(p, plan, 1, 0)
+    with pytest.raises(ValueError, match="shift must be in"):
+        shifted(plan, 100)
+    with pytest.raises(ValueError, match="the problem has 99 steps but the plan shifted by 2 has 98 left"):
+        real_time_iteration(p, plan, 2, 1)
+
+
+def test_real_time_mpc_policy_reproduces_the_plan_without_noise_and_replans_every_step():
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0)
+    full = BODDPPolicy(env, mode="mpc")
+    rti = BODDPPolicy(env, mode="mpc", real_time=True)
+    assert rti.mpc_max_iter == 1 and full.mpc_max_iter == 20
+    a, b = rollout(env, full, seed=0), rollout(env, rti, seed=0)
+    assert -b.episode_return == pytest.approx(-a.episode_return, rel=1e-9)
+    assert len(rti.planning_times) == env.unwrapped.task.horizon  # the cold plan and N − 1 re-plans
+
+
+def test_real_time_mpc_under_noise_stays_close_to_the_full_solve_mpc():
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, noise=0.01)
+    J_full = -rollout(env, BODDPPolicy(env, mode="mpc"), seed=0).episode_return
+    J_rti = -rollout(env, BODDPPolicy(env, mode="mpc", real_time=True), seed=0).episode_return
+    J_fb = -rollout(env, BODDPPolicy(env, mode="feedback"), seed=0).episode_return
+    assert abs(J_rti / J_full - 1) < 0.05 and J_rti < J_fb  # closer to the MPC than to feedback alone
+
+
+def test_real_time_must_be_a_bool():
+    env = gym.make("BODDP-Car-v0")
+    with pytest.raises(TypeError, match="real_time must be True or False"):
+        BODDPPolicy(env, mode="mpc", real_time="yes")
+
+
+def test_the_mpc_benchmark_writes_times_gaps_and_a_profile(tmp_path):
+    from benchmarks import mpc
+
+    result = mpc.main(["--quick", "--seeds", "2", "--contenders", "full", "rti-1", "--out", str(tmp_path)])
+    saved = json.loads((tmp_path / "mpc.json").read_text())
+    assert [(c["ratio"], c["noise"], c["episodes"]) for c in saved["cases"]] == [(1.0, 0.0, 1), (1.0, 0.01, 2)]
+    noisy = saved["cases"][1]["contenders"]
+    assert len(noisy["rti-1"]["J"]) == 2 and noisy["rti-1"]["replan_ms"]["count"] == 2 * 99
+    gap = np.mean(noisy["rti-1"]["J"]) / np.mean(noisy["full"]["J"]) - 1
+    assert noisy["rti-1"]["gap"] == pytest.approx(gap, rel=1e-12) and noisy["full"]["gap"] == 0.0
+    parts = saved["profile"][0]["parts"]
+    assert set(parts) == {"derivatives", "backward", "forward", "cost", "rest"}
+    assert parts["derivatives"]["calls_per_replan"] >= 1 and sum(p["share"] for p in parts.values()) == pytest.approx(1)
+    table = (tmp_path / "mpc.md").read_text()
+    assert "| car 1 | 0.01 |" in table and "Where an rti-1 re-plan's time goes" in table
+    assert result["cases"][0]["contenders"]["rti-1"]["J_mean"] == pytest.approx(7.335, rel=1e-3)
+
+
+def test_the_paired_gap_interval_brackets_the_gap():
+    from benchmarks.mpc import paired_gap
+
+    rng = np.random.default_rng(1)
+    ref = rng.uniform(1, 2, 30)
+    gap, lo, hi = paired_gap(ref * 1.05, ref)
+    assert gap == pytest.approx(0.05) and lo == pytest.approx(0.05) and hi == pytest.approx(0.05)  # paired: no spread
+    gap, lo, hi = paired_gap(ref + rng.normal(0, 0.1, 30), ref)
+    assert lo < gap < hi
