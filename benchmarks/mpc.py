@@ -100,7 +100,8 @@ def run_case(env_id: str, ratio: float, noise: float, seeds: int, contenders: li
 def profile_case(env_id: str, ratio: float, noise: float, iterations: int = 1, seed: int = 0) -> dict:
     """Where an rti-K re-plan's time goes, over one episode: the flow's derivatives, the backward passes,
     the forward passes (line search and warm start), the cost evaluations, and the rest (building the
-    re-plan's Task and Problem, the policy's bookkeeping, Python), in ms per re-plan with call counts."""
+    re-plan's Task and Problem, the stage derivatives and τ bounds, the result, Python), in ms per re-plan
+    with call counts."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
@@ -131,12 +132,15 @@ def profile_case(env_id: str, ratio: float, noise: float, iterations: int = 1, s
         backward, forward = original_passes(backend, flow_)
         return timed("backward", backward), timed("forward", forward)
 
-    from planners.problem import Problem
+    original_line_search = realtime._line_search
 
-    original_cost = Problem.cost
+    def line_search(problem, backend):
+        cost, step_sizes = original_line_search(problem, backend)
+        return timed("cost", cost), lambda *args: timed("forward", step_sizes(*args))
+
     realtime._passes = passes
+    realtime._line_search = line_search
     flow.derivatives = timed("derivatives", original_derivatives)
-    Problem.cost = timed("cost", original_cost)
     try:
         policy.planning_times.clear()
         t0 = time.perf_counter()
@@ -144,8 +148,8 @@ def profile_case(env_id: str, ratio: float, noise: float, iterations: int = 1, s
         episode = time.perf_counter() - t0
     finally:
         realtime._passes = original_passes
+        realtime._line_search = original_line_search
         del flow.derivatives
-        Problem.cost = original_cost
     replans = len(policy.planning_times)
     total = sum(policy.planning_times)
     out = {"env_id": env_id, "ratio": ratio, "noise": noise, "iterations": iterations, "replans": replans,

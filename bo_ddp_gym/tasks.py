@@ -8,6 +8,7 @@ Paper defaults are one call away: `car_task(w_t_over_w_e=1.0)`, `quadcopter_task
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -98,6 +99,20 @@ class Task:
     def replace(self, **changes) -> "Task":
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    def remaining(self, steps: int, x_start, x_target=None) -> "Task":
+        """The task of a re-plan: `steps` steps from x_start (n,) to x_target (default this task's), every other
+        field this task's. What replace(horizon=…, x_start=…, x_target=…) returns, with only the changed
+        fields validated (an MPC re-plan at every step paid ~45 µs for re-checking the unchanged ones)."""
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {steps!r}")
+        task = copy.copy(self)
+        set_ = object.__setattr__
+        set_(task, "horizon", int(steps))
+        set_(task, "x_start", _vector("x_start", x_start, self.n))
+        if x_target is not None:
+            set_(task, "x_target", _vector("x_target", x_target, self.n))
+        return task
 
     # --- eq. (9) -------------------------------------------------------------------------
     def energy(self, u, tau) -> np.ndarray:

@@ -192,6 +192,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "zoo-variants": lambda r: _md(r / "zoo" / "variants.md"),
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
+    "mpc-acceptance": lambda r: _md(r / "mpc" / "acceptance.md"),
     "discretization": lambda r: _md(r / "zoo" / "discretization.md"),
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
     "table3": lambda r: _md(r / "quad" / "solve.md", drop_title=True),

@@ -296,6 +296,26 @@ def backward_pass_nb(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, second_ord
     return True, k_all, K_all, dV, qp_iters, -1, Vx_all
 
 
+@njit(cache=True)
+def cost_nb(X, U, T, u_ref, x_target, w_e, w_t, w_f):
+    """J of eq. (9) (bo_ddp_gym.tasks.Task.total_cost, the reference): Σ w_e·(u − u_ref)ᵀ(u − u_ref)·τ + w_t·τ
+    + w_f·‖x_N − x_target‖², summed in one loop (equal to the reference to round-off, not bit for bit)."""
+    N, m = U.shape
+    n = X.shape[1]
+    total = 0.0
+    for t in range(N):
+        e = 0.0
+        for j in range(m):
+            d = U[t, j] - u_ref[j]
+            e += d * d
+        total += w_e * e * T[t] + w_t * T[t]
+    f = 0.0
+    for i in range(n):
+        d = X[N, i] - x_target[i]
+        f += d * d
+    return total + w_f * f
+
+
 _WARM = False
 
 
@@ -316,5 +336,6 @@ def warm_up() -> float:
     lzz[0, n:, n:] = np.eye(nu)
     backward_pass_nb(Fz, np.zeros((1, n, n + nu, n + nu)), np.zeros((1, n + nu)), lzz, np.zeros(n), np.eye(n),
                      -np.ones((1, nu)), np.ones((1, nu)), 1.0, True, np.ones(nu), False)
+    cost_nb(np.zeros((2, n)), np.zeros((1, nu - 1)), np.zeros(1), np.zeros(nu - 1), np.zeros(n), 1.0, 1.0, 1.0)
     _WARM = True
     return time.perf_counter() - t0

@@ -268,8 +268,8 @@ class BODDPPolicy:
     def _real_time_iteration(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot, max_iter: int,
                              warm: bool) -> SolveResult:
         """A re-plan over the remaining N − k steps from x by real-time iterations from `shift_from`'s plan."""
-        task = self.env.task.replace(horizon=self.env.task.horizon - k, x_start=x, x_target=target)
         t0 = time.perf_counter()
+        task = self.env.task.remaining(self.env.task.horizon - k, x, target)
         plan = real_time_iteration(Problem(task, self.problem.flow), shift_from.plan, k - shift_from.offset, max_iter,
                                    self.options)
         self.planning_times.append(time.perf_counter() - t0)

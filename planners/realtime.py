@@ -33,6 +33,7 @@ import time
 
 import numpy as np
 
+from planners.forward import forward_pass
 from planners.problem import Problem
 from planners.solver import SolveResult, SolverOptions, _passes, _regularization, _step_bounds
 
@@ -64,6 +65,31 @@ def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, 
     return flow.rollout(task.x_start, U0, T0), U0.copy(), T0.copy()
 
 
+def _line_search(problem: Problem, backend: str):
+    """(cost(X, U, T), step_sizes(X, U, T, k, K, tau_lo, tau_hi) -> run(α)) for the iterations: the compiled
+    cost of eq. (9) and the flow's bound forward pass (inputs prepared once per line search) when the
+    compiled backend is available, else Problem.cost and planners.forward.forward_pass (the references)."""
+    task, flow = problem.task, problem.flow
+    lo, hi, tau_min = task.u_lower, task.u_upper, task.tau_min
+    if backend == "auto" and flow.backend == "c":
+        from planners.kernels import cost_nb
+
+        w = (task.u_ref, task.x_target, float(task.w_e), float(task.w_t), float(task.w_f))
+
+        def cost(X, U, T):
+            return float(cost_nb(X, U, T, *w))
+
+        def step_sizes(X, U, T, k, K, tau_lo, tau_hi):
+            return flow.bound_forward_pass(task.x_start, X, U, T, k, K, lo, hi, tau_lo, tau_hi, tau_min)
+
+        return cost, step_sizes
+
+    def step_sizes_numpy(X, U, T, k, K, tau_lo, tau_hi):
+        return lambda alpha: forward_pass(flow, task.x_start, X, U, T, k, K, alpha, lo, hi, tau_lo, tau_hi, tau_min)
+
+    return problem.cost, step_sizes_numpy
+
+
 def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1, iterations: int = 1,
                         options: SolverOptions | None = None, feedback: bool = True) -> SolveResult:
     """A re-plan of `problem` (its x_start is the new state, its horizon the steps left) from `previous`
@@ -79,14 +105,16 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     opt = options or SolverOptions()
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if problem.barrier > 0 or problem.warm_start:
+        raise ValueError("real_time_iteration re-plans eq. (9) itself: got a barrier or warm-start problem")
     task, flow = problem.task, problem.flow
     m, N = task.m, task.horizon
     start = time.perf_counter()
-    run_backward, run_forward = _passes(opt.backend, flow)
+    run_backward, _ = _passes(opt.backend, flow)
     reg, scaled = _regularization(opt, task)
-    lo, hi = task.u_lower, task.u_upper
     X, U, T = warm_start_nominal(problem, previous, shift, feedback, opt.backend)
-    J = problem.cost(X, U, T)
+    cost, step_sizes = _line_search(problem, opt.backend)
+    J = cost(X, U, T)
     mu = previous.mu / opt.mu_factor if math.isfinite(previous.mu) else opt.mu_init  # one notch below the last
     k_ff, K_fb = np.zeros((N, m + 1)), previous.K[shift:]
     dmu, mu_ok = 1.0, math.nan
@@ -111,14 +139,15 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
             converged, reason = True, "small expected reduction (real-time iteration)"
             break
         accepted = False
+        search = step_sizes(X, U, T, bp.k, bp.K, tau_lo, tau_hi)
         for alpha in opt.alphas:
             expected = -(alpha * bp.dV[0] + alpha ** 2 * bp.dV[1])
             if expected < opt.tol_fun * abs(J):
                 break   # the shorter steps left cannot gain more than the stopping tolerance: no step this time
-            Xn, Un, Tn = run_forward(flow, task.x_start, X, U, T, bp.k, bp.K, alpha, lo, hi, tau_lo, tau_hi, task.tau_min)
+            Xn, Un, Tn = search(alpha)
             if not np.all(np.isfinite(Xn)):
                 continue
-            Jn = problem.cost(Xn, Un, Tn)
+            Jn = cost(Xn, Un, Tn)
             actual = J - Jn
             if actual > 0 and (expected <= 0 or actual / expected > opt.z_min):
                 accepted = True

@@ -153,3 +153,43 @@ def test_the_paired_gap_interval_brackets_the_gap():
     assert gap == pytest.approx(0.05) and lo == pytest.approx(0.05) and hi == pytest.approx(0.05)  # paired: no spread
     gap, lo, hi = paired_gap(ref + rng.normal(0, 0.1, 30), ref)
     assert lo < gap < hi
+
+
+def test_task_remaining_equals_replace_and_checks_what_it_changes():
+    from bo_ddp_gym.tasks import quadcopter_task
+
+    task = quadcopter_task(199.0)
+    x = task.x_start + 0.1
+    fast, slow = task.remaining(40, x), task.replace(horizon=40, x_start=x)
+    for field in dataclasses.fields(task):
+        a, b = getattr(fast, field.name), getattr(slow, field.name)
+        assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, field.name
+    assert task.horizon == 100 and np.array_equal(task.x_start, quadcopter_task(199.0).x_start)  # a copy
+    with pytest.raises(ValueError, match="x_start must be finite"):
+        task.remaining(40, np.full(task.n, np.nan))
+    with pytest.raises(ValueError, match="horizon must be an integer >= 1, got 0"):
+        task.remaining(0, x)
+    with pytest.raises(ValueError, match=r"x_target must have shape \(12,\)"):
+        task.remaining(40, x, np.zeros(3))
+
+
+def test_the_compiled_cost_and_the_bound_forward_pass_match_their_references(car_plan):
+    from planners.forward import forward_pass
+    from planners.kernels import cost_nb
+
+    problem, plan = car_plan
+    task, flow = problem.task, problem.flow
+    rng = np.random.default_rng(0)
+    X, U, T = plan.X + rng.normal(0, 0.1, plan.X.shape), plan.U * 0.9, plan.T * 1.1
+    J = cost_nb(X, U, T, task.u_ref, task.x_target, task.w_e, task.w_t, task.w_f)
+    assert J == pytest.approx(task.total_cost(X, U, T), rel=1e-13)
+    k, K = rng.normal(0, 0.01, plan.k.shape), plan.K
+    tau_lo, tau_hi = np.maximum(plan.T - task.tau_trust, 0), np.minimum(plan.T + task.tau_trust, task.tau_max)
+    run = flow.bound_forward_pass(task.x_start, plan.X, plan.U, plan.T, k, K, task.u_lower, task.u_upper, tau_lo, tau_hi,
+                                  task.tau_min)
+    for alpha in (1.0, 0.1, 0.0):
+        got = [a.copy() for a in run(alpha)]
+        want = forward_pass(flow, task.x_start, plan.X, plan.U, plan.T, k, K, alpha, task.u_lower, task.u_upper,
+                            tau_lo, tau_hi, task.tau_min)
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)

@@ -111,6 +111,28 @@ class TaylorFlow:
                                 float(tau_min), Xn.ctypes.data, Un.ctypes.data, Tn.ctypes.data)
         return Xn, Un, Tn
 
+    def bound_forward_pass(self, x0, X, U, T, k, K, u_lower, u_upper, tau_lower, tau_upper, tau_min):
+        """forward_pass with everything but α fixed: returns `run(alpha) -> (Xn, Un, Tn)` for a line search, the
+        inputs converted and their addresses taken once (a line search of 11 step sizes paid that 11 times) and
+        the outputs allocated once — each call overwrites the arrays the previous call returned, so a caller
+        keeps only the last (accepted) result. None when only the numpy backend is available."""
+        if self._lib is None:
+            return None
+        N = U.shape[0]
+        c = np.ascontiguousarray
+        keep = [c(a, dtype=np.float64) for a in (x0, X, U, T, k, K, u_lower, u_upper, tau_lower, tau_upper)]
+        ptr = [a.ctypes.data for a in keep]
+        Xn, Un, Tn = np.empty_like(keep[1]), np.empty_like(keep[2]), np.empty_like(keep[3])
+        out = (Xn.ctypes.data, Un.ctypes.data, Tn.ctypes.data)
+        call, tau_min = self._lib.boddp_forward, float(tau_min)
+
+        def run(alpha: float):
+            _ = keep  # the converted inputs must outlive the addresses taken from them
+            call(N, *ptr[:6], float(alpha), *ptr[6:], tau_min, *out)
+            return Xn, Un, Tn
+
+        return run
+
     # --- derivatives ---------------------------------------------------------------------
     def derivatives(self, x, u, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(F, F_z, F_zz) with z = [x, u, τ]: shapes (K, n), (K, n, nz), (K, n, nz, nz), nz = n+m+1.
