@@ -147,3 +147,43 @@ def test_the_plateau_criterion():
     assert not plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.5, 10.0, 9.0])["flat"]   # still improving
     oscillating = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.0, 8.0, 10.0])
     assert not oscillating["flat"] and oscillating["best_in_tail"] == 8.0 and oscillating["spread"] == pytest.approx(0.2)
+
+
+def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_uninterrupted_one(run, tmp_path,
+                                                                                                 monkeypatch):
+    import torch
+
+    import planners.rl.dagger as module
+
+    calls = {"n": 0}
+    original = module._run_jobs
+
+    def dies_in_round_2(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt("killed in round 2")
+        return original(*args, **kwargs)
+
+    settings = dict(rounds=2, episodes_per_round=2, seed=0, env_kwargs={"w_t_over_w_e": 1.0, "horizon": 15}, epochs=5,
+                    eval_episodes=2)
+    monkeypatch.setattr(module, "_run_jobs", dies_in_round_2)
+    with pytest.raises(KeyboardInterrupt):
+        dagger("BODDP-Car-v0", tmp_path, workers=2, **settings)
+    assert [r["round"] for r in json.loads((tmp_path / "rounds.json").read_text())] == [0, 1]
+    monkeypatch.setattr(module, "_run_jobs", original)
+    resumed_jobs = {"n": 0}
+
+    def counting(*args, **kwargs):
+        resumed_jobs["n"] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, "_run_jobs", counting)
+    result = dagger("BODDP-Car-v0", tmp_path, workers=2, **settings)
+    assert resumed_jobs["n"] == 1 and result["labels"] == 90            # only round 2 was labelled again
+    a, b = (json.loads((d / "rounds.json").read_text()) for d in (run, tmp_path))
+    for x, y in zip(a, b):
+        for key in ("labels", "J_fixed", "J_random_median", "final_mse"):
+            assert x[key] == pytest.approx(y[key], rel=1e-9), (x["round"], key)
+    wa, wb = (torch.load(d / "policy.pt") for d in (run, tmp_path))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    np.testing.assert_array_equal(np.load(run / "dataset.npz")["actions"], np.load(tmp_path / "dataset.npz")["actions"])

@@ -122,13 +122,18 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
-           eval_episodes: int = 20, net_arch: list | None = None) -> dict:
+           eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
     rounds 1..`rounds` add `episodes_per_round` learner episodes each (expert mixed in with β^i). After
     every round the policy is refit on the whole aggregate (`epochs` passes, continuing from its weights)
     and evaluated on the paper's start and on `eval_episodes` random starts (seeds disjoint from training).
+
+    Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
+    out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
+    continues after its last finished round, and ends with the result an uninterrupted run gives (the
+    labels of a round depend only on its seeds and the policy, each fit only on the data and its seed).
     """
     import torch
 
@@ -156,13 +161,20 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
               "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
             "executed_actions", "rewards", "terminals", "next_observations")
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
     history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
+    first, earlier_s = 0, 0.0
+    state = _load_round_state(out, config, model) if resume else None
+    if state is not None:
+        data = {k: [v] for k, v in state["data"].items()}
+        history, expert_s, episode_id = state["history"], state["expert_s"], state["episode_id"]
+        first, earlier_s = state["round"] + 1, state["elapsed_s"]
+        print(f"DAgger: resuming {out} after round {state['round']} ({history[-1]['labels']} labels)", flush=True)
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     seed_base = 1000 * (seed + 1)  # training episode seeds, disjoint from the evaluation seeds
-    for r in range(rounds + 1):
+    for r in range(first, rounds + 1):
         n_episodes = (initial_episodes or episodes_per_round) if r == 0 else episodes_per_round
         chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
         jobs = [{"env_id": env_id, "env_kwargs": env_kwargs_eval, "run_dir": str(out) if r > 0 else None,
@@ -195,12 +207,57 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                "labels_converged": float(np.mean([e["converged"] for e in episodes]))}
         history.append(rec)
         (out / "rounds.json").write_text(json.dumps(history, indent=1))
+        _save_round_state(out, config, model, data, history, r, expert_s, episode_id,
+                          earlier_s + time.perf_counter() - t_start)
         print(f"DAgger round {r}: {rec['labels']} labels, J {rec['J_fixed']:.5g} from the paper's start, random starts "
               f"median J {rec['J_random_median']:.5g}, success {100 * rec['success_random']:.0f}%  "
               f"(expert {expert_s:.0f} CPU-s so far)", flush=True)
     np.savez_compressed(out / "dataset.npz", **{k: np.concatenate(v) for k, v in data.items()})
     result = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
               "labels": history[-1]["labels"], "expert_cpu_s": expert_s, "rounds": rounds,
-              "train_wall_s": time.perf_counter() - t_start}
+              "train_wall_s": earlier_s + time.perf_counter() - t_start}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def _save_round_state(out: Path, config: dict, model, data: dict, history: list, r: int, expert_s: float,
+                      episode_id: int, elapsed_s: float) -> None:
+    """out/resume after round r: the aggregate, the policy's weights, the counters (written to temporary
+    names first, the state file last, so that a run killed while saving resumes from the round before)."""
+    import torch
+
+    from planners.rl.train import RESUME
+
+    folder = out / RESUME
+    folder.mkdir(exist_ok=True)
+    np.savez_compressed(folder / "dagger_data.tmp.npz", **{k: np.concatenate(v) for k, v in data.items()})
+    torch.save(model.policy.state_dict(), folder / "dagger_policy.tmp.pt")
+    (folder / "dagger_data.tmp.npz").replace(folder / "dagger_data.npz")
+    (folder / "dagger_policy.tmp.pt").replace(folder / "dagger_policy.pt")
+    state = {"round": r, "expert_s": expert_s, "episode_id": episode_id, "elapsed_s": elapsed_s,
+             "config": json.loads(json.dumps(config, default=str)), "history": history}
+    (folder / "dagger_state.tmp.json").write_text(json.dumps(state, indent=1))
+    (folder / "dagger_state.tmp.json").replace(folder / "dagger_state.json")
+
+
+def _load_round_state(out: Path, config: dict, model) -> dict | None:
+    """The state _save_round_state left in `out` for this configuration (the weights loaded into `model`),
+    or None (no state, or one of another configuration: that run starts over)."""
+    import torch
+
+    from planners.rl.train import RESUME
+
+    folder = out / RESUME
+    path = folder / "dagger_state.json"
+    if not path.exists():
+        return None
+    state = json.loads(path.read_text())
+    same = [{k: v for k, v in c.items() if k != "backend"}  # local or Ray: the same jobs (workers split the
+            for c in (state["config"], json.loads(json.dumps(config, default=str)))]  # episodes, so they count)
+    if same[0] != same[1]:
+        print(f"DAgger: {path} is of another configuration; starting over", flush=True)
+        return None
+    with np.load(folder / "dagger_data.npz") as npz:
+        state["data"] = {k: npz[k] for k in npz.files}
+    model.policy.load_state_dict(torch.load(folder / "dagger_policy.pt"))
+    return state
