@@ -37,6 +37,50 @@ def _scalar(name: str, value, minimum: float = 0.0, strict: bool = False) -> flo
     return v
 
 
+POSITION_NAMES = ("x", "y", "z")
+
+
+@dataclasses.dataclass(frozen=True)
+class Obstacle:
+    """A ball the step states must stay out of: ‖x[indices] − center‖ ≥ radius (a circle in the car's x-y plane,
+    a sphere in the quadcopter's position space). `Obstacle.from_spec(model, (cx, cy, r))` reads the
+    position coordinates by name: the model's states named x, y (and z for a 4-number spec)."""
+
+    center: tuple
+    radius: float
+    indices: tuple
+
+    def __post_init__(self) -> None:
+        center = tuple(float(c) for c in np.atleast_1d(self.center))
+        indices = tuple(int(i) for i in np.atleast_1d(self.indices))
+        if len(center) != len(indices) or not center:
+            raise ValueError(f"an obstacle's center {center} and state indices {indices} must have the same length")
+        if not all(math.isfinite(c) for c in center):
+            raise ValueError(f"an obstacle's center must be finite, got {center}")
+        radius = float(self.radius)
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"an obstacle's radius must be finite and > 0, got {self.radius!r}")
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "indices", indices)
+        object.__setattr__(self, "radius", radius)
+
+    @classmethod
+    def from_spec(cls, model: DynamicsModel, spec) -> "Obstacle":
+        """(cx, cy, r) or (cx, cy, cz, r) over the model's states named x, y, z."""
+        values = [float(v) for v in spec]
+        d = len(values) - 1
+        names = POSITION_NAMES[:d]
+        if not 1 <= d <= 3 or any(nm not in model.state_names for nm in names):
+            raise ValueError(f"an obstacle of {model.name} is (cx, cy, r) or (cx, cy, cz, r) over its states named "
+                             f"{POSITION_NAMES[:max(d, 2)]}; its states are {model.state_names}, got {tuple(spec)}")
+        return cls(tuple(values[:d]), values[d], tuple(model.state_names.index(nm) for nm in names))
+
+    def clearance(self, X) -> np.ndarray:
+        """‖x[indices] − center‖² − radius² per state (…, n) → (…): ≥ 0 outside the obstacle."""
+        d = np.asarray(X, dtype=np.float64)[..., list(self.indices)] - np.asarray(self.center)
+        return np.einsum("...i,...i->...", d, d) - self.radius ** 2
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Task:
     """Eq. (9): minimize Σ_k w_e·(u_k−u_ref)ᵀ(u_k−u_ref)·τ_k + w_t·τ_k + w_f·‖x_N − x_target‖².
@@ -61,6 +105,7 @@ class Task:
     tau_init: float
     u_ref: np.ndarray
     start_spread: np.ndarray
+    obstacles: tuple = ()   # Obstacle (or (cx, cy, r) / (cx, cy, cz, r) specs): every step state x_1 … x_N outside
 
     def __post_init__(self) -> None:
         n, m = self.model.n, self.model.m
@@ -87,6 +132,11 @@ class Task:
             raise ValueError(f"tau_init must be <= tau_max={self.tau_max}, got {self.tau_init}")
         if np.any(self.start_spread < 0):
             raise ValueError(f"start_spread must be >= 0, got {self.start_spread}")
+        obstacles = tuple(o if isinstance(o, Obstacle) else Obstacle.from_spec(self.model, o) for o in self.obstacles)
+        for o in obstacles:
+            if max(o.indices) >= n or min(o.indices) < 0:
+                raise ValueError(f"obstacle {o} indexes states outside 0 … {n - 1}")
+        set_(self, "obstacles", obstacles)
 
     @property
     def n(self) -> int:
@@ -132,6 +182,13 @@ class Task:
     def total_cost(self, X, U, T) -> float:
         """J of eq. (9) for states X (N+1, n), controls U (N, m), steps T (N,)."""
         return float(np.sum(self.stage_cost(U, T)) + self.terminal_cost(X[-1]))
+
+    def clearances(self, X) -> np.ndarray:
+        """Obstacle.clearance of every obstacle: (…, n) states → (…, K), ≥ 0 outside all of them."""
+        X = np.asarray(X, dtype=np.float64)
+        if not self.obstacles:
+            return np.zeros(X.shape[:-1] + (0,))
+        return np.stack([o.clearance(X) for o in self.obstacles], axis=-1)
 
     def apply_tau_rule(self, tau) -> np.ndarray:
         """Rule (11): τ_k = 0 where τ_k ≤ τ_min."""

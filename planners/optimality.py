@@ -22,7 +22,7 @@ def cost_gradient(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndarray 
     if X is None:
         X = problem.flow.rollout(task.x_start, U, T)
     _, Fz, _ = problem.flow.derivatives(X[:-1], U, T)
-    lz, _ = problem.stage_derivatives(U, T)
+    lz, _ = problem.stage_derivatives(U, T, X)
     lam, _ = problem.terminal_derivatives(X[-1])
     G = np.empty((len(T), problem.m + 1))
     for t in range(len(T) - 1, -1, -1):

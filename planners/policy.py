@@ -30,8 +30,9 @@ import numpy as np
 
 from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
+from planners.constrained import solve_constrained
 from planners.realtime import real_time_iteration
-from planners.solver import SolveResult, SolverOptions, solve
+from planners.solver import SolveResult, SolverOptions
 
 MODES = ("open_loop", "feedback", "mpc")
 _EPS32 = float(np.finfo(np.float32).eps)
@@ -260,7 +261,12 @@ class BODDPPolicy:
             U0, T0 = shift_from.plan.U[j:j + remaining], shift_from.plan.T[j:j + remaining]
         t0 = time.perf_counter()
         barrier = self.options.barrier if shift_from is None else "off"
-        plan = solve(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm, barrier=barrier)
+        more = {}
+        before = None if shift_from is None else shift_from.plan.problem
+        if task.obstacles and before is not None and before.constrained:  # the plan's multipliers, shifted
+            more = {"multipliers": before.multipliers[k - shift_from.offset:], "penalty": before.penalty}
+        plan = solve_constrained(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm,
+                                 barrier=barrier, **more)  # solve() itself when the task has no obstacles
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 
@@ -270,8 +276,11 @@ class BODDPPolicy:
         """A re-plan over the remaining N − k steps from x by real-time iterations from `shift_from`'s plan."""
         t0 = time.perf_counter()
         task = self.env.task.remaining(self.env.task.horizon - k, x, target)
-        plan = real_time_iteration(Problem(task, self.problem.flow), shift_from.plan, k - shift_from.offset, max_iter,
-                                   self.options)
+        problem, j = Problem(task, self.problem.flow), k - shift_from.offset
+        before = shift_from.plan.problem
+        if task.obstacles and before is not None and before.constrained:  # the plan's multipliers, shifted
+            problem = problem.with_multipliers(before.multipliers[j:], before.penalty)
+        plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options)
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 
@@ -280,7 +289,7 @@ def _same_task(a, b) -> bool:
     """Whether two tasks plan the same problem (model, weights, bounds, horizon; not the start)."""
     if a is b:
         return True
-    scalars = ("horizon", "w_e", "w_t", "w_f", "tau_max", "tau_min", "tau_trust", "tau_init")
+    scalars = ("horizon", "w_e", "w_t", "w_f", "tau_max", "tau_min", "tau_trust", "tau_init", "obstacles")
     arrays = ("x_target", "u_lower", "u_upper", "u_ref")
     return (a.model == b.model and all(getattr(a, s) == getattr(b, s) for s in scalars)
             and all(np.array_equal(getattr(a, s), getattr(b, s)) for s in arrays))

@@ -28,6 +28,11 @@ class Problem:
     w_e1: float = 1.0
     w_f1: float = 5000.0
     barrier: float = 0.0
+    # The augmented Lagrangian of the task's obstacles (planners.constrained): multipliers λ (N, K) of the
+    # constraints c = r² − ‖p − center‖² ≤ 0 at the step states x_1 … x_N, and the penalty ρ > 0; the cost gains
+    # Σ (max(0, λ + ρc)² − λ²)/(2ρ) (Powell-Hestenes-Rockafellar). ρ = 0: the obstacles are not in the cost
+    multipliers: np.ndarray | None = None
+    penalty: float = 0.0
 
     @classmethod
     def from_task(cls, task: Task, order: int = 4, backend: str = "auto") -> "Problem":
@@ -44,6 +49,51 @@ class Problem:
     @property
     def nz(self) -> int:
         return self.task.n + self.task.m + 1
+
+    @property
+    def constrained(self) -> bool:
+        """Whether the cost carries the obstacles' augmented Lagrangian terms."""
+        return self.penalty > 0 and bool(self.task.obstacles)
+
+    def with_multipliers(self, multipliers: np.ndarray, penalty: float) -> "Problem":
+        K = len(self.task.obstacles)
+        lam = np.array(multipliers, dtype=np.float64)
+        if lam.shape != (self.task.horizon, K) or np.any(lam < 0) or not np.all(np.isfinite(lam)):
+            raise ValueError(f"multipliers must be finite, >= 0 and of shape ({self.task.horizon}, {K}), got {lam.shape}")
+        if not (math.isfinite(penalty) and penalty > 0):
+            raise ValueError(f"penalty must be finite and > 0, got {penalty!r}")
+        return dataclasses.replace(self, multipliers=lam, penalty=float(penalty))
+
+    def constraint_values(self, X: np.ndarray) -> np.ndarray:
+        """c = r² − ‖p − center‖² (N, K) at the step states x_1 … x_N: ≤ 0 outside every obstacle."""
+        return -self.task.clearances(np.asarray(X)[1:])
+
+    def constraint_cost(self, X: np.ndarray) -> float:
+        """Σ (max(0, λ + ρc)² − λ²)/(2ρ) over the step states and obstacles; 0 when not constrained."""
+        if not self.constrained:
+            return 0.0
+        lam, rho = self.multipliers, self.penalty
+        with np.errstate(over="ignore", invalid="ignore"):   # a line-search trial that flew off: +inf, rejected
+            value = float(np.sum(np.maximum(0.0, lam + rho * self.constraint_values(X)) ** 2 - lam ** 2) / (2 * rho))
+        return value if math.isfinite(value) else math.inf
+
+    def _constraint_derivatives(self, X_steps: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gradient (M, n) and Gauss-Newton Hessian (M, n, n) of the constraint terms at states X_steps (M, n)
+        with multipliers lam (M, K): w·∇c and ρ·∇c∇cᵀ where w = max(0, λ + ρc) > 0 (the constraint's own
+        curvature w·∇²c = −2w·I is left out, as ALTRO does, so the term never makes Q_zz indefinite)."""
+        M, n = X_steps.shape
+        gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
+        rho = self.penalty
+        for j, ob in enumerate(self.task.obstacles):
+            idx = list(ob.indices)
+            d = X_steps[:, idx] - np.asarray(ob.center)
+            c = ob.radius ** 2 - np.einsum("ki,ki->k", d, d)
+            w = np.maximum(0.0, lam[:, j] + rho * c)
+            grad = -2.0 * d
+            gx[:, idx] += w[:, None] * grad
+            on = (w > 0).astype(np.float64)
+            gxx[np.ix_(np.arange(M), idx, idx)] += (rho * on)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
+        return gx, gxx
 
     def for_warm_start(self, w_e1: float, w_f1: float) -> "Problem":
         return dataclasses.replace(self, warm_start=True, w_e1=float(w_e1), w_f1=float(w_f1))
@@ -75,13 +125,14 @@ class Problem:
         """The objective being minimized: eq. (9), or eq. (10) for a warm-start problem."""
         t = self.task
         if not self.warm_start:
-            return t.total_cost(X, U, T) + self.barrier_cost(U, T)
+            return t.total_cost(X, U, T) + self.barrier_cost(U, T) + self.constraint_cost(X)
         d = U - t.u_ref
         e = X[-1] - t.x_target
         return float(self.w_e1 * np.sum(d * d) + self.w_f1 * e @ e)
 
-    def stage_derivatives(self, U: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """l_z (N, nz) and l_zz (N, nz, nz) of the stage cost; l does not depend on x."""
+    def stage_derivatives(self, U: np.ndarray, T: np.ndarray, X: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """l_z (N, nz) and l_zz (N, nz, nz) of the stage cost. Eq. (9)'s l does not depend on x; the obstacles'
+        augmented Lagrangian terms (when `constrained`) do, at the states x_1 … x_{N−1} of X (N+1, n)."""
         t, n, m = self.task, self.n, self.m
         N = U.shape[0]
         d = U - t.u_ref
@@ -104,11 +155,22 @@ class Problem:
             lz[:, -1] += mu * (1.0 / e - 1.0 / c)
             lzz[:, iu, iu] += mu * (1.0 / a**2 + 1.0 / b**2)
             lzz[:, -1, -1] += mu * (1.0 / c**2 + 1.0 / e**2)
+        if self.constrained and N > 1:
+            if X is None:
+                raise ValueError("stage_derivatives of a problem with obstacles needs the states X")
+            gx, gxx = self._constraint_derivatives(np.asarray(X)[1:N], self.multipliers[:N - 1])
+            lz[1:, :n] += gx
+            lzz[1:, :n, :n] += gxx
         return lz, lzz
 
     def terminal_derivatives(self, x_N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """V_x and V_xx at x_N: the terminal cost's, plus the obstacles' terms at x_N when constrained."""
         w = self.w_f1 if self.warm_start else self.task.w_f
-        return 2 * w * (x_N - self.task.x_target), 2 * w * np.eye(self.n)
+        Vx, Vxx = 2 * w * (x_N - self.task.x_target), 2 * w * np.eye(self.n)
+        if self.constrained and not self.warm_start:
+            gx, gxx = self._constraint_derivatives(np.asarray(x_N)[None], self.multipliers[-1:])
+            Vx, Vxx = Vx + gx[0], Vxx + gxx[0]
+        return Vx, Vxx
 
 
 def car_problem(w_t_over_w_e: float = 1.0, order: int = 4, **overrides) -> Problem:

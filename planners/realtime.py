@@ -68,10 +68,11 @@ def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, 
 def _line_search(problem: Problem, backend: str):
     """(cost(X, U, T), step_sizes(X, U, T, k, K, tau_lo, tau_hi) -> run(α)) for the iterations: the compiled
     cost of eq. (9) and the flow's bound forward pass (inputs prepared once per line search) when the
-    compiled backend is available, else Problem.cost and planners.forward.forward_pass (the references)."""
+    compiled backend is available (and the cost is eq. (9) alone), else Problem.cost and planners.forward's
+    forward_pass (the references)."""
     task, flow = problem.task, problem.flow
     lo, hi, tau_min = task.u_lower, task.u_upper, task.tau_min
-    if backend == "auto" and flow.backend == "c":
+    if backend == "auto" and flow.backend == "c" and not problem.constrained:
         from planners.kernels import cost_nb
 
         w = (task.u_ref, task.x_target, float(task.w_e), float(task.w_t), float(task.w_f))
@@ -121,7 +122,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     converged, reason, done = False, "iteration limit (real-time iteration)", 0
     for done in range(1, iterations + 1):
         _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
-        lz, lzz = problem.stage_derivatives(U, T)
+        lz, lzz = problem.stage_derivatives(U, T, X)
         Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
         tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, False)
         while True:  # Tassa's schedule: μ grows by a factor that itself grows while the pass keeps failing

@@ -173,6 +173,9 @@ class SolveResult:
     #                                    first solve in a process only
     starts: list = dataclasses.field(default_factory=list)  # cold starts (SolverOptions.tau_starts): tau0, J,
     #                                    iterations, converged of each; iterations above counts them all
+    violation: float = math.nan        # obstacles (planners.constrained): max r² − ‖p − center‖² over the step
+    #                                    states (≤ 0 outside every obstacle); NaN for a problem without them
+    outer: list = dataclasses.field(default_factory=list)  # the augmented Lagrangian's outer iterations
     mu: float = math.nan               # the Levenberg-Marquardt μ of the last backward pass that succeeded (the
     #                                    damping the problem needed near this plan; a real-time re-plan,
     #                                    planners.realtime, starts one notch below it)
@@ -200,6 +203,8 @@ class SolveResult:
             ws += f", {len(self.stages)} interior-point stages {sum(st['iterations'] for st in self.stages)} it"
         if len(self.starts) > 1:
             ws += f", best of {len(self.starts)} starts (τ₀ = {self.time / max(len(self.T), 1):.3g} s mean step)"
+        if self.outer:
+            ws += f", {len(self.outer)} augmented-Lagrangian rounds, obstacle violation {self.violation:.1e}"
         ie = self.integration_error
         if ie > max(10 * self.terminal_error, 1e-3):
             ws += (f"; WARNING: the Taylor steps are inaccurate here (end state {ie:.2g} from the sub-stepped rollout, "
@@ -438,7 +443,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         t_iter = time.perf_counter()
         if derivatives_stale:
             _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
-            lz, lzz = problem.stage_derivatives(U, T)
+            lz, lzz = problem.stage_derivatives(U, T, X)
             Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
             tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, fixed_tau, interior)
             derivatives_stale = False
@@ -566,7 +571,7 @@ def _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
     from the one the latest gains were computed on); the feedback policy linearizes about X."""
     task = problem.task
     _, Fz, Fzz = problem.flow.derivatives(X[:-1], U, T)
-    lz, lzz = problem.stage_derivatives(U, T)
+    lz, lzz = problem.stage_derivatives(U, T, X)
     Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
     _, _, lower, upper = _step_bounds(task, U, T, fixed_tau, problem.barrier > 0)
     mu = max(mu, opt.mu_min)

@@ -15,6 +15,8 @@ from gymnasium import spaces
 from bo_ddp_gym.tasks import Task
 
 DIVERGENCE_PENALTY = 1e6
+COLLISION_PENALTY = 1e4   # added to the step's cost and the terminal cost at the collision state (task obstacles)
+COLLISION_TOL = 1e-6      # a collision: ‖p − center‖² − r² < −COLLISION_TOL (the planner's feasibility tolerance)
 DIVERGENCE_LIMIT = 1e6
 RESET_OPTIONS = ("randomize_start", "state", "target")
 
@@ -86,6 +88,7 @@ class Transition:
     u: np.ndarray
     tau: np.ndarray
     energy: np.ndarray
+    collided: np.ndarray | None = None   # (K,) bool: the new state lies inside one of the task's obstacles
 
 
 def advance(task: Task, flow, states: np.ndarray, actions: np.ndarray, k_next: np.ndarray, targets: np.ndarray,
@@ -117,9 +120,13 @@ def advance(task: Task, flow, states: np.ndarray, actions: np.ndarray, k_next: n
     if shaping == "potential":
         d = states - targets
         reward = reward + (np.where(terminal, 0.0, -cost_next) + task.w_f * np.einsum("ki,ki->k", d, d))
+    collided = np.zeros(len(x_next), dtype=bool)
+    if task.obstacles:  # a step state inside an obstacle ends the episode: the cost so far, the terminal cost
+        collided = ~diverged & (task.clearances(x_next) < -COLLISION_TOL).any(axis=1)  # there, and the penalty
+        reward = np.where(collided, -stage - cost_next - COLLISION_PENALTY, reward)
     reward = np.where(diverged, -DIVERGENCE_PENALTY, reward)
-    return Transition(states=x_next, reward=reward, terminated=terminal | diverged, diverged=diverged, u=u,
-                      tau=tau, energy=energy)
+    return Transition(states=x_next, reward=reward, terminated=terminal | diverged | collided, diverged=diverged, u=u,
+                      tau=tau, energy=energy, collided=collided)
 
 
 def _check_magnitude(name: str, x: np.ndarray) -> None:

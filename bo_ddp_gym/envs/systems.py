@@ -10,13 +10,14 @@ from bo_ddp_gym.tasks import Task, _weights, car_task, cartpole_task, quadcopter
 
 def build_task(factory: Callable[..., Task], default_ratio: float, *, w_e=None, w_t=None, w_f=None,
                w_t_over_w_e=None, horizon=None, start=None, target=None, tau_max=None, tau_min=None,
-               model: DynamicsModel | None = None) -> Task:
+               model: DynamicsModel | None = None, obstacles=None) -> Task:
     """The paper's task from `factory`, with the keywords that were given overriding its defaults (τ₀ and
     the trust region follow τ_max)."""
     if w_t_over_w_e is not None and (w_e is not None or w_t is not None):
         raise ValueError("give either w_t_over_w_e or (w_e, w_t), not both")
     changes = {k: v for k, v in dict(w_e=w_e, w_t=w_t, w_f=w_f, horizon=horizon, x_start=start, x_target=target,
-                                     tau_max=tau_max, tau_min=tau_min, model=model).items() if v is not None}
+                                     tau_max=tau_max, tau_min=tau_min, model=model,
+                                     obstacles=None if obstacles is None else tuple(obstacles)).items() if v is not None}
     weights = ({"w_e": changes.pop("w_e", 1.0 if w_t is not None else None), "w_t": changes.pop("w_t", None)}
                if (w_e is not None or w_t is not None) else {})
     ratio = None if weights else (default_ratio if w_t_over_w_e is None else w_t_over_w_e)
@@ -32,10 +33,10 @@ class _SystemEnv(TimedControlEnv):
 
     def __init__(self, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None, start=None, target=None,
                  tau_max=None, tau_min=None, model=None, order: int = 4, integrator: str = "taylor", noise=0.0,
-                 reward_shaping=None, randomize_start: bool = False, render_mode=None) -> None:
+                 reward_shaping=None, randomize_start: bool = False, render_mode=None, obstacles=None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
-                          tau_max=tau_max, tau_min=tau_min, model=model)
+                          tau_max=tau_max, tau_min=tau_min, model=model, obstacles=obstacles)
         super().__init__(task, order=order, integrator=integrator, noise=noise, reward_shaping=reward_shaping,
                          randomize_start=randomize_start, render_mode=render_mode)
 

@@ -47,7 +47,10 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
 
     Reward: −(w_e·(u−u_ref)ᵀ(u−u_ref)·τ + w_t·τ) per step, and the N-th step adds −w_f·‖x_N − x_target‖²,
     so the undiscounted return is −J of eq. (9). The episode ends with terminated=True after N steps
-    (the horizon is part of the task, not a time limit).
+    (the horizon is part of the task, not a time limit). With task obstacles, a step state inside one
+    (‖p − center‖² − r² < −1e-6, the planner's feasibility tolerance) ends the episode at once
+    (terminated=True, info["collision"] True; every step of such a task reports it): its reward is
+    −(stage cost + w_f·‖x − x_target‖² + COLLISION_PENALTY), COLLISION_PENALTY = 1e4.
 
     reward_shaping="potential" adds Φ(x_{k+1}) − Φ(x_k) with Φ(x) = −w_f·‖x − x_target‖² and Φ = 0 at
     the terminal state (Ng et al. 1999, γ = 1): the return becomes −J − Φ(x_0) = −J + w_f·‖x_0 −
@@ -116,7 +119,10 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         self._done = terminated
         if self.render_mode == "human":
             self.render()
-        return self._obs(), float(r.reward[0]), terminated, False, self._info(clipped, u, tau)
+        info = self._info(clipped, u, tau)
+        if self.task.obstacles:
+            info["collision"] = bool(r.collided[0])
+        return self._obs(), float(r.reward[0]), terminated, False, info
 
     def _draw(self, moving: np.ndarray) -> np.ndarray:
         """ε ~ N(0, I) for the process noise, from the env's seeded generator (one draw when it moves)."""

@@ -112,6 +112,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         u = np.where(live[:, None], r.u, np.nan)
         tau = np.where(live, r.tau, np.nan)
         diverged = live & r.diverged
+        self._collided = live & r.collided
         if live[0] and not diverged[0] and self.render_mode is not None:
             self._path0.append(self.states[0].copy())
         final = None
@@ -201,6 +202,11 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
             info[f"_{key}"] = rows.copy()
         if diverged.any():
             info["diverged"], info["_diverged"] = diverged.copy(), diverged.copy()
+        if self.task.obstacles:
+            collided = getattr(self, "_collided", np.zeros(K, bool)) & (rows if only is None else only)
+            if reset is not None:
+                collided = collided & ~np.asarray(reset)
+            info["collision"], info["_collision"] = collided.copy(), rows.copy()
         return info
 
 
@@ -246,10 +252,10 @@ class _SystemVectorEnv(TimedControlVectorEnv):
     def __init__(self, num_envs: int = 1, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None,
                  start=None, target=None, tau_max=None, tau_min=None, model=None, order: int = 4,
                  integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
-                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP) -> None:
+                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, obstacles=None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
-                          tau_max=tau_max, tau_min=tau_min, model=model)
+                          tau_max=tau_max, tau_min=tau_min, model=model, obstacles=obstacles)
         super().__init__(task, num_envs, order=order, integrator=integrator, noise=noise,
                          reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode,
                          autoreset_mode=autoreset_mode)

@@ -1,0 +1,71 @@
+"""BO-DDP with obstacles: an augmented Lagrangian outer loop around the solver (ALTRO-style).
+
+    result = solve_constrained(car_problem(1.0, obstacles=[(0.6, 2.2, 0.35)]))
+    result.violation          # max over step states and obstacles of r² − ‖p − center‖² (≤ 0: feasible)
+
+The paper constrains only the boxes of u and τ (its remark after eq. 9). The task's obstacles add
+c_kj = r_j² − ‖p(x_k) − center_j‖² ≤ 0 at every step state x_1 … x_N. Each outer iteration solves
+J + Σ (max(0, λ + ρc)² − λ²)/(2ρ) (planners.problem.Problem.constraint_cost) with BO-DDP, warm-started
+from the previous plan, then updates λ ← max(0, λ + ρc) and raises ρ by `penalty_factor` — the
+Powell-Hestenes-Rockafellar method with ALTRO's schedule (Howell, Jackson & Manchester 2019). It stops when every step state is outside every obstacle to `tol` (in the squared
+distance's units) and the last inner solve converged.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from planners.problem import Problem
+from planners.solver import SolveResult, SolverOptions, solve
+
+
+def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, tol: float = 1e-6,
+                      penalty: float = 10.0, penalty_factor: float = 10.0, max_outer: int = 20,
+                      multipliers: np.ndarray | None = None, **option_overrides) -> SolveResult:
+    """Minimize eq. (9) with the task's obstacles (module docstring). Without obstacles this is `solve`.
+
+    multipliers (N, K) and penalty start the outer loop (a re-plan passes its previous plan's, shifted:
+    BODDPPolicy's MPC); by default λ = 0, ρ = 10. A start within tol of an obstacle's boundary is allowed
+    (a plan's own states are feasible only to tol); one deeper inside raises ValueError.
+
+    Returns the last inner solve's plan with cost, energy and time of eq. (9) itself (the augmented terms
+    removed), `violation` (max r² − ‖p − center‖² over the step states: ≤ tol means feasible), `outer`
+    records (ρ, violation, inner iterations, J) and the total iterations; `converged` is False, with the
+    reason saying so, when the violation is still above tol after max_outer outer iterations."""
+    task = problem.task
+    if not task.obstacles:
+        return solve(problem, U0=U0, T0=T0, options=options, **option_overrides)
+    inside = -task.clearances(task.x_start[None])[0]
+    if np.any(inside > tol):
+        j = int(np.argmax(inside))
+        ob = task.obstacles[j]
+        raise ValueError(f"x_start is inside obstacle {j} (center {ob.center}, radius {ob.radius}): "
+                         f"r² − ‖p − center‖² = {inside[j]:.3g} > tol = {tol:g}; no plan can start there")
+    for name, value, low in (("tol", tol, 0.0), ("penalty", penalty, 0.0), ("penalty_factor", penalty_factor, 1.0)):
+        if not (np.isfinite(value) and value > low):
+            raise ValueError(f"{name} must be finite and > {low:g}, got {value!r}")
+    K, N = len(task.obstacles), task.horizon
+    lam, rho = (np.zeros((N, K)) if multipliers is None else np.array(multipliers, dtype=np.float64)), float(penalty)
+    outer, total_iterations, result, sub = [], 0, None, None
+    for _ in range(max_outer):
+        sub = problem.with_multipliers(lam, rho)
+        result = solve(sub, U0=U0, T0=T0, options=options, **option_overrides)
+        total_iterations += result.iterations
+        c = sub.constraint_values(result.X)
+        violation = float(np.max(c))
+        outer.append({"penalty": rho, "violation": violation, "iterations": result.iterations,
+                      "J": task.total_cost(result.X, result.U, result.T), "converged": result.converged})
+        lam = np.maximum(0.0, lam + rho * c)
+        U0, T0 = result.U, result.T
+        if violation <= tol and result.converged:
+            break
+        rho *= penalty_factor
+    assert result is not None and sub is not None
+    violation = outer[-1]["violation"]
+    feasible = violation <= tol
+    reason = (f"{result.reason}; augmented Lagrangian: {len(outer)} outer iterations, max violation {violation:.2e}"
+              + ("" if feasible else f" > tol {tol:g}: NOT feasible"))
+    return dataclasses.replace(result, cost=task.total_cost(result.X, result.U, result.T), iterations=total_iterations,
+                               converged=result.converged and feasible, reason=reason, problem=sub,
+                               violation=violation, outer=outer)

@@ -1,0 +1,141 @@
+"""Obstacles (issue 15): the task's balls, the augmented-Lagrangian terms and their derivatives, BO-DDP around
+them against IPOPT under the same constraints, and the errors a user gets."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bo_ddp_gym.tasks import Obstacle, car_task, quadcopter_task
+from planners.constrained import solve_constrained
+from planners.problem import car_problem
+from planners.solver import solve
+
+ON_PATH = (0.55, 2.28, 0.3)   # a circle on the car's unconstrained w_t/w_e = 1 path (its state at step 50)
+
+
+def test_obstacle_specs_are_read_by_state_name_and_checked():
+    car = car_task(1.0, obstacles=[ON_PATH])
+    assert car.obstacles == (Obstacle((0.55, 2.28), 0.3, (0, 1)),)
+    quad = quadcopter_task(199.0, obstacles=[(1.0, 2.0, 3.0, 0.5)])
+    assert quad.obstacles[0].indices == (0, 1, 2)
+    np.testing.assert_allclose(car.clearances(np.array([[0.55, 2.28, 0, 0], [0.55, 2.58, 0, 0]])), [[-0.09], [0.0]],
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="states named"):
+        car_task(1.0, obstacles=[(1.0, 1.0, 1.0, 0.5)])   # the car has no z
+    with pytest.raises(ValueError, match="radius must be finite and > 0"):
+        car_task(1.0, obstacles=[(1.0, 1.0, 0.0)])
+    assert car.remaining(10, car.x_start).obstacles == car.obstacles
+
+
+def test_the_augmented_lagrangian_derivatives_match_finite_differences():
+    problem = car_problem(1.0, obstacles=[ON_PATH, (1.2, 2.8, 0.2)])
+    plan = solve(car_problem(1.0), tau_starts=())
+    rng = np.random.default_rng(0)
+    lam = rng.uniform(0, 2, (problem.task.horizon, 2))
+    p = problem.with_multipliers(lam, 50.0)
+    X = plan.X + rng.normal(0, 0.05, plan.X.shape)
+    c = p.constraint_values(X)
+    active = lam + 50.0 * c > 0
+    assert active.any() and not active.all()   # both branches of max(0, λ + ρc) are exercised
+    lz, _ = p.stage_derivatives(plan.U, plan.T, X)
+    Vx, _ = p.terminal_derivatives(X[-1])
+    h = 1e-6
+    for k, i in [(50, 0), (50, 1), (49, 1), (99, 0)]:
+        e = np.zeros_like(X)
+        e[k, i] = h
+        fd = (p.constraint_cost(X + e) - p.constraint_cost(X - e)) / (2 * h)
+        assert lz[k, i] == pytest.approx(fd, rel=1e-5, abs=1e-7), (k, i)
+    e = np.zeros_like(X)
+    e[-1, 0] = h
+    fd = (p.constraint_cost(X + e) - p.constraint_cost(X - e)) / (2 * h)
+    assert Vx[0] - 2 * p.task.w_f * (X[-1, 0] - p.task.x_target[0]) == pytest.approx(fd, rel=1e-5, abs=1e-7)
+
+
+def test_a_binding_obstacle_is_avoided_at_every_step_state_and_costs_something():
+    free = solve(car_problem(1.0), tau_starts=())
+    problem = car_problem(1.0, obstacles=[ON_PATH])
+    assert problem.task.clearances(free.X[1:]).min() < -0.05   # the unconstrained plan goes through it
+    r = solve_constrained(problem, tau_starts=())
+    assert r.converged and r.violation <= 1e-6 and len(r.outer) > 1
+    assert problem.task.clearances(r.X[1:]).min() >= -1e-6
+    assert r.cost > free.cost * 1.01
+    assert r.cost == pytest.approx(problem.task.total_cost(r.X, r.U, r.T), rel=1e-12)   # eq. (9), not the AL
+
+
+def test_an_obstacle_off_the_path_changes_nothing():
+    free = solve(car_problem(1.0), tau_starts=())
+    r = solve_constrained(car_problem(1.0, obstacles=[(-3.0, -3.0, 0.5)]), tau_starts=())
+    assert r.converged and r.violation < -1 and len(r.outer) == 1
+    assert r.cost == pytest.approx(free.cost, rel=1e-10)
+
+
+def test_a_start_inside_an_obstacle_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"x_start is inside obstacle 0 \(center \(0.0, 0.0\), radius 0.5\): r² − ‖p − center‖² = 0.25"):
+        solve_constrained(car_problem(1.0, obstacles=[(0.0, 0.0, 0.5)]))
+
+
+def test_bo_ddp_around_an_obstacle_matches_ipopt_under_the_same_constraint():
+    pytest.importorskip("casadi", reason="the NLP reference needs the nlp extra")
+    from planners.nlp import solve_nlp
+
+    problem = car_problem(1.0, obstacles=[ON_PATH])
+    r = solve_constrained(problem)
+    nlp = [solve_nlp(problem.task), solve_nlp(problem.task, U0=r.U, T0=r.T)]
+    best = min((n for n in nlp if n.success), key=lambda n: n.cost)
+    assert problem.task.clearances(best.X[1:]).min() >= -1e-6   # IPOPT's optimum respects it too
+    assert r.cost <= best.cost * (1 + 5e-3)
+    assert r.cost >= best.cost * (1 - 1e-4)   # below IPOPT only by the 1e-6 tolerance, not by cutting through
+
+
+def test_a_collision_ends_the_episode_with_the_documented_penalty():
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from bo_ddp_gym.envs.batch import COLLISION_PENALTY
+    from planners.policy import BODDPPolicy
+
+    env = gym.make("BODDP-Car-v0", obstacles=[ON_PATH])
+    free = BODDPPolicy(gym.make("BODDP-Car-v0"), mode="open_loop")   # the unconstrained plan: straight through
+    obs, info = env.reset(seed=0)
+    rewards, k, done = [], 0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(free.action(info["state"], k))
+        rewards.append(reward)
+        done, k = terminated or truncated, k + 1
+        if not done:
+            assert info["collision"] is False
+    assert terminated and info["collision"] and k < 100
+    task = env.unwrapped.task
+    assert task.clearances(info["state"][None]).min() < -1e-6
+    stage = free.plan.T[k - 1] * (task.w_e * np.sum((free.plan.U[k - 1] - task.u_ref) ** 2) + task.w_t)
+    d = info["state"] - task.x_target
+    assert rewards[-1] == pytest.approx(-(stage + task.w_f * d @ d + COLLISION_PENALTY), rel=1e-9)
+
+
+def test_the_vector_env_reports_collisions_per_env():
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    venv = gym.make_vec("BODDP-Car-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        obstacles=[(0.05, 0.0, 0.2)])
+    venv.reset(seed=0, options={"state": np.array([0.05, -0.3, 0.0, 3.0])})   # heading +y: 0.3 m in 0.1 s, inside
+    _, reward, terminated, _, info = venv.step(np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.0]]))
+    np.testing.assert_array_equal(info["collision"], [True, False])
+    np.testing.assert_array_equal(terminated, [True, False])
+    assert reward[0] < -1e4 < reward[1]
+
+
+def test_the_planner_policy_plans_around_the_envs_obstacles():
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make("BODDP-Car-v0", obstacles=[ON_PATH])
+    plan = solve_constrained(car_problem(1.0, obstacles=[ON_PATH]))
+    for kwargs in ({"mode": "open_loop"}, {"mode": "feedback"}, {"mode": "mpc"}, {"mode": "mpc", "real_time": True}):
+        traj = rollout(env, BODDPPolicy(env, **kwargs), seed=0)
+        assert traj.length == 100 and not any(i["collision"] for i in traj.infos), kwargs
+        assert -traj.episode_return == pytest.approx(plan.cost, rel=1e-6), kwargs
