@@ -11,6 +11,7 @@ nav:
   - Environments: environments.md
   - The planner as a policy: policy.md
   - Real-time MPC: mpc.md
+  - Obstacles: obstacles.md
   - RL baselines and the comparison: rl.md
   - Reproducing the paper: reproduce.md
   - Bring your own system: byo_model.md

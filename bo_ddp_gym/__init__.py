@@ -1,7 +1,8 @@
 """bo-ddp-gym: Gymnasium environments whose action includes the step duration τ, and their models.
 
-Importing the package registers BODDP-Car-v0, BODDP-Quadcopter-v0, BODDP-CartPole-v0 and BODDP-Task-v0
-(any task: gym.make("BODDP-Task-v0", task=make_task(MyModel()))) with Gymnasium
+Importing the package registers BODDP-Car-v0, BODDP-Quadcopter-v0, BODDP-CartPole-v0, BODDP-Task-v0
+(any task: gym.make("BODDP-Task-v0", task=make_task(MyModel()))) and the obstacle variants
+BODDP-CarObstacles-v0 and BODDP-QuadcopterObstacles-v0 with Gymnasium
 (Gymnasium 1.x no longer reads plugin entry points), so `gym.make("bo_ddp_gym:BODDP-Car-v0")` works too.
 """
 import gymnasium as _gym

@@ -38,6 +38,11 @@ def _scalar(name: str, value, minimum: float = 0.0, strict: bool = False) -> flo
 
 
 POSITION_NAMES = ("x", "y", "z")
+# Default layouts (BODDP-CarObstacles-v0, BODDP-QuadcopterObstacles-v0, benchmarks/obstacles.py): on the
+# unconstrained optimal paths at the default ratios — the car's at w_t/w_e = 1 (its states 33 and 66), the
+# quadcopter's at 199 (its state 50) — so that they block the unconstrained optimum
+CAR_OBSTACLES = ((0.126, 1.307, 0.2), (1.208, 2.842, 0.2))
+QUADCOPTER_OBSTACLES = ((0.318, 0.954, 1.522, 0.3),)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -192,6 +192,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "zoo-variants": lambda r: _md(r / "zoo" / "variants.md"),
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
+    "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "mpc-acceptance": lambda r: _md(r / "mpc" / "acceptance.md"),
     "discretization": lambda r: _md(r / "zoo" / "discretization.md"),
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
@@ -230,6 +231,8 @@ FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png"
            "docs/img/zoo_gaps.png": "results/zoo/gaps.png",
            "docs/img/dagger_quadcopter-199_rounds.png": "results/dagger/quadcopter-199/rounds.png",
            "docs/img/horizon.png": "results/horizon/horizon.png",
+           "docs/img/obstacles.png": "results/obstacles/obstacles.png",
+           "docs/img/obstacles_front.png": "results/obstacles/front.png",
            "docs/img/rl_defaults_learning_curves.png": "results/rl_defaults/learning_curves.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png"}

@@ -98,9 +98,14 @@ def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path
 
 
 def write(study, out: Path) -> None:
+    import optuna
+
     from planners.plotting import pyplot, save_figure
 
-    rows = [{"number": t.number, "state": t.state.name, "J": math.exp(t.value) if t.value is not None else None,
+    complete = optuna.trial.TrialState.COMPLETE  # (Optuna gives a pruned trial its last report as its value)
+    rows = [{"number": t.number, "state": t.state.name,
+             "J": math.exp(t.value) if t.value is not None and t.state == complete else None,
+             "J_last_report": math.exp(t.intermediate_values[max(t.intermediate_values)]) if t.intermediate_values else None,
              **t.user_attrs, "params": t.params} for t in study.trials]
     (out / "search.json").write_text(json.dumps({"best": rows[study.best_trial.number] if study.best_trial else None,
                                                  "trials": rows}, indent=1, default=str))
@@ -113,10 +118,14 @@ def write(study, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     done = [r for r in rows if r["J"] is not None]
     ax.semilogy([r["number"] for r in done], [r["J"] for r in done], "o", label="completed trial")
+    pruned = [r for r in rows if r["state"] == "PRUNED" and r["J_last_report"] is not None]
+    ax.semilogy([r["number"] for r in pruned], [r["J_last_report"] for r in pruned], "x", color="0.5",
+                label="pruned (J from the paper's start at its last report)")
     best = np.minimum.accumulate([r["J"] for r in done]) if done else []
     ax.semilogy([r["number"] for r in done], best, "-", label="best so far")
     ax.set_xlabel("trial")
-    ax.set_ylabel("objective: mean J, paper's start + random tuning starts")
+    ax.set_ylabel("mean J over the tuning starts")
+    ax.set_title(f"{out.name}: {len(done)} completed, {len(pruned)} pruned of {len(rows)} trials")
     ax.legend()
     save_figure(fig, out / "search.png")
 

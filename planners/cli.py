@@ -58,14 +58,22 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected comma-separated floats, got {text!r}") from None
 
 
+def _obstacles(text: str) -> list[list[float]]:
+    """'cx,cy,r;cx,cy,r' (or cx,cy,cz,r for the quadcopter) → one list of floats per obstacle."""
+    try:
+        return [[float(v) for v in part.split(",")] for part in text.split(";") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'cx,cy,r;cx,cy,r' (floats; cx,cy,cz,r for 3-D), got {text!r}") from None
+
+
 def _ratio(text: str) -> float:
     return math.inf if text.lower() in ("inf", "infinity", "∞") else float(text)
 
 
 def _plan(args) -> int:
+    from planners.constrained import solve_constrained
     from planners.plotting import plot_plan
     from planners.problem import PROBLEMS
-    from planners.solver import solve
 
     overrides = {}
     if args.horizon is not None:
@@ -76,6 +84,8 @@ def _plan(args) -> int:
         overrides["x_start"] = args.start
     if args.target is not None:
         overrides["x_target"] = args.target
+    if args.obstacles:
+        overrides["obstacles"] = args.obstacles
     explicit = [v is not None for v in (args.we, args.wt, args.wf)]
     if any(explicit[:2]) and args.wt_we is not None:
         return _usage_error("give --wt-we or --we/--wt, not both")
@@ -103,7 +113,10 @@ def _plan(args) -> int:
         return _usage_error(str(err))
     warm = (args.system == "quadcopter") if args.warm_start is None else args.warm_start
     t0 = time.perf_counter()
-    res = solve(problem, warm_start=warm, max_iter=args.max_iter, verbose=args.verbose)
+    try:
+        res = solve_constrained(problem, warm_start=warm, max_iter=args.max_iter, verbose=args.verbose)  # solve()
+    except ValueError as err:                                     # itself without obstacles
+        return _usage_error(str(err))
     task = problem.task
     print(f"BO-DDP on {args.system}: w_e = {task.w_e:g}, w_t = {task.w_t:g}, w_f = {task.w_f:g}, N = {task.horizon}, "
           f"order {args.order}")
@@ -113,6 +126,9 @@ def _plan(args) -> int:
     print(f"  |x_N − target|  {res.terminal_error:.3g}")
     print(f"  KKT residual    {res.kkt_residual:.2g}   (relative first-order gap; 0 at a constrained optimum)")
     print(f"  integration     {res.integration_error:.2g}   (end state against the plan with every step split in 16)")
+    if task.obstacles:
+        print(f"  obstacles       {len(task.obstacles)}: max violation {res.violation:.2g} (r² − ‖p − center‖² over the step "
+              f"states; ≤ 1e-6 feasible), {len(res.outer)} augmented-Lagrangian rounds")
     ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
     print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
     print(f"  solve time      {res.solve_time_s:.3f} s (+ {res.load_time_s:.2f} s loading kernels; wall "
@@ -123,6 +139,9 @@ def _plan(args) -> int:
                "iterations": res.iterations, "converged": res.converged, "reason": res.reason,
                "kkt_residual": res.kkt_residual, "integration_error": res.integration_error,
                "starts": res.starts, "solve_time_s": res.solve_time_s,
+               "obstacles": [{"center": list(o.center), "radius": o.radius, "indices": list(o.indices)}
+                             for o in task.obstacles],
+               "violation": None if math.isnan(res.violation) else res.violation,
                "load_time_s": res.load_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)
@@ -398,6 +417,8 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--tau-max", type=float, default=None, help="longest step τ_max in s (default 0.1)")
     plan.add_argument("--start", type=_floats, default=None, help="comma-separated start state")
     plan.add_argument("--target", type=_floats, default=None, help="comma-separated target state")
+    plan.add_argument("--obstacles", type=_obstacles, default=None, metavar="'CX,CY,R;...'",
+                      help="circles (car: cx,cy,r) or spheres (quadcopter: cx,cy,cz,r) every step state avoids")
     plan.add_argument("--order", type=int, default=4, help="Taylor order p")
     plan.add_argument("--max-iter", type=int, default=1000)
     ws = plan.add_mutually_exclusive_group()

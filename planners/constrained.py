@@ -13,6 +13,7 @@ distance's units) and the last inner solve converged.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 
@@ -22,15 +23,22 @@ from planners.solver import SolveResult, SolverOptions, solve
 
 def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, tol: float = 1e-6,
                       penalty: float = 10.0, penalty_factor: float = 10.0, max_outer: int = 20,
-                      multipliers: np.ndarray | None = None, **option_overrides) -> SolveResult:
+                      multipliers: np.ndarray | None = None, intermediate_tol: tuple = (1e-6, 1e-5),
+                      penalty_max: float = 1e8,
+                      **option_overrides) -> SolveResult:
     """Minimize eq. (9) with the task's obstacles (module docstring). Without obstacles this is `solve`.
 
-    multipliers (N, K) and penalty start the outer loop (a re-plan passes its previous plan's, shifted:
+    intermediate_tol: (tol_fun, tol_grad) of the inner solves until the violation is within 10·tol (ALTRO's
+    intermediate tolerances: measured on the car with two circles, 566 → ~350 inner iterations for the same
+    plan); the last inner solve uses the options' own. multipliers (N, K) and penalty start the outer loop (a re-plan passes its previous plan's, shifted:
     BODDPPolicy's MPC); by default λ = 0, ρ = 10. A start within tol of an obstacle's boundary is allowed
     (a plan's own states are feasible only to tol); one deeper inside raises ValueError.
 
-    Returns the last inner solve's plan with cost, energy and time of eq. (9) itself (the augmented terms
-    removed), `violation` (max r² − ‖p − center‖² over the step states: ≤ tol means feasible), `outer`
+    ρ grows to at most penalty_max (ALTRO's 1e8: beyond it the backward pass of the quadcopter at w_t/w_e = ∞
+    failed and its plan jumped from J ≈ 3 to 196). Returns the best feasible inner solve's plan (the
+    lowest J among the rounds at the final tolerances whose step states are within tol; it stops at a
+    converged one, or after two feasible rounds without a lower J; the last plan if none was feasible),
+    with cost, energy and time of eq. (9) itself (the augmented terms removed), `violation` (max r² − ‖p − center‖² over the step states: ≤ tol means feasible), `outer`
     records (ρ, violation, inner iterations, J) and the total iterations; `converged` is False, with the
     reason saying so, when the violation is still above tol after max_outer outer iterations."""
     task = problem.task
@@ -48,24 +56,40 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
     K, N = len(task.obstacles), task.horizon
     lam, rho = (np.zeros((N, K)) if multipliers is None else np.array(multipliers, dtype=np.float64)), float(penalty)
     outer, total_iterations, result, sub = [], 0, None, None
-    for _ in range(max_outer):
+    base = options or SolverOptions()
+    start, load = time.perf_counter(), 0.0
+    loose = {"tol_fun": max(base.tol_fun, intermediate_tol[0]), "tol_grad": max(base.tol_grad, intermediate_tol[1])}
+    last_violation, best, stale = np.inf, None, 0
+    for it in range(max_outer):
+        final = last_violation <= 10 * tol or it == max_outer - 1  # ALTRO: loose inner solves until nearly feasible
         sub = problem.with_multipliers(lam, rho)
-        result = solve(sub, U0=U0, T0=T0, options=options, **option_overrides)
+        result = solve(sub, U0=U0, T0=T0, options=options, **(option_overrides if final else option_overrides | loose))
         total_iterations += result.iterations
+        load += result.load_time_s
         c = sub.constraint_values(result.X)
         violation = float(np.max(c))
-        outer.append({"penalty": rho, "violation": violation, "iterations": result.iterations,
-                      "J": task.total_cost(result.X, result.U, result.T), "converged": result.converged})
+        J = task.total_cost(result.X, result.U, result.T)
+        outer.append({"penalty": rho, "violation": violation, "iterations": result.iterations, "final_tolerances": final,
+                      "J": J, "converged": result.converged})
+        if violation <= tol and final:   # the feasible plans so far: keep the best; stop at a converged one, or
+            if best is None or J < best[0] - 1e-12 * abs(best[0]):  # after two feasible rounds without a better J
+                best, stale = (J, result, sub, violation), 0
+            else:
+                stale += 1
+            if result.converged or stale >= 2:
+                break
         lam = np.maximum(0.0, lam + rho * c)
         U0, T0 = result.U, result.T
-        if violation <= tol and result.converged:
-            break
-        rho *= penalty_factor
+        rho = min(rho * penalty_factor, penalty_max)
+        last_violation = violation
+    if best is not None:
+        _, result, sub, _ = best
     assert result is not None and sub is not None
-    violation = outer[-1]["violation"]
+    violation = float(np.max(sub.constraint_values(result.X)))
     feasible = violation <= tol
     reason = (f"{result.reason}; augmented Lagrangian: {len(outer)} outer iterations, max violation {violation:.2e}"
               + ("" if feasible else f" > tol {tol:g}: NOT feasible"))
     return dataclasses.replace(result, cost=task.total_cost(result.X, result.U, result.T), iterations=total_iterations,
                                converged=result.converged and feasible, reason=reason, problem=sub,
-                               violation=violation, outer=outer)
+                               violation=violation, outer=outer, load_time_s=load,
+                               solve_time_s=time.perf_counter() - start - load)

@@ -65,7 +65,8 @@ def test_a_binding_obstacle_is_avoided_at_every_step_state_and_costs_something()
 def test_an_obstacle_off_the_path_changes_nothing():
     free = solve(car_problem(1.0), tau_starts=())
     r = solve_constrained(car_problem(1.0, obstacles=[(-3.0, -3.0, 0.5)]), tau_starts=())
-    assert r.converged and r.violation < -1 and len(r.outer) == 1
+    assert r.converged and r.violation < -1 and len(r.outer) == 2   # a loose inner solve, then a tight one
+    assert r.outer[0]["penalty"] == r.outer[1]["penalty"] / 10 and not r.outer[0]["final_tolerances"]
     assert r.cost == pytest.approx(free.cost, rel=1e-10)
 
 
@@ -139,3 +140,55 @@ def test_the_planner_policy_plans_around_the_envs_obstacles():
         traj = rollout(env, BODDPPolicy(env, **kwargs), seed=0)
         assert traj.length == 100 and not any(i["collision"] for i in traj.infos), kwargs
         assert -traj.episode_return == pytest.approx(plan.cost, rel=1e-6), kwargs
+
+
+def test_the_cli_plans_around_obstacles_and_rejects_bad_ones(tmp_path, capsys):
+    import json
+
+    from planners.cli import main
+
+    path = tmp_path / "plan.json"
+    assert main(["plan", "car", "--obstacles", "0.55,2.28,0.3", "--json", str(path)]) == 0
+    out = json.loads(path.read_text())
+    assert out["violation"] <= 1e-6 and out["obstacles"] == [{"center": [0.55, 2.28], "radius": 0.3, "indices": [0, 1]}]
+    assert "augmented-Lagrangian rounds" in capsys.readouterr().out
+    assert main(["plan", "car", "--obstacles", "0,0,0.5"]) == 2           # the start is inside
+    assert "x_start is inside obstacle 0" in capsys.readouterr().err
+    assert main(["plan", "car", "--obstacles", "1,1,1,0.5"]) == 2         # a sphere for the planar car
+    with pytest.raises(SystemExit):
+        main(["plan", "car", "--obstacles", "a,b"])
+
+
+@pytest.mark.parametrize("env_id,free_id", [("BODDP-CarObstacles-v0", "BODDP-Car-v0"),
+                                            ("BODDP-QuadcopterObstacles-v0", "BODDP-Quadcopter-v0")])
+def test_the_obstacle_envs_block_the_unconstrained_optimum_and_the_planner_goes_around(env_id, free_id):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make(env_id)
+    check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+    free = BODDPPolicy(gym.make(free_id), mode="open_loop")
+    blocked = rollout(env, free, seed=0)                     # the unconstrained plan, replayed here, collides
+    assert blocked.infos[-1]["collision"] and blocked.length < env.unwrapped.task.horizon
+    around = rollout(env, BODDPPolicy(env, mode="feedback"), seed=0)
+    assert around.length == env.unwrapped.task.horizon and not any(i["collision"] for i in around.infos)
+    vec = gym.make_vec(env_id, num_envs=2)
+    assert vec.task.obstacles == env.unwrapped.task.obstacles
+
+
+def test_the_obstacle_benchmark_writes_its_table_and_figures(tmp_path):
+    from benchmarks import obstacles
+
+    result = obstacles.main(["--quick", "--reps", "1", "--out", str(tmp_path)])
+    row = result["cases"][0]
+    assert (row["system"], row["ratio"]) == ("car", 1.0)
+    assert row["free"]["min_clearance"] < 0 <= row["bo_ddp"]["violation"] + 1e-6   # it blocks the free plan
+    assert row["bo_ddp"]["violation"] <= 1e-6 and row["bo_ddp"]["converged"]
+    table = (tmp_path / "obstacles.md").read_text()
+    assert "| car 1 |" in table and (tmp_path / "obstacles.png").exists()
+    if "nlp" in row:
+        assert abs(row["bo_ddp"]["gap"]) < 5e-3 and obstacles.meets(row) == (row["bo_ddp"]["time_s"] <= 0.5)

@@ -11,7 +11,7 @@ SIZE_PX = (480, 480)
 class Renderer:
     """Draws one frame per call; `draw` returns a uint8 (H, W, 3) array."""
 
-    def __init__(self, model, human: bool = False) -> None:
+    def __init__(self, model, human: bool = False, obstacles: tuple = ()) -> None:
         import matplotlib
 
         if not human:
@@ -31,6 +31,7 @@ class Renderer:
             self.fig = Figure(figsize=(SIZE_PX[0] / dpi, SIZE_PX[1] / dpi), dpi=dpi)
             FigureCanvasAgg(self.fig)
         self.painter = _painter(model)
+        self.obstacles = tuple(obstacles)
         projection = "3d" if self.painter in (_quadcopter, _position_3d) else None
         self.ax = self.fig.add_subplot(1, 1, 1, projection=projection)
 
@@ -38,6 +39,8 @@ class Renderer:
         ax = self.ax
         ax.clear()
         self.painter(ax, path, target, self.model)
+        for ob in self.obstacles:
+            _obstacle(ax, ob)
         ax.set_title(f"{self.model.name}  step {k}/{horizon}  t = {time:.2f} s")
         self.fig.canvas.draw()
         frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
@@ -62,6 +65,20 @@ def _painter(model):
     if "x" in names and "y" in names:
         return _position_3d if "z" in names else _position_2d
     return _states_over_steps
+
+
+def _obstacle(ax, ob) -> None:
+    """A task obstacle: a grey disc in a 2-D view (the car's x-y), a wireframe sphere in a 3-D one."""
+    if hasattr(ax, "set_zlim") and len(ob.center) == 3:
+        u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+        cx, cy, cz = ob.center
+        r = ob.radius
+        ax.plot_wireframe(cx + r * np.cos(u) * np.sin(v), cy + r * np.sin(u) * np.sin(v), cz + r * np.cos(v),
+                          color="0.4", linewidth=0.5)
+    elif len(ob.center) >= 2:
+        import matplotlib.patches as patches
+
+        ax.add_patch(patches.Circle(ob.center[:2], ob.radius, color="0.45", alpha=0.6))
 
 
 def _position_2d(ax, path, target, model):

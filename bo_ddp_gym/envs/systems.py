@@ -5,7 +5,8 @@ from typing import Callable
 
 from bo_ddp_gym.envs.timed_env import TimedControlEnv
 from bo_ddp_gym.models import DynamicsModel
-from bo_ddp_gym.tasks import Task, _weights, car_task, cartpole_task, quadcopter_task
+from bo_ddp_gym.tasks import (CAR_OBSTACLES, QUADCOPTER_OBSTACLES, Task, _weights, car_task, cartpole_task,
+                              quadcopter_task)
 
 
 def build_task(factory: Callable[..., Task], default_ratio: float, *, w_e=None, w_t=None, w_f=None,
@@ -30,13 +31,15 @@ def build_task(factory: Callable[..., Task], default_ratio: float, *, w_e=None, 
 class _SystemEnv(TimedControlEnv):
     task_factory: Callable[..., Task]
     default_ratio: float
+    default_obstacles: tuple | None = None
 
     def __init__(self, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None, start=None, target=None,
                  tau_max=None, tau_min=None, model=None, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping=None, randomize_start: bool = False, render_mode=None, obstacles=None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
-                          tau_max=tau_max, tau_min=tau_min, model=model, obstacles=obstacles)
+                          tau_max=tau_max, tau_min=tau_min, model=model,
+                          obstacles=self.default_obstacles if obstacles is None else obstacles)
         super().__init__(task, order=order, integrator=integrator, noise=noise, reward_shaping=reward_shaping,
                          randomize_start=randomize_start, render_mode=render_mode)
 
@@ -59,6 +62,21 @@ class QuadcopterEnv(_SystemEnv):
 
     task_factory = staticmethod(quadcopter_task)
     default_ratio = 199.0
+
+
+class CarObstaclesEnv(CarEnv):
+    """BODDP-CarObstacles-v0: BODDP-Car-v0 with two circles on its unconstrained optimal path
+    (bo_ddp_gym.tasks.CAR_OBSTACLES; `obstacles=` replaces them). A step state inside one ends the episode
+    (TimedControlEnv: info["collision"], COLLISION_PENALTY)."""
+
+    default_obstacles = CAR_OBSTACLES
+
+
+class QuadcopterObstaclesEnv(QuadcopterEnv):
+    """BODDP-QuadcopterObstacles-v0: BODDP-Quadcopter-v0 with a sphere on its unconstrained optimal path
+    (bo_ddp_gym.tasks.QUADCOPTER_OBSTACLES; `obstacles=` replaces it)."""
+
+    default_obstacles = QUADCOPTER_OBSTACLES
 
 
 class CartPoleEnv(_SystemEnv):

@@ -138,7 +138,7 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         from bo_ddp_gym.envs.rendering import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.model, human=self.render_mode == "human")
+            self._renderer = Renderer(self.model, human=self.render_mode == "human", obstacles=self.task.obstacles)
         frame = self._renderer.draw(np.array(self.path), self.x_target, self.k, self.task.horizon, self.time)
         return frame if self.render_mode == "rgb_array" else None
 

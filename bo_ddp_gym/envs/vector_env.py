@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space
 from bo_ddp_gym.envs import batch
 from bo_ddp_gym.envs.systems import build_task, resolve_task
 from bo_ddp_gym.envs.timed_env import TaskEnvConfig
-from bo_ddp_gym.tasks import Task, car_task, cartpole_task, quadcopter_task
+from bo_ddp_gym.tasks import CAR_OBSTACLES, QUADCOPTER_OBSTACLES, Task, car_task, cartpole_task, quadcopter_task
 
 
 class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
@@ -143,7 +143,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         from bo_ddp_gym.envs.rendering import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.model, human=False)
+            self._renderer = Renderer(self.model, human=False, obstacles=self.task.obstacles)
         return self._renderer.draw(np.array(self._path0 or [self.states[0]]), self.targets[0], int(self.k[0]),
                                    self.task.horizon, float(self.time[0]))
 
@@ -248,6 +248,7 @@ class VectorEnvSlot:
 class _SystemVectorEnv(TimedControlVectorEnv):
     task_factory = staticmethod(car_task)
     default_ratio = 1.0
+    default_obstacles: tuple | None = None
 
     def __init__(self, num_envs: int = 1, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None,
                  start=None, target=None, tau_max=None, tau_min=None, model=None, order: int = 4,
@@ -255,7 +256,8 @@ class _SystemVectorEnv(TimedControlVectorEnv):
                  render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, obstacles=None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
-                          tau_max=tau_max, tau_min=tau_min, model=model, obstacles=obstacles)
+                          tau_max=tau_max, tau_min=tau_min, model=model,
+                          obstacles=self.default_obstacles if obstacles is None else obstacles)
         super().__init__(task, num_envs, order=order, integrator=integrator, noise=noise,
                          reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode,
                          autoreset_mode=autoreset_mode)
@@ -270,6 +272,18 @@ class QuadcopterVectorEnv(_SystemVectorEnv):
 
     task_factory = staticmethod(quadcopter_task)
     default_ratio = 199.0
+
+
+class CarObstaclesVectorEnv(CarVectorEnv):
+    """BODDP-CarObstacles-v0 as a native vector env (see CarObstaclesEnv)."""
+
+    default_obstacles = CAR_OBSTACLES
+
+
+class QuadcopterObstaclesVectorEnv(QuadcopterVectorEnv):
+    """BODDP-QuadcopterObstacles-v0 as a native vector env (see QuadcopterObstaclesEnv)."""
+
+    default_obstacles = QUADCOPTER_OBSTACLES
 
 
 class CartPoleVectorEnv(_SystemVectorEnv):

@@ -8,24 +8,25 @@
 # - normalize: VecNormalize on observations and rewards (rewards span 1e-3 … 1e4 here).
 # - randomize_start: train on the randomized start distribution, evaluate on disjoint seeds.
 ppo:
-  # Measured 2026-12-16 (experiments/rl_defaults.py, results/rl_defaults: 1M env steps, training seeds 0 and
-  # 1, w_t/w_e = 1): without the potential shaping J from the paper's start is 28.9 / 29.7 against 58.6 /
-  # 57.9 with it (success over 50 random starts 90 / 88 % against 64 / 58 %), so PPO trains unshaped. With
-  # shaping, VecNormalize divides by a return std ~9x larger and the last-metre signal drowns. 8 envs x 1024
-  # steps, batch 512, lr 3e-4 -> 0 and a 256x256 value net were not reliably better at this budget (24.4 and
-  # 131 on the two seeds; 24.0 and 49.3 without reward clipping): kept as measured, not adopted.
+  # Tuned 2026-12-17 (experiments/tune.py, results/tuning/ppo-car-1: Optuna TPE + median pruning, 40 trials x
+  # 300k env steps, training seed 0, w_t/w_e = 1; objective: mean J over the paper's start and 10 random tuning
+  # starts, seeds 30000+, disjoint from the comparison's). Best: trial 10, mean J 13.8 (the median completed
+  # trial: 49; search.png). Earlier measurement kept for the record: without the
+  # potential shaping J from the paper's start was 28.9 / 29.7 against 58.6 / 57.9 with it (1M steps, seeds 0
+  # and 1, results/rl_defaults); the search also chose no shaping. Not yet checked at 5M steps (issue 18.3).
   env_kwargs: {reward_shaping: null}
   n_envs: 4
   policy: MlpPolicy
-  n_steps: 512
+  n_steps: 256
   batch_size: 256
-  gae_lambda: 0.95
+  gae_lambda: 0.98
   gamma: 1.0
-  n_epochs: 10
-  ent_coef: 0.0
-  learning_rate: 3.0e-4
+  n_epochs: 20
+  ent_coef: 0.00035070240538116184
+  learning_rate: lin_0.002096728401300885
   clip_range: 0.2
-  policy_kwargs: {net_arch: [64, 64]}
+  normalize: {clip_reward: 10.0}
+  policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}}
 sac:
   n_envs: 1
   policy: MlpPolicy
