@@ -3,16 +3,17 @@ BODDP-Car-v0:
   n_timesteps: 1000000.0
   n_envs: 4
   policy: MlpPolicy
-  n_steps: 512
+  n_steps: 256
   batch_size: 256
-  gae_lambda: 0.95
+  gae_lambda: 0.98
   gamma: 1.0
-  n_epochs: 10
-  ent_coef: 0.0
-  learning_rate: 0.0003
+  n_epochs: 20
+  ent_coef: 0.00035070240538116184
+  learning_rate: lin_0.002096728401300885
   clip_range: 0.2
-  policy_kwargs: '{''net_arch'': [64, 64]}'
-  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0}'
+  policy_kwargs: '{''net_arch'': {''pi'': [64, 64], ''vf'': [256, 256]}}'
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
+    10.0}'
   env_wrapper:
   - bo_ddp_gym.wrappers.NormalizedAction
   env_kwargs:
