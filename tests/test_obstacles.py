@@ -192,3 +192,21 @@ def test_the_obstacle_benchmark_writes_its_table_and_figures(tmp_path):
     assert "| car 1 |" in table and (tmp_path / "obstacles.png").exists()
     if "nlp" in row:
         assert abs(row["bo_ddp"]["gap"]) < 5e-3 and obstacles.meets(row) == (row["bo_ddp"]["time_s"] <= 0.5)
+
+
+def test_dagger_labels_respect_the_envs_obstacles():
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from planners.rl.dagger import expert_label
+
+    env = gym.make("BODDP-CarObstacles-v0").unwrapped
+    env.reset(seed=0)
+    label, plan = expert_label(env, env.state, 0, env.x_target)
+    assert plan.violation <= 1e-6 and plan.outer   # the label's plan goes around the circles
+    env.step(label.action)
+    label2, plan2 = expert_label(env, env.state, 1, env.x_target, previous=plan)
+    task = env.task
+    first = plan.T[0] * (task.w_e * np.sum((plan.U[0] - task.u_ref) ** 2) + task.w_t)
+    assert plan2.violation <= 1e-6   # principle of optimality: the tail of the plan is the next label's plan
+    assert plan2.cost == pytest.approx(plan.cost - first, rel=1e-4)

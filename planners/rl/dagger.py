@@ -38,8 +38,8 @@ class Label:
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
     """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
     warm-started from `previous` (the plan of the label at step k − 1, shifted by one step) when given."""
+    from planners.constrained import solve_constrained
     from planners.problem import Problem
-    from planners.solver import solve
 
     task = env.task
     remaining = task.horizon - k
@@ -49,7 +49,11 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
         U0, T0 = previous.U[1:], previous.T[1:]
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
-    plan = solve(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier)
+    more = {}
+    if task.obstacles and previous is not None and previous.problem is not None and previous.problem.constrained:
+        more = {"multipliers": previous.problem.multipliers[1:], "penalty": previous.problem.penalty}
+    plan = solve_constrained(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
+                             **more)   # solve() itself when the task has no obstacles
     action = np.clip(np.r_[plan.U[0], plan.T[0]], env._low, env._high)
     return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged), plan
 
