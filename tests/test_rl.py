@@ -1,6 +1,7 @@
 """RL plumbing: training, behaviour cloning, evaluation and the comparison sweep run end to end (--quick).
 Nothing here asserts RL performance."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,3 +165,22 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     assert after[:len(before)] == before and len(after) > len(before) and after == sorted(after)
     fresh = train(algo, "BODDP-Car-v0", tmp_path / "fresh", 1024, resume=True, **kw)   # nothing to resume: a new run
     assert fresh["resumed_from"] == 0
+
+
+def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(tmp_path):
+    from experiments import sample_efficiency
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    rows = sample_efficiency.main([str(root / "rl" / "car" / "1" / "ppo"), str(root / "dagger" / "car-1"),
+                                   "--reference", "7.33517", "--out", str(tmp_path)])
+    by = {r["learner"]: r for r in rows}
+    assert set(by) == {"ppo", "dagger (car-1)"}
+    finals = [json.loads((d / "rounds.json").read_text())[-1]["J_fixed"] for d in sorted((root / "dagger" / "car-1").glob("seed_*"))]
+    assert by["dagger (car-1)"]["runs"] == len(finals)
+    assert by["dagger (car-1)"]["final_score_median"] == pytest.approx(np.median(7.33517 / np.array(finals)), rel=1e-9)
+    ppo_wall = sum(json.loads((d / "result.json").read_text())["train_wall_s"]
+                   for d in (root / "rl" / "car" / "1" / "ppo").glob("seed_*"))
+    assert by["ppo"]["cpu_hours"] == pytest.approx(ppo_wall / 3600, rel=1e-9)
+    assert (tmp_path / "efficiency.png").exists() and "| ppo |" in (tmp_path / "efficiency.md").read_text()
+    with pytest.raises(SystemExit):
+        sample_efficiency.main([str(tmp_path / "missing"), "--reference", "7.3"])

@@ -1,0 +1,167 @@
+"""Sample efficiency and compute of trained runs (issue 18.5): normalized score against env steps and against
+CPU-seconds, per learner, with BO-DDP as the reference line; the plateau criterion and the CPU-hours of each run.
+
+    python experiments/sample_efficiency.py results/rl/car/1/ppo results/dagger/car-1 --reference 7.33517 \
+        [--mpc 7.33517] [--out results/sample_efficiency/car-1]
+
+Each argument is a learner directory holding seed_* run directories (or one run directory). An SB3 run
+(PPO/SAC/TD3: evaluations.npz and result.json of planners.rl.train) gives J from the paper's start at every
+evaluation, the env steps of each, and CPU-seconds = its training wall time (one thread) attributed to the
+evaluations in proportion to their steps; a DAgger run (rounds.json) gives J after every round against the
+labels so far (each label is one visited env step) and CPU-seconds = the planner's label CPU-seconds plus
+the fits so far. The normalized score is J*/J with J* = --reference (BO-DDP's J from the paper's start; 1 at
+the planner's optimum). Per learner the figure shows the median over seeds with the interquartile band;
+the table lists the runs, the final score (median and range), the plateau criterion of
+planners.rl.stats.plateau on each run's J curve, and the CPU-hours. Writes efficiency.json, efficiency.md
+and efficiency.png.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def read_run(run: Path) -> dict:
+    """{steps, J, cpu_s, algo, seed, cpu_total_s} of one run directory (SB3 or DAgger)."""
+    result = json.loads((run / "result.json").read_text()) if (run / "result.json").exists() else {}
+    if (run / "rounds.json").exists():
+        rounds = json.loads((run / "rounds.json").read_text())
+        steps = np.array([r["labels"] for r in rounds], dtype=np.float64)
+        J = np.array([r["J_fixed"] for r in rounds], dtype=np.float64)
+        cpu = np.array([r["expert_cpu_s"] for r in rounds]) + np.cumsum([r.get("fit_s", 0.0) for r in rounds])
+        return {"run": str(run), "algo": "dagger", "seed": result.get("seed"), "steps": steps, "J": J, "cpu_s": cpu,
+                "cpu_total_s": float(cpu[-1]), "finished": bool(result)}
+    if not (run / "evaluations.npz").exists():
+        raise ValueError(f"{run} has neither rounds.json (DAgger) nor evaluations.npz (an SB3 run)")
+    with np.load(run / "evaluations.npz") as ev:
+        steps = ev["timesteps"].astype(np.float64)
+        J = -ev["results"].mean(axis=1)
+    config = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
+    total_steps, wall = result.get("timesteps"), result.get("train_wall_s")
+    if total_steps and wall:
+        cpu = wall * steps / total_steps
+    else:   # an unfinished run: no wall time yet
+        cpu = np.full_like(steps, np.nan)
+    return {"run": str(run), "algo": config.get("algo", run.parent.name), "seed": config.get("seed"), "steps": steps,
+            "J": J, "cpu_s": cpu, "cpu_total_s": float(wall) if wall else math.nan, "finished": bool(result)}
+
+
+def read_learner(path: Path) -> list[dict]:
+    """The runs of a learner directory (its seed_* subdirectories, or the directory itself)."""
+    seeds = sorted(p for p in path.glob("seed_*") if p.is_dir())
+    runs = [read_run(p) for p in (seeds or [path])
+            if (p / "rounds.json").exists() or (p / "evaluations.npz").exists()]
+    if not runs:
+        raise ValueError(f"no run with an evaluation curve under {path}")
+    return runs
+
+
+def _band(x_runs: list[np.ndarray], y_runs: list[np.ndarray], grid: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Median and quartiles over runs of y interpolated (step-wise: the last evaluation so far) onto grid."""
+    Y = np.full((len(x_runs), grid.size), np.nan)
+    for i, (x, y) in enumerate(zip(x_runs, y_runs)):
+        ok = np.isfinite(x)
+        if ok.any():
+            idx = np.searchsorted(x[ok], grid, side="right") - 1
+            Y[i] = np.where(idx >= 0, y[ok][np.clip(idx, 0, None)], np.nan)
+    with np.errstate(all="ignore"):
+        return tuple(np.nanpercentile(Y, q, axis=0) if np.isfinite(Y).any() else np.full(grid.size, np.nan)
+                     for q in (50, 25, 75))
+
+
+def summarize(learners: dict, reference: float) -> list[dict]:
+    from planners.rl.stats import normalized_score, plateau
+
+    rows = []
+    for name, runs in learners.items():
+        finals = [float(normalized_score(r["J"][-1:], reference)[0]) for r in runs]
+        flats = [plateau(r["steps"], r["J"])["flat"] for r in runs]
+        cpu = [r["cpu_total_s"] for r in runs]
+        rows.append({"learner": name, "runs": len(runs), "finished": sum(r["finished"] for r in runs),
+                     "final_score_median": float(np.median(finals)), "final_score_min": float(np.min(finals)),
+                     "final_score_max": float(np.max(finals)), "flat": int(sum(flats)),
+                     "steps_max": float(max(r["steps"][-1] for r in runs)),
+                     "cpu_hours": float(np.nansum(cpu) / 3600), "cpu_known": int(np.sum(np.isfinite(cpu)))})
+    return rows
+
+
+def write(learners: dict, rows: list[dict], reference: float, mpc: float | None, out: Path) -> None:
+    from planners.plotting import pyplot, save_figure
+    from planners.rl.stats import normalized_score
+
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"reference_J": reference, "mpc_J": mpc, "learners": rows,
+              "runs": {name: [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in runs]
+                       for name, runs in learners.items()}}
+    (out / "efficiency.json").write_text(json.dumps(record, indent=1, default=float))
+    lines = [f"Normalized score J*/J from the paper's start (J* = {reference:.6g}, BO-DDP's plan), per learner over its "
+             "runs: the final score (median, range), how many runs pass the plateau criterion (every evaluation of "
+             "the last 20 % of training within 2 % of the final one), the env steps and the CPU-hours spent "
+             "(training wall time of one-thread runs; DAgger: the planner's label CPU-seconds plus the fits).", "",
+             "| learner | runs (finished) | final score: median [min, max] | flat | env steps | CPU-hours |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        cpu = f"{r['cpu_hours']:.2f}" + ("" if r["cpu_known"] == r["runs"] else f" ({r['cpu_known']} runs known)")
+        lines.append(f"| {r['learner']} | {r['runs']} ({r['finished']}) | {r['final_score_median']:.3f} "
+                     f"[{r['final_score_min']:.3f}, {r['final_score_max']:.3f}] | {r['flat']} of {r['runs']} | "
+                     f"{r['steps_max']:.3g} | {cpu} |")
+    total = sum(r["cpu_hours"] for r in rows)
+    lines += ["", f"CPU-hours in these runs: {total:.2f}."]
+    (out / "efficiency.md").write_text("\n".join(lines) + "\n")
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for name, runs in learners.items():
+        for ax, key in zip(axes, ("steps", "cpu_s")):
+            xs = [r[key] for r in runs]
+            finite = np.concatenate([x[np.isfinite(x)] for x in xs])
+            if finite.size == 0:
+                continue
+            grid = np.geomspace(max(finite.min(), 1e-3), finite.max(), 200)
+            ys = [normalized_score(r["J"], reference) for r in runs]
+            med, lo, hi = _band(xs, ys, grid)
+            line, = ax.plot(grid, med, label=f"{name} ({len(runs)} runs)")
+            ax.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.2)
+    for ax, xlabel in zip(axes, ("env steps (DAgger: labels)", "CPU-seconds (DAgger: planner labels + fits)")):
+        ax.axhline(1.0, color="k", ls="--", lw=1, label="BO-DDP plan (J*)")
+        if mpc is not None:
+            ax.axhline(reference / mpc, color="k", ls=":", lw=1, label="BO-DDP MPC")
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1.1)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("normalized score J*/J (paper's start)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("sample efficiency: median over runs, interquartile band")
+    axes[1].set_title("compute efficiency")
+    save_figure(fig, out / "efficiency.png")
+
+
+def main(argv=None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("learners", nargs="+", type=Path, help="learner directories (seed_* inside) or run directories")
+    parser.add_argument("--reference", type=float, required=True, help="BO-DDP's J from the paper's start (J*)")
+    parser.add_argument("--mpc", type=float, default=None, help="BO-DDP MPC's J from the paper's start (a reference line)")
+    parser.add_argument("--out", type=Path, default=Path("results/sample_efficiency"))
+    args = parser.parse_args(argv)
+    if not (math.isfinite(args.reference) and args.reference > 0):
+        parser.error(f"--reference must be a finite J > 0, got {args.reference}")
+    learners = {}
+    for path in args.learners:
+        try:
+            runs = read_learner(path)
+        except ValueError as err:
+            parser.error(str(err))
+        algo = runs[0]["algo"]
+        learners[algo if path.name == algo else f"{algo} ({path.name})"] = runs
+    rows = summarize(learners, args.reference)
+    write(learners, rows, args.reference, args.mpc, args.out)
+    print((args.out / "efficiency.md").read_text())
+    return rows
+
+
+if __name__ == "__main__":
+    main()
