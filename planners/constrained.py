@@ -63,7 +63,10 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
     for it in range(max_outer):
         final = last_violation <= 10 * tol or it == max_outer - 1  # ALTRO: loose inner solves until nearly feasible
         sub = problem.with_multipliers(lam, rho)
-        result = solve(sub, U0=U0, T0=T0, options=options, **(option_overrides if final else option_overrides | loose))
+        overrides = option_overrides if final else option_overrides | loose
+        if it > 0:   # the warm start of eq. (10) is for the first round; later rounds start from the last plan
+            overrides = overrides | {"warm_start": False}
+        result = solve(sub, U0=U0, T0=T0, options=options, **overrides)
         total_iterations += result.iterations
         load += result.load_time_s
         c = sub.constraint_values(result.X)

@@ -270,7 +270,6 @@ class BODDPPolicy:
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 
-
     def _real_time_iteration(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot, max_iter: int,
                              warm: bool) -> SolveResult:
         """A re-plan over the remaining N − k steps from x by real-time iterations from `shift_from`'s plan."""
