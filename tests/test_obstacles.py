@@ -210,3 +210,21 @@ def test_dagger_labels_respect_the_envs_obstacles():
     first = plan.T[0] * (task.w_e * np.sum((plan.U[0] - task.u_ref) ** 2) + task.w_t)
     assert plan2.violation <= 1e-6   # principle of optimality: the tail of the plan is the next label's plan
     assert plan2.cost == pytest.approx(plan.cost - first, rel=1e-4)
+
+
+def test_the_eq10_warm_start_runs_in_the_first_round_only(monkeypatch):
+    import planners.constrained as module
+    from bo_ddp_gym.tasks import QUADCOPTER_OBSTACLES
+    from planners.problem import quadcopter_problem
+
+    asked = []
+    original = module.solve
+
+    def recording(problem, **kwargs):
+        asked.append(kwargs.get("warm_start"))
+        return original(problem, **kwargs)
+
+    monkeypatch.setattr(module, "solve", recording)
+    r = solve_constrained(quadcopter_problem(199.0, obstacles=QUADCOPTER_OBSTACLES), warm_start=True, tau_starts=())
+    assert r.violation <= 1e-6 and len(asked) == len(r.outer) > 1
+    assert asked[0] is True and not any(asked[1:])
