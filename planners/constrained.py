@@ -21,6 +21,16 @@ from planners.problem import Problem
 from planners.solver import SolveResult, SolverOptions, solve
 
 
+def carried_multipliers(plan: SolveResult | None, shift: int) -> dict:
+    """{"multipliers", "penalty"} of the constrained problem `plan` was solved on, its multipliers shifted by
+    `shift` steps (the rows of the steps still ahead), or {} when that plan carries none: what a re-plan from
+    `shift` steps later starts its augmented Lagrangian from (MPC, real-time iterations, DAgger's labels)."""
+    before = None if plan is None else plan.problem
+    if before is None or not before.constrained:
+        return {}
+    return {"multipliers": before.multipliers[shift:], "penalty": before.penalty}
+
+
 def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, tol: float = 1e-6,
                       penalty: float = 10.0, penalty_factor: float = 10.0, max_outer: int = 20,
                       multipliers: np.ndarray | None = None, intermediate_tol: tuple = (1e-6, 1e-5),

@@ -30,7 +30,7 @@ import numpy as np
 
 from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
-from planners.constrained import solve_constrained
+from planners.constrained import carried_multipliers, solve_constrained
 from planners.realtime import real_time_iteration
 from planners.solver import SolveResult, SolverOptions
 
@@ -253,18 +253,15 @@ class BODDPPolicy:
                warm: bool) -> SolveResult:
         """A plan over the remaining N − k steps from x; warm-started from `shift_from`'s plan shifted to k."""
         remaining = self.env.task.horizon - k
-        task = self.env.task.replace(horizon=remaining, x_start=x, x_target=target)
+        task = self.env.task.remaining(remaining, x, target)
         problem = Problem(task, self.problem.flow)
         U0 = T0 = None
+        j = 0 if shift_from is None else k - shift_from.offset
         if shift_from is not None:
-            j = k - shift_from.offset
             U0, T0 = shift_from.plan.U[j:j + remaining], shift_from.plan.T[j:j + remaining]
         t0 = time.perf_counter()
         barrier = self.options.barrier if shift_from is None else "off"
-        more = {}
-        before = None if shift_from is None else shift_from.plan.problem
-        if task.obstacles and before is not None and before.constrained:  # the plan's multipliers, shifted
-            more = {"multipliers": before.multipliers[k - shift_from.offset:], "penalty": before.penalty}
+        more = {} if shift_from is None or not task.obstacles else carried_multipliers(shift_from.plan, j)
         plan = solve_constrained(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm,
                                  barrier=barrier, **more)  # solve() itself when the task has no obstacles
         self.planning_times.append(time.perf_counter() - t0)
@@ -276,9 +273,9 @@ class BODDPPolicy:
         t0 = time.perf_counter()
         task = self.env.task.remaining(self.env.task.horizon - k, x, target)
         problem, j = Problem(task, self.problem.flow), k - shift_from.offset
-        before = shift_from.plan.problem
-        if task.obstacles and before is not None and before.constrained:  # the plan's multipliers, shifted
-            problem = problem.with_multipliers(before.multipliers[j:], before.penalty)
+        carried = carried_multipliers(shift_from.plan, j) if task.obstacles else {}
+        if carried:
+            problem = problem.with_multipliers(carried["multipliers"], carried["penalty"])
         plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options)
         self.planning_times.append(time.perf_counter() - t0)
         return plan

@@ -35,7 +35,8 @@ import numpy as np
 
 from planners.forward import forward_pass
 from planners.problem import Problem
-from planners.solver import SolveResult, SolverOptions, _passes, _regularization, _step_bounds
+from planners.solver import (SolveResult, SolverOptions, _passes, _regularization, _step_bounds, lower_mu,
+                             raise_mu)
 
 
 def shifted(plan: SolveResult, shift: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -129,8 +130,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
             bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
             if bp.ok or mu > opt.mu_max:
                 break
-            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
-            mu = max(mu * dmu, opt.mu_min)
+            mu, dmu = raise_mu(mu, dmu, opt)
         if not bp.ok:
             reason = f"regularization exceeded mu_max={opt.mu_max:g} in the backward pass (real-time iteration)"
             break
@@ -155,11 +155,9 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
                 break
         if accepted:
             X, U, T, J = Xn, Un, Tn, Jn
-            dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
-            mu = mu * dmu if mu * dmu > opt.mu_min else 0.0
+            mu, dmu = lower_mu(mu, dmu, opt)
         else:
-            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
-            mu = max(mu * dmu, opt.mu_min)
+            mu, dmu = raise_mu(mu, dmu, opt)
     d = X[-1] - task.x_target
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged, reason=reason,

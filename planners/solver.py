@@ -454,8 +454,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             if bp.ok:
                 break
             failures += 1
-            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
-            mu = max(mu * dmu, opt.mu_min)
+            mu, dmu = raise_mu(mu, dmu, opt)
             if mu > opt.mu_max:
                 break
         if not bp.ok:
@@ -484,16 +483,14 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
         rec = IterationRecord(it, J, mu, alpha if accepted else 0.0, expected, actual if accepted else 0.0, grad,
                               bp.qp_iterations, failures, accepted, 0.0, problem.barrier)
         if accepted:
-            dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
-            mu = mu * dmu if mu * dmu > opt.mu_min else 0.0
+            mu, dmu = lower_mu(mu, dmu, opt)
             rel = (J - Jn) / max(abs(J), 1e-300)
             X, U, T, J = Xn, Un, Tn, Jn
             k_ff, K_fb = bp.k, bp.K
             derivatives_stale = True
             rec.cost = J
         else:
-            dmu = max(dmu * opt.mu_factor, opt.mu_factor)
-            mu = max(mu * dmu, opt.mu_min)
+            mu, dmu = raise_mu(mu, dmu, opt)
         if opt.reseed_zero_steps and not fixed_tau and not interior and _reseed_zero_steps(problem, X, U, T, bp.Vx):
             derivatives_stale = True  # u changed on τ = 0 steps only: X and J are unchanged
         rec.time_s = time.perf_counter() - t_iter
@@ -535,6 +532,18 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history,
                        problem=problem, mu=mu_ok)
+
+
+def raise_mu(mu: float, dmu: float, opt: SolverOptions) -> tuple[float, float]:
+    """(μ, δμ) after a failed backward pass or a rejected step: Tassa's schedule, δμ itself grows."""
+    dmu = max(dmu * opt.mu_factor, opt.mu_factor)
+    return max(mu * dmu, opt.mu_min), dmu
+
+
+def lower_mu(mu: float, dmu: float, opt: SolverOptions) -> tuple[float, float]:
+    """(μ, δμ) after an accepted step; μ below mu_min becomes 0 (unregularized Newton steps)."""
+    dmu = min(dmu / opt.mu_factor, 1.0 / opt.mu_factor)
+    return (mu * dmu if mu * dmu > opt.mu_min else 0.0), dmu
 
 
 def _regularization(opt: SolverOptions, task) -> tuple[np.ndarray, bool]:

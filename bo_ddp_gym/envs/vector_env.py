@@ -112,7 +112,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         u = np.where(live[:, None], r.u, np.nan)
         tau = np.where(live, r.tau, np.nan)
         diverged = live & r.diverged
-        self._collided = live & r.collided
+        collided = live & r.collided
         if live[0] and not diverged[0] and self.render_mode is not None:
             self._path0.append(self.states[0].copy())
         final = None
@@ -120,13 +120,13 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
             self._reset_envs(resetting, {})
         if self.autoreset_mode == AutoresetMode.SAME_STEP and terminated.any():
             final = (self._observations()[terminated], self._infos(np.ones(K, bool), clipped, diverged, u=u, tau=tau,
-                                                                    only=terminated))
+                                                                    only=terminated, collided=collided))
             self._reset_envs(terminated, {})
             u, tau = np.where(terminated[:, None], np.nan, u), np.where(terminated, np.nan, tau)
             clipped = clipped & ~terminated
         same_step = final is not None  # the ended envs were reset: their info is the reset info
         info = self._infos(np.ones(K, bool), clipped, diverged & ~terminated if same_step else diverged, u=u, tau=tau,
-                           reset=resetting | terminated if same_step else resetting)
+                           reset=resetting | terminated if same_step else resetting, collided=collided)
         if final is not None:
             obs_final = np.full(K, None, dtype=object)
             for j, i in enumerate(np.flatnonzero(terminated)):
@@ -185,7 +185,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         return batch.observations(self.states, self.targets, self.k, self.task.horizon)
 
     def _infos(self, present: np.ndarray, clipped: np.ndarray, diverged: np.ndarray, u=None, tau=None,
-               reset=None, only=None) -> dict:
+               reset=None, only=None, collided=None) -> dict:
         """The vector info dict (stacked arrays with `_key` masks); `only` restricts to the envs that ended
         (final_info of SAME_STEP autoreset). u, τ default to NaN (envs just reset)."""
         K, m = self.num_envs, self.task.m
@@ -203,7 +203,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         if diverged.any():
             info["diverged"], info["_diverged"] = diverged.copy(), diverged.copy()
         if self.task.obstacles:
-            collided = getattr(self, "_collided", np.zeros(K, bool)) & (rows if only is None else only)
+            collided = (np.zeros(K, bool) if collided is None else collided) & rows
             if reset is not None:
                 collided = collided & ~np.asarray(reset)
             info["collision"], info["_collision"] = collided.copy(), rows.copy()

@@ -100,16 +100,8 @@ class TaylorFlow:
     def forward_pass(self, x0, X, U, T, k, K, alpha, u_lower, u_upper, tau_lower, tau_upper, tau_min):
         """One DDP forward pass in compiled code (see planners.forward for the reference and the law);
         returns None when only the numpy backend is available."""
-        if self._lib is None:
-            return None
-        N = U.shape[0]
-        Xn, Un, Tn = np.empty_like(X), np.empty_like(U), np.empty_like(T)
-        c = np.ascontiguousarray
-        args = [c(a, dtype=np.float64) for a in (x0, X, U, T, k, K)]
-        bounds = [c(a, dtype=np.float64) for a in (u_lower, u_upper, tau_lower, tau_upper)]
-        self._lib.boddp_forward(N, *(a.ctypes.data for a in args), float(alpha), *(b.ctypes.data for b in bounds),
-                                float(tau_min), Xn.ctypes.data, Un.ctypes.data, Tn.ctypes.data)
-        return Xn, Un, Tn
+        run = self.bound_forward_pass(x0, X, U, T, k, K, u_lower, u_upper, tau_lower, tau_upper, tau_min)
+        return None if run is None else run(alpha)
 
     def bound_forward_pass(self, x0, X, U, T, k, K, u_lower, u_upper, tau_lower, tau_upper, tau_min):
         """forward_pass with everything but α fixed: returns `run(alpha) -> (Xn, Un, Tn)` for a line search, the

@@ -38,20 +38,18 @@ class Label:
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
     """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
     warm-started from `previous` (the plan of the label at step k − 1, shifted by one step) when given."""
-    from planners.constrained import solve_constrained
+    from planners.constrained import carried_multipliers, solve_constrained
     from planners.problem import Problem
 
     task = env.task
     remaining = task.horizon - k
-    sub = task.replace(horizon=remaining, x_start=x, x_target=target)
+    sub = task.remaining(remaining, x, target)
     U0 = T0 = None
     if previous is not None and len(previous.T) == remaining + 1:
         U0, T0 = previous.U[1:], previous.T[1:]
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
-    more = {}
-    if task.obstacles and previous is not None and previous.problem is not None and previous.problem.constrained:
-        more = {"multipliers": previous.problem.multipliers[1:], "penalty": previous.problem.penalty}
+    more = carried_multipliers(previous, 1) if task.obstacles and U0 is not None else {}
     plan = solve_constrained(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
     action = np.clip(np.r_[plan.U[0], plan.T[0]], env._low, env._high)
