@@ -215,11 +215,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="the car at w_t/w_e = 1 only, no front (the tests)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "obstacles")
     args = parser.parse_args(argv)
-    try:
-        import casadi  # noqa: F401
-        with_nlp = not args.no_nlp
-    except ImportError:
-        with_nlp = False
+    from planners.nlp import available
+
+    with_nlp = available() and not args.no_nlp
     rows = []
     for system, ratio in (CASES[:1] if args.quick else CASES):
         row = run_case(system, ratio, args.reps, with_nlp, args.nlp_wall)

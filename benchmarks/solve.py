@@ -138,12 +138,9 @@ def main(argv=None) -> list[dict]:
     reused = {}
     if args.reuse_nlp is not None:
         reused = {(r["system"], r["ratio"]): r["nlp"] for r in json.loads(args.reuse_nlp.read_text()) if "nlp" in r}
-    try:
-        import casadi  # noqa: F401
+    from planners.nlp import available
 
-        with_nlp = not args.no_nlp
-    except ImportError:
-        with_nlp = False
+    with_nlp = available() and not args.no_nlp
     solve(car_problem(1.0), max_iter=2)  # load the compiled kernels before timing
     rows = []
     for system in args.systems:

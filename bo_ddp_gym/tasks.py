@@ -85,6 +85,124 @@ class Obstacle:
         d = np.asarray(X, dtype=np.float64)[..., list(self.indices)] - np.asarray(self.center)
         return np.einsum("...i,...i->...", d, d) - self.radius ** 2
 
+    def gradient(self, X) -> np.ndarray:
+        """∇ of the clearance per state: (…, n) → (…, n), 2·(p − center) in the position states."""
+        X = np.asarray(X, dtype=np.float64)
+        out = np.zeros(X.shape)
+        out[..., list(self.indices)] = 2.0 * (X[..., list(self.indices)] - np.asarray(self.center))
+        return out
+
+    def symbolic(self, x: list, module=None) -> object:
+        """The clearance of the states x (a list of n expressions, e.g. casadi's for the NLP reference)."""
+        return sum((x[i] - c) ** 2 for i, c in zip(self.indices, self.center)) - self.radius ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class StateConstraint:
+    """A smooth constraint g(x) ≥ 0 at every step state, g a sympy expression of the model's states (by
+    name): `StateConstraint.of(model, "y - 0.3*x**2 + 0.1")` or a sympy expression of `model.x_sym`.
+    Tasks take it among their obstacles; the planner, the NLP reference and the envs treat it as they
+    treat a ball (`clearance` is g itself, ≥ 0 where allowed). Equal when the expressions are."""
+
+    expression: object   # a sympy expression
+    state_names: tuple
+
+    def __post_init__(self) -> None:
+        import sympy
+
+        from bo_ddp_gym.integrators.codegen import straight_line
+        from bo_ddp_gym.integrators.symbolic import _renamed
+
+        expr = self.expression
+        names = tuple(self.state_names)
+        symbols = [sympy.Symbol(nm, real=True) for nm in names]
+        if isinstance(expr, str):
+            try:
+                expr = sympy.sympify(expr, locals={nm: sym for nm, sym in zip(names, symbols)})
+            except (sympy.SympifyError, SyntaxError, TypeError) as err:
+                raise ValueError(f"a state constraint must be a sympy expression of the states {names}, got "
+                                 f"{self.expression!r} ({err})") from None
+        if not isinstance(expr, sympy.Expr):
+            raise TypeError(f"a state constraint must be a sympy expression or a string, got {type(expr).__name__}")
+        by_name = {str(sym): sym for sym in symbols}
+        expr = expr.subs({sym: by_name[str(sym)] for sym in expr.free_symbols if str(sym) in by_name})
+        unknown = sorted(str(sym) for sym in expr.free_symbols if str(sym) not in by_name)
+        if unknown:
+            raise ValueError(f"state constraint {expr}: symbols {unknown} are not states of the model {names}")
+        object.__setattr__(self, "expression", expr)
+        object.__setattr__(self, "state_names", names)
+        gradient = [sympy.diff(expr, sym) for sym in symbols]
+        hessian = [sympy.diff(d, sym) for d in gradient for sym in symbols]
+        xi = [f"xi_{i}" for i in range(len(names))]   # canonical names, as the generated vector field's
+        exprs = _renamed(sympy.Matrix([expr] + gradient + hessian), tuple(symbols), xi)
+        stmts, outs = straight_line(exprs, _symengine_symbols(xi), "py")
+        src = f"def g({', '.join(xi)}):\n" + "".join(f"    {st}\n" for st in stmts) + \
+            "    return [" + ", ".join(outs) + "]\n"
+        object.__setattr__(self, "_source", src)
+        namespace: dict = {"np": np}
+        exec(compile(src, f"<state constraint {expr}>", "exec"), namespace)
+        object.__setattr__(self, "_g", namespace["g"])
+
+    @classmethod
+    def of(cls, model: DynamicsModel, expression) -> "StateConstraint":
+        return cls(expression, tuple(model.state_names))
+
+    def _values(self, X) -> list:
+        X = np.asarray(X, dtype=np.float64)
+        out = self._g(*[X[..., i] for i in range(X.shape[-1])])
+        return [np.broadcast_to(np.asarray(v, dtype=np.float64), X.shape[:-1]) for v in out]
+
+    def clearance(self, X) -> np.ndarray:
+        """g per state: (…, n) → (…), ≥ 0 where allowed."""
+        value = self._values(X)[0]
+        return np.array(value, dtype=np.float64)
+
+    def gradient(self, X) -> np.ndarray:
+        """∇g per state: (…, n) → (…, n)."""
+        n = len(self.state_names)
+        return np.stack(self._values(X)[1:n + 1], axis=-1)
+
+    def hessian(self, X) -> np.ndarray:
+        """∇²g per state: (…, n) → (…, n, n)."""
+        n = len(self.state_names)
+        H = np.stack(self._values(X)[n + 1:], axis=-1)
+        return H.reshape(H.shape[:-1] + (n, n))
+
+    def symbolic(self, x: list, module) -> object:
+        """g of the states x (a list of n expressions of `module`: casadi for the NLP reference)."""
+        namespace: dict = {"np": module}
+        exec(self._source, namespace)
+        return namespace["g"](*x)[0]
+
+    def __getstate__(self) -> dict:
+        return {"expression": self.expression, "state_names": self.state_names}
+
+    def __setstate__(self, state: dict) -> None:
+        object.__setattr__(self, "expression", state["expression"])
+        object.__setattr__(self, "state_names", state["state_names"])
+        self.__post_init__()
+
+    def __str__(self) -> str:
+        return f"{self.expression} >= 0"
+
+
+def _symengine_symbols(names: list) -> list:
+    import symengine
+
+    return [symengine.Symbol(nm) for nm in names]
+
+
+def _constraint(model: DynamicsModel, spec):
+    """A task constraint from what a user passes: an Obstacle or a StateConstraint, a (cx, cy[, cz], r)
+    spec, or a g(x) ≥ 0 as a sympy expression or string."""
+    import sympy
+
+    if isinstance(spec, (Obstacle, StateConstraint)):
+        return spec
+    if isinstance(spec, (str, sympy.Expr)):
+        return StateConstraint.of(model, spec)
+    return Obstacle.from_spec(model, spec)
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Task:
@@ -110,7 +228,8 @@ class Task:
     tau_init: float
     u_ref: np.ndarray
     start_spread: np.ndarray
-    obstacles: tuple = ()   # Obstacle (or (cx, cy, r) / (cx, cy, cz, r) specs): every step state x_1 … x_N outside
+    obstacles: tuple = ()   # Obstacle (or (cx, cy, r) / (cx, cy, cz, r) specs) and StateConstraint (or g(x) ≥ 0
+    # as a sympy expression / string of the states): every step state x_1 … x_N outside / satisfies them
 
     def __post_init__(self) -> None:
         n, m = self.model.n, self.model.m
@@ -137,10 +256,13 @@ class Task:
             raise ValueError(f"tau_init must be <= tau_max={self.tau_max}, got {self.tau_init}")
         if np.any(self.start_spread < 0):
             raise ValueError(f"start_spread must be >= 0, got {self.start_spread}")
-        obstacles = tuple(o if isinstance(o, Obstacle) else Obstacle.from_spec(self.model, o) for o in self.obstacles)
+        obstacles = tuple(_constraint(self.model, o) for o in self.obstacles)
         for o in obstacles:
-            if max(o.indices) >= n or min(o.indices) < 0:
+            if isinstance(o, Obstacle) and (max(o.indices) >= n or min(o.indices) < 0):
                 raise ValueError(f"obstacle {o} indexes states outside 0 … {n - 1}")
+            if isinstance(o, StateConstraint) and o.state_names != tuple(self.model.state_names):
+                raise ValueError(f"state constraint {o} is over the states {o.state_names}, the model's are "
+                                 f"{self.model.state_names}")
         set_(self, "obstacles", obstacles)
 
     @property
@@ -155,10 +277,11 @@ class Task:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def remaining(self, steps: int, x_start, x_target=None) -> "Task":
-        """The task of a re-plan: `steps` steps from x_start (n,) to x_target (default this task's), every other
-        field this task's. What replace(horizon=…, x_start=…, x_target=…) returns, with only the changed
-        fields validated (an MPC re-plan at every step paid ~45 µs for re-checking the unchanged ones)."""
+    def remaining(self, steps: int, x_start, x_target=None, obstacles=None) -> "Task":
+        """The task of a re-plan: `steps` steps from x_start (n,) to x_target (default this task's), among
+        `obstacles` (default this task's; an episode's own with randomized layouts), every other field this
+        task's. What replace(horizon=…, x_start=…, x_target=…) returns, with only the changed fields validated
+        (an MPC re-plan at every step paid ~45 µs for re-checking the unchanged ones)."""
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {steps!r}")
         task = copy.copy(self)
@@ -167,6 +290,11 @@ class Task:
         set_(task, "x_start", _vector("x_start", x_start, self.n))
         if x_target is not None:
             set_(task, "x_target", _vector("x_target", x_target, self.n))
+        if obstacles is not None and tuple(obstacles) != self.obstacles:
+            if not all(isinstance(o, StateConstraint) or (isinstance(o, Obstacle) and max(o.indices) < self.n)
+                       for o in obstacles):
+                raise ValueError(f"obstacles must be Obstacle objects over this task's {self.n} states, got {obstacles}")
+            set_(task, "obstacles", tuple(obstacles))
         return task
 
     # --- eq. (9) -------------------------------------------------------------------------

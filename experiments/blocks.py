@@ -193,6 +193,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
+    "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
+    "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),
     "mpc-acceptance": lambda r: _md(r / "mpc" / "acceptance.md"),
     "discretization": lambda r: _md(r / "zoo" / "discretization.md"),
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),

@@ -17,11 +17,9 @@ TARGETS = ("table1", "table2", "table3", "fig2", "fig3", "fig4", "pareto", "beyo
 
 
 def _has_casadi() -> bool:
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    from planners.nlp import available
+
+    return available()
 
 
 def _fmt(r: float) -> str:

@@ -84,8 +84,8 @@ def _plan(args) -> int:
         overrides["x_start"] = args.start
     if args.target is not None:
         overrides["x_target"] = args.target
-    if args.obstacles:
-        overrides["obstacles"] = args.obstacles
+    if args.obstacles or args.constraint:
+        overrides["obstacles"] = list(args.obstacles or []) + list(args.constraint or [])
     explicit = [v is not None for v in (args.we, args.wt, args.wf)]
     if any(explicit[:2]) and args.wt_we is not None:
         return _usage_error("give --wt-we or --we/--wt, not both")
@@ -127,8 +127,8 @@ def _plan(args) -> int:
     print(f"  KKT residual    {res.kkt_residual:.2g}   (relative first-order gap; 0 at a constrained optimum)")
     print(f"  integration     {res.integration_error:.2g}   (end state against the plan with every step split in 16)")
     if task.obstacles:
-        print(f"  obstacles       {len(task.obstacles)}: max violation {res.violation:.2g} (r² − ‖p − center‖² over the step "
-              f"states; ≤ 1e-6 feasible), {len(res.outer)} augmented-Lagrangian rounds")
+        print(f"  constraints     {len(task.obstacles)}: max violation {res.violation:.2g} (r² − ‖p − center‖², −g(x), over "
+              f"the step states; ≤ 1e-6 feasible), {len(res.outer)} augmented-Lagrangian rounds")
     ws = f" (+{res.warm_start.iterations} warm start)" if res.warm_start else ""
     print(f"  iterations      {res.iterations}{ws}   {'converged' if res.converged else 'NOT converged'}: {res.reason}")
     print(f"  solve time      {res.solve_time_s:.3f} s (+ {res.load_time_s:.2f} s loading kernels; wall "
@@ -140,7 +140,8 @@ def _plan(args) -> int:
                "kkt_residual": res.kkt_residual, "integration_error": res.integration_error,
                "starts": res.starts, "solve_time_s": res.solve_time_s,
                "obstacles": [{"center": list(o.center), "radius": o.radius, "indices": list(o.indices)}
-                             for o in task.obstacles],
+                             for o in task.obstacles if hasattr(o, "radius")],
+               "constraints": [f"{o.expression} >= 0" for o in task.obstacles if hasattr(o, "expression")],
                "violation": None if math.isnan(res.violation) else res.violation,
                "load_time_s": res.load_time_s, "u": res.U.tolist(), "tau": res.T.tolist(), "x": res.X.tolist()}
         with open(args.json, "w") as fh:
@@ -419,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--target", type=_floats, default=None, help="comma-separated target state")
     plan.add_argument("--obstacles", type=_obstacles, default=None, metavar="'CX,CY,R;...'",
                       help="circles (car: cx,cy,r) or spheres (quadcopter: cx,cy,cz,r) every step state avoids")
+    plan.add_argument("--constraint", action="append", default=None, metavar="'G(x)'",
+                      help="a state constraint G(x) >= 0 at every step state, a sympy expression of the model's "
+                           "state names, e.g. 'y - 0.3*x**2 + 0.1' (repeatable)")
     plan.add_argument("--order", type=int, default=4, help="Taylor order p")
     plan.add_argument("--max-iter", type=int, default=1000)
     ws = plan.add_mutually_exclusive_group()

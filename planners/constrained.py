@@ -4,7 +4,8 @@
     result.violation          # max over step states and obstacles of r² − ‖p − center‖² (≤ 0: feasible)
 
 The paper constrains only the boxes of u and τ (its remark after eq. 9). The task's obstacles add
-c_kj = r_j² − ‖p(x_k) − center_j‖² ≤ 0 at every step state x_1 … x_N. Each outer iteration solves
+c_kj = r_j² − ‖p(x_k) − center_j‖² ≤ 0 at every step state x_1 … x_N (for a general state constraint
+g_j(x) ≥ 0, a tasks.StateConstraint, c_kj = −g_j(x_k)). Each outer iteration solves
 J + Σ (max(0, λ + ρc)² − λ²)/(2ρ) (planners.problem.Problem.constraint_cost) with BO-DDP, warm-started
 from the previous plan, then updates λ ← max(0, λ + ρc) and raises ρ by `penalty_factor` — the
 Powell-Hestenes-Rockafellar method with ALTRO's schedule (Howell, Jackson & Manchester 2019). It stops when every step state is outside every obstacle to `tol` (in the squared
@@ -58,8 +59,9 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
     if np.any(inside > tol):
         j = int(np.argmax(inside))
         ob = task.obstacles[j]
-        raise ValueError(f"x_start is inside obstacle {j} (center {ob.center}, radius {ob.radius}): "
-                         f"r² − ‖p − center‖² = {inside[j]:.3g} > tol = {tol:g}; no plan can start there")
+        what = (f"obstacle {j} (center {ob.center}, radius {ob.radius}): r² − ‖p − center‖²" if hasattr(ob, "radius")
+                else f"the region excluded by constraint {j} ({ob}): −g(x_start)")
+        raise ValueError(f"x_start is inside {what} = {inside[j]:.3g} > tol = {tol:g}; no plan can start there")
     for name, value, low in (("tol", tol, 0.0), ("penalty", penalty, 0.0), ("penalty_factor", penalty_factor, 1.0)):
         if not (np.isfinite(value) and value > low):
             raise ValueError(f"{name} must be finite and > {low:g}, got {value!r}")

@@ -4,7 +4,7 @@ solved by IPOPT (CasADi, the optional `nlp` extra).
 Decision variables X (N+1, n), U (N, m), T (N,); constraints x_{k+1} = F(x_k, u_k, τ_k) with F the same
 order-p Taylor polynomial (built here from the model's vector field with CasADi's own differentiation,
 not from the generated kernels), x_0 = x_start, the control box and 0 ≤ τ ≤ τ_max, the task's obstacles
-‖p(x_k) − center‖² ≥ r² at x_1 … x_N; objective eq. (9).
+‖p(x_k) − center‖² ≥ r² (and state constraints g(x_k) ≥ 0) at x_1 … x_N; objective eq. (9).
 Rule (11) and the trust region are algorithmic devices of BO-DDP and are not part of the NLP.
 """
 from __future__ import annotations
@@ -31,6 +31,15 @@ class NLPResult:
     status: str
     iterations: int
     solve_time_s: float
+
+
+def available() -> bool:
+    """Whether CasADi (the optional `nlp` extra) is installed, so that the IPOPT reference can run."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def taylor_flow_casadi(task: Task, order: int):
@@ -71,10 +80,10 @@ def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000
     for j in range(m):
         opti.subject_to(opti.bounded(task.u_lower[j], U[j, :], task.u_upper[j]))
     opti.subject_to(opti.bounded(0.0, T, task.tau_max))
-    for ob in task.obstacles:  # every step state x_1 … x_N outside the ball
-        idx = list(ob.indices)
-        D_ob = X[idx, 1:] - ca.repmat(ca.DM(ob.center), 1, N)
-        opti.subject_to(ca.sum1(D_ob * D_ob) >= ob.radius ** 2)
+    xs = ca.SX.sym("xs", n)
+    for ob in task.obstacles:  # every step state x_1 … x_N outside the ball / with g(x) ≥ 0
+        g = ca.Function("g", [xs], [ob.symbolic([xs[i] for i in range(n)], ca)])
+        opti.subject_to(g.map(N)(X[:, 1:]) >= 0)
     D = U - ca.repmat(ca.DM(task.u_ref), 1, N)
     energy = ca.sum2(ca.sum1(D * D) * T)
     e = X[:, -1] - ca.DM(task.x_target)

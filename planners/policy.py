@@ -4,8 +4,9 @@
     mean, std = stable_baselines3.common.evaluation.evaluate_policy(policy, env)
 
 `predict(observation)` acts on the observation it is handed, one row per env: the state, the target and
-the step index are read from the observation [x, x − x_target, steps left / N] (the env's layout), and
-each env index keeps its own plan. The env given to the constructor supplies the task (model, weights,
+the step index are read from the observation [x, x − x_target, steps left / N] (the env's layout), with
+randomized obstacles (`randomize_obstacles=True`) the episode's obstacles from its [c − p, r] entries
+too, and each env index keeps its own plan. The env given to the constructor supplies the task (model, weights,
 bounds, horizon) and the action wrappers: actions come back in the action space of that env, normalized
 behind `NormalizedAction`, rescaled behind `RescaleAction` (`bo_ddp_gym.wrappers.physical_to_env_action`).
 
@@ -28,6 +29,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from bo_ddp_gym.envs.layouts import decode
+from bo_ddp_gym.tasks import Obstacle
 from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
 from planners.constrained import carried_multipliers, solve_constrained
@@ -94,6 +97,7 @@ class _Slot:
     plan: SolveResult
     offset: int
     last_k: int
+    obstacles: tuple = ()
 
 
 class BODDPPolicy:
@@ -115,12 +119,21 @@ class BODDPPolicy:
     or a policy attached mid-episode) plans again from the observed state over the remaining steps.
     exact_state: use the float64 state of the env that produced an observation (module docstring); False
     acts on the float32 observation alone.
+    obstacle_margin: plan around every ball with its radius grown by this much (a safety margin: a plan
+    touches the obstacles it goes around, so under noise an episode can graze one); where the current
+    state is closer than that, the margin of that ball shrinks to 90 % of the state's distance from it, so
+    that a re-plan can always start. The env's collision check keeps the true radii.
     """
 
     def __init__(self, env, mode: str = "feedback", options: SolverOptions | None = None, warm_start: bool | None = None,
-                 mpc_max_iter: int | None = None, exact_state: bool = True, real_time: bool = False) -> None:
+                 mpc_max_iter: int | None = None, exact_state: bool = True, real_time: bool = False,
+                 obstacle_margin: float = 0.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if not (isinstance(obstacle_margin, (int, float, np.floating)) and np.isfinite(obstacle_margin)
+                and obstacle_margin >= 0):
+            raise ValueError(f"obstacle_margin must be finite and >= 0, got {obstacle_margin!r}")
+        self.obstacle_margin = float(obstacle_margin)
         if not isinstance(real_time, (bool, np.bool_)):
             raise TypeError(f"real_time must be True or False, got {real_time!r}")
         if mpc_max_iter is None:
@@ -136,6 +149,9 @@ class BODDPPolicy:
         for i, inner in enumerate(inners[1:], 1):
             if not _same_task(inner.task, self.env.task) or inner.order != self.env.order:
                 raise ValueError(f"env {i} has another task than env 0: one BODDPPolicy plans for one task")
+            if (getattr(inner, "layouts", None) is None) != (getattr(self.env, "layouts", None) is None):
+                raise ValueError(f"env {i} randomizes its obstacles and env 0 does not (or the reverse): their "
+                                 "observations differ")
         self.mode = mode
         self.options = options or SolverOptions()
         self.warm_start = (self.env.model.name == "quadcopter") if warm_start is None else warm_start
@@ -150,8 +166,9 @@ class BODDPPolicy:
                        for c, inner in zip(chains, inners)]
         self._space = [(c.action_space.low.astype(np.float64), c.action_space.high.astype(np.float64)) for c in chains]
         self._low, self._high = self.env._low, self.env._high
+        self._layouts = getattr(self.env, "layouts", None)  # randomized obstacles: decoded from each observation
         self._slots: dict[int, _Slot] = {}
-        self._initial_plans: dict = {}  # (start, target) → plan: the first solve is deterministic
+        self._initial_plans: dict = {}  # (start, target, obstacles) → plan: the first solve is deterministic
         self.planning_times: list[float] = []
 
     @property
@@ -177,10 +194,11 @@ class BODDPPolicy:
         if obs.dtype.kind not in "fiu":
             raise TypeError(f"observation must be a real array, got dtype {obs.dtype}")
         n = self.env.task.n
+        width = 2 * n + 1 + (0 if self._layouts is None else self._layouts.feature_size)
         single = obs.ndim == 1
         rows = obs.reshape(1, -1) if single else obs
-        if rows.ndim != 2 or rows.shape[1] != 2 * n + 1:
-            raise ValueError(f"observation must have shape ({2 * n + 1},) or (n_envs, {2 * n + 1}), got {obs.shape}")
+        if rows.ndim != 2 or rows.shape[1] != width:
+            raise ValueError(f"observation must have shape ({width},) or (n_envs, {width}), got {obs.shape}")
         if self.n_envs > 1 and rows.shape[0] != self.n_envs:
             raise ValueError(f"a batch of {rows.shape[0]} observations for a policy built on {self.n_envs} envs")
         starts = np.zeros(rows.shape[0], dtype=bool) if episode_start is None else \
@@ -188,16 +206,17 @@ class BODDPPolicy:
         actions = np.empty((rows.shape[0], self.env.task.m + 1))
         for i, row in enumerate(rows.astype(np.float64)):
             j = i if self.n_envs > 1 else 0
-            x, k, target = self._decode(row, self._exact[j])
+            x, k, target, obstacles = self._decode(row, self._exact[j])
             if starts[i]:
                 self._slots.pop(i, None)
             low, high = self._space[j]
-            actions[i] = np.clip(self._to_env[j](self.action(x, k, target, index=i)), low, high)
+            actions[i] = np.clip(self._to_env[j](self.action(x, k, target, index=i, obstacles=obstacles)), low, high)
         return (actions[0] if single else actions), state
 
-    def _decode(self, row: np.ndarray, env=None) -> tuple[np.ndarray, int, np.ndarray]:
-        """(state, step index, target) of one observation row: `env`'s float64 values if it produced the
-        row, else the row's, the start and target snapped to the task's float64 values where they agree."""
+    def _decode(self, row: np.ndarray, env=None) -> tuple[np.ndarray, int, np.ndarray, tuple | None]:
+        """(state, step index, target, obstacles) of one observation row: `env`'s float64 values if it
+        produced the row, else the row's, the start and target snapped to the task's float64 values where
+        they agree; obstacles None (the task's) unless the env randomizes them (then the row's layout)."""
         task = self.env.task
         n, N = task.n, task.horizon
         if not np.all(np.isfinite(row)):
@@ -209,38 +228,49 @@ class BODDPPolicy:
                              f"N = {N}")
         x, d = row[:n], row[n:2 * n]
         if env is not None and env.k == k and np.array_equal(env._obs(), row.astype(np.float32)):
-            return env.state.copy(), k, env.x_target.copy()
+            return env.state.copy(), k, env.x_target.copy(), (None if self._layouts is None else env.obstacles)
         target = x - d
         if np.all(np.abs(target - task.x_target) <= 2 * _EPS32 * (np.abs(x) + np.abs(d)) + 1e-300):
             target = task.x_target
         if k == 0 and np.array_equal(x, task.x_start.astype(np.float32).astype(np.float64)):
             x = task.x_start
-        return x, k, target
+        obstacles = None
+        if self._layouts is not None:
+            L = self._layouts
+            obstacles = decode(row[2 * n + 1:], x[L.indices], L.indices, len(L.nominal_radii))
+        return x, k, target, obstacles
 
     # --- acting --------------------------------------------------------------------------
-    def action(self, state, k: int, target=None, index: int = 0) -> np.ndarray:
+    def action(self, state, k: int, target=None, index: int = 0, obstacles=None) -> np.ndarray:
         """The physical action [u, τ] (float64, inside the task's box) at step k from `state` (n,), toward
-        `target` (default the task's), for env index `index`, planning where needed."""
+        `target` (default the task's), among `obstacles` (Obstacle objects; default the task's: pass an
+        episode's own, `env.obstacles`, when the env randomizes them), for env index `index`, planning
+        where needed."""
         task = self.env.task
         x = np.asarray(state, dtype=np.float64)
         target = task.x_target if target is None else np.asarray(target, dtype=np.float64)
+        obstacles = task.obstacles if obstacles is None else tuple(obstacles)
         if x.shape != (task.n,) or not np.all(np.isfinite(x)):
             raise ValueError(f"state must be a finite array of shape ({task.n},), got {x!r}")
         if not 0 <= k < task.horizon:
             raise ValueError(f"step index k must be in [0, {task.horizon}), got {k}")
         slot = self._slots.get(index)
-        follows = slot is not None and k == slot.last_k + 1 and k - slot.offset < len(slot.plan.T)
-        repeats = slot is not None and k == slot.last_k
+        if slot is not None and obstacles != slot.obstacles and _same_layout(obstacles, slot.obstacles):
+            obstacles = slot.obstacles  # decoded from float32 observations: the same layout, step after step
+        same = slot is not None and slot.obstacles == obstacles
+        follows = same and k == slot.last_k + 1 and k - slot.offset < len(slot.plan.T)
+        repeats = same and k == slot.last_k
         if k == 0:
-            key = (x.tobytes(), target.tobytes())
+            key = (x.tobytes(), target.tobytes(), obstacles)
             if key not in self._initial_plans:
-                self._initial_plans[key] = self._solve(x, target, 0, None, self.options.max_iter, self.warm_start)
-            slot = _Slot(self._initial_plans[key], 0, 0)
+                self._initial_plans[key] = self._solve(x, target, 0, None, self.options.max_iter, self.warm_start,
+                                                       obstacles)
+            slot = _Slot(self._initial_plans[key], 0, 0, obstacles)
         elif not (follows or repeats):  # no plan for this episode yet: plan from here over the rest
-            slot = _Slot(self._solve(x, target, k, None, self.options.max_iter, False), k, k)
+            slot = _Slot(self._solve(x, target, k, None, self.options.max_iter, False, obstacles), k, k, obstacles)
         elif self.mode == "mpc" and follows:
             replan = self._real_time_iteration if self.real_time else self._solve
-            slot = _Slot(replan(x, target, k, slot, self.mpc_max_iter, False), k, k)
+            slot = _Slot(replan(x, target, k, slot, self.mpc_max_iter, False, obstacles), k, k, obstacles)
         slot.last_k = k
         self._slots[index] = slot
         p, j = slot.plan, k - slot.offset
@@ -250,10 +280,10 @@ class BODDPPolicy:
         return np.clip(np.concatenate([u, [tau]]), self._low, self._high)
 
     def _solve(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot | None, max_iter: int,
-               warm: bool) -> SolveResult:
+               warm: bool, obstacles: tuple) -> SolveResult:
         """A plan over the remaining N − k steps from x; warm-started from `shift_from`'s plan shifted to k."""
         remaining = self.env.task.horizon - k
-        task = self.env.task.remaining(remaining, x, target)
+        task = self.env.task.remaining(remaining, x, target, self._planned(obstacles, x))
         problem = Problem(task, self.problem.flow)
         U0 = T0 = None
         j = 0 if shift_from is None else k - shift_from.offset
@@ -267,11 +297,24 @@ class BODDPPolicy:
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 
+    def _planned(self, obstacles: tuple, x: np.ndarray) -> tuple:
+        """The obstacles a plan from x avoids: the balls grown by obstacle_margin (less where x is nearer)."""
+        if self.obstacle_margin == 0 or not obstacles:
+            return obstacles
+        out = []
+        for ob in obstacles:
+            if isinstance(ob, Obstacle):
+                gap = float(np.linalg.norm(x[list(ob.indices)] - np.asarray(ob.center))) - ob.radius
+                ob = Obstacle(ob.center, ob.radius + min(self.obstacle_margin, 0.9 * max(gap, 0.0)),
+                              ob.indices)
+            out.append(ob)
+        return tuple(out)
+
     def _real_time_iteration(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot, max_iter: int,
-                             warm: bool) -> SolveResult:
+                             warm: bool, obstacles: tuple) -> SolveResult:
         """A re-plan over the remaining N − k steps from x by real-time iterations from `shift_from`'s plan."""
         t0 = time.perf_counter()
-        task = self.env.task.remaining(self.env.task.horizon - k, x, target)
+        task = self.env.task.remaining(self.env.task.horizon - k, x, target, self._planned(obstacles, x))
         problem, j = Problem(task, self.problem.flow), k - shift_from.offset
         carried = carried_multipliers(shift_from.plan, j) if task.obstacles else {}
         if carried:
@@ -279,6 +322,15 @@ class BODDPPolicy:
         plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options)
         self.planning_times.append(time.perf_counter() - t0)
         return plan
+
+
+def _same_layout(a: tuple, b: tuple) -> bool:
+    """Whether two obstacle layouts agree to the float32 precision of an observation's entries."""
+    if len(a) != len(b) or any(p.indices != q.indices for p, q in zip(a, b)):
+        return False
+    return all(abs(p.radius - q.radius) <= 1e-6 * q.radius
+               and np.all(np.abs(np.subtract(p.center, q.center)) <= 1e-6 * (1.0 + np.abs(q.center)))
+               for p, q in zip(a, b))
 
 
 def _same_task(a, b) -> bool:

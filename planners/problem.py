@@ -79,20 +79,26 @@ class Problem:
 
     def _constraint_derivatives(self, X_steps: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gradient (M, n) and Gauss-Newton Hessian (M, n, n) of the constraint terms at states X_steps (M, n)
-        with multipliers lam (M, K): w·∇c and ρ·∇c∇cᵀ where w = max(0, λ + ρc) > 0 (the constraint's own
-        curvature w·∇²c = −2w·I is left out, as ALTRO does, so the term never makes Q_zz indefinite)."""
+        with multipliers lam (M, K): w·∇c and ρ·∇c∇cᵀ where w = max(0, λ + ρc) > 0. A ball's own curvature
+        w·∇²c = −2w·I is left out, as ALTRO does, so the term never makes Q_zz indefinite; a general state
+        constraint adds the positive semidefinite part of w·∇²c (its eigenvalues clipped at 0): measured on
+        the car with the parabola x ≥ 0.15y² − 0.05, which binds along an arc, Gauss-Newton alone left every
+        inner solve at its iteration limit (29,523 iterations in 20 rounds, 34 s, not converged), with it
+        347 iterations in 6 rounds, converged at IPOPT's optimum."""
         M, n = X_steps.shape
         gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
         rho = self.penalty
-        for j, ob in enumerate(self.task.obstacles):
-            idx = list(ob.indices)
-            d = X_steps[:, idx] - np.asarray(ob.center)
-            c = ob.radius ** 2 - np.einsum("ki,ki->k", d, d)
+        for j, ob in enumerate(self.task.obstacles):   # c = −clearance: a ball's r² − ‖p − center‖², or −g(x)
+            c = -ob.clearance(X_steps)
             w = np.maximum(0.0, lam[:, j] + rho * c)
-            grad = -2.0 * d
-            gx[:, idx] += w[:, None] * grad
+            grad = -ob.gradient(X_steps)
+            gx += w[:, None] * grad
             on = (w > 0).astype(np.float64)
-            gxx[np.ix_(np.arange(M), idx, idx)] += (rho * on)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
+            gxx += (rho * on)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
+            if hasattr(ob, "hessian") and np.any(w > 0):
+                active = np.flatnonzero(w > 0)
+                vals, vecs = np.linalg.eigh(-w[active, None, None] * ob.hessian(X_steps[active]))
+                gxx[active] += np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
         return gx, gxx
 
     def for_warm_start(self, w_e1: float, w_f1: float) -> "Problem":

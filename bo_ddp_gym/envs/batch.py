@@ -18,7 +18,7 @@ DIVERGENCE_PENALTY = 1e6
 COLLISION_PENALTY = 1e4   # added to the step's cost and the terminal cost at the collision state (task obstacles)
 COLLISION_TOL = 1e-6      # a collision: ‖p − center‖² − r² < −COLLISION_TOL (the planner's feasibility tolerance)
 DIVERGENCE_LIMIT = 1e6
-RESET_OPTIONS = ("randomize_start", "state", "target")
+RESET_OPTIONS = ("randomize_start", "state", "target", "obstacles")
 
 
 def action_box(task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -29,12 +29,17 @@ def action_box(task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return low, high, 1e-6 * np.maximum(1.0, np.abs(high))
 
 
-def single_spaces(task: Task) -> tuple[spaces.Box, spaces.Box]:
-    """(action space, observation space) of one env: float32 boxes, the observation [x, x − x*, left]."""
+def single_spaces(task: Task, layout_dims: tuple[int, int] | None = None) -> tuple[spaces.Box, spaces.Box]:
+    """(action space, observation space) of one env: float32 boxes, the observation [x, x − x*, left], and
+    with randomized obstacles (layout_dims = (J obstacles, d position states)) per obstacle [c − p, r]."""
     low, high, _ = action_box(task)
     n = task.n
     obs_high = np.concatenate([np.full(2 * n, np.inf), [1.0]]).astype(np.float32)
     obs_low = np.concatenate([np.full(2 * n, -np.inf), [0.0]]).astype(np.float32)
+    if layout_dims is not None:
+        J, d = layout_dims
+        obs_high = np.concatenate([obs_high, np.full(J * (d + 1), np.inf, dtype=np.float32)])
+        obs_low = np.concatenate([obs_low, np.tile(np.r_[np.full(d, -np.inf), 0.0], J).astype(np.float32)])
     return (spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32),
             spaces.Box(obs_low, obs_high, dtype=np.float32))
 
@@ -65,10 +70,15 @@ def check_actions(action, low: np.ndarray, high: np.ndarray, slack: np.ndarray,
     return np.minimum(np.maximum(a, low), high), clipped
 
 
-def observations(states: np.ndarray, targets: np.ndarray, k: np.ndarray, horizon: int) -> np.ndarray:
-    """[x, x − x_target, steps left / N] per env, float32, shape (K, 2n+1)."""
+def observations(states: np.ndarray, targets: np.ndarray, k: np.ndarray, horizon: int,
+                 layout_features: np.ndarray | None = None) -> np.ndarray:
+    """[x, x − x_target, steps left / N] per env, float32, shape (K, 2n+1); with randomized obstacles their
+    entries (layouts.Layouts.features, (K, J·(d+1))) follow."""
     left = (horizon - np.asarray(k)) / horizon
-    return np.concatenate([states, states - targets, left.reshape(-1, 1)], axis=1).astype(np.float32)
+    parts = [states, states - targets, left.reshape(-1, 1)]
+    if layout_features is not None:
+        parts.append(layout_features)
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 def distances(states: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -92,14 +102,17 @@ class Transition:
 
 
 def advance(task: Task, flow, states: np.ndarray, actions: np.ndarray, k_next: np.ndarray, targets: np.ndarray,
-            noise: np.ndarray, draw: Callable[[np.ndarray], np.ndarray], shaping: str | None) -> Transition:
+            noise: np.ndarray, draw: Callable[[np.ndarray], np.ndarray], shaping: str | None,
+            layouts=None) -> Transition:
     """One step of eq. (8) for K envs from validated, clipped actions (K, m+1).
 
     τ ≤ τ_min becomes 0 (rule 11); x⁺ = F(x, u, τ) in one call of the flow for the whole batch; process
     noise σ·sqrt(τ)·ε on the envs that move (draw(moving) returns ε, (K, n), only those rows are used);
     reward −(w_e·(u−u_ref)ᵀ(u−u_ref)·τ + w_t·τ), and −w_f·‖x_N − x_target‖² at step N (k_next = N), plus
     the potential shaping Φ(x⁺) − Φ(x) with Φ = −w_f·‖x − x_target‖², Φ = 0 at the terminal state. A
-    non-finite state or one beyond ±DIVERGENCE_LIMIT ends that env with −DIVERGENCE_PENALTY."""
+    non-finite state or one beyond ±DIVERGENCE_LIMIT ends that env with −DIVERGENCE_PENALTY. A step state
+    inside an obstacle (the task's, or each env's own in `layouts`, a layouts.Layouts) ends that env with
+    COLLISION_PENALTY."""
     u = actions[:, :-1]
     tau = task.apply_tau_rule(actions[:, -1])
     x_next = flow._step_checked(states, np.ascontiguousarray(u), tau)
@@ -122,7 +135,8 @@ def advance(task: Task, flow, states: np.ndarray, actions: np.ndarray, k_next: n
         reward = reward + (np.where(terminal, 0.0, -cost_next) + task.w_f * np.einsum("ki,ki->k", d, d))
     collided = np.zeros(len(x_next), dtype=bool)
     if task.obstacles:  # a step state inside an obstacle ends the episode: the cost so far, the terminal cost
-        collided = ~diverged & (task.clearances(x_next) < -COLLISION_TOL).any(axis=1)  # there, and the penalty
+        clear = task.clearances(x_next) if layouts is None else layouts.clearances(x_next)  # there, and the penalty
+        collided = ~diverged & (clear < -COLLISION_TOL).any(axis=1)
         reward = np.where(collided, -stage - cost_next - COLLISION_PENALTY, reward)
     reward = np.where(diverged, -DIVERGENCE_PENALTY, reward)
     return Transition(states=x_next, reward=reward, terminated=terminal | diverged | collided, diverged=diverged, u=u,

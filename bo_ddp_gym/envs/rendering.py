@@ -68,7 +68,10 @@ def _painter(model):
 
 
 def _obstacle(ax, ob) -> None:
-    """A task obstacle: a grey disc in a 2-D view (the car's x-y), a wireframe sphere in a 3-D one."""
+    """A task obstacle: a grey disc in a 2-D view (the car's x-y), a wireframe sphere in a 3-D one (a general
+    state constraint g(x) ≥ 0 is not drawn)."""
+    if not hasattr(ob, "center"):
+        return
     if hasattr(ax, "set_zlim") and len(ob.center) == 3:
         u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
         cx, cy, cz = ob.center

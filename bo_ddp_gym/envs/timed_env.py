@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 
 from bo_ddp_gym.envs import batch
+from bo_ddp_gym.envs.layouts import Layouts
 from bo_ddp_gym.envs.batch import DIVERGENCE_LIMIT, DIVERGENCE_PENALTY  # noqa: F401  (re-exported)
 from bo_ddp_gym.integrators import ExactFlow, RK4Flow, TaylorFlow
 from bo_ddp_gym.tasks import Task
@@ -18,7 +19,8 @@ class TaskEnvConfig:
     """The configuration both the single env and the vector env take from their arguments (validated)."""
 
     def _configure(self, task: Task, order: int, integrator: str, noise, reward_shaping: str | None,
-                   randomize_start: bool, render_mode: str | None) -> None:
+                   randomize_start: bool, render_mode: str | None, randomize_obstacles: bool = False,
+                   num_envs: int = 1) -> None:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         if reward_shaping not in (None, "potential"):
@@ -34,8 +36,30 @@ class TaskEnvConfig:
             ExactFlow(self.model) if integrator == "exact" else RK4Flow(self.model))
         self.reward_shaping = reward_shaping
         self.randomize_start = bool(randomize_start)
+        if not isinstance(randomize_obstacles, (bool, np.bool_)):
+            raise TypeError(f"randomize_obstacles must be True or False, got {randomize_obstacles!r}")
+        self.randomize_obstacles = bool(randomize_obstacles)
+        # per-env obstacle layouts (bo_ddp_gym.envs.layouts) when randomized, else None: the task's obstacles
+        self.layouts = Layouts(task, num_envs) if self.randomize_obstacles else None
         self.render_mode = render_mode
         self._low, self._high, self._slack = batch.action_box(task)
+
+    def _spaces(self):
+        dims = None if self.layouts is None else self.layouts.nominal_centers.shape
+        return batch.single_spaces(self.task, dims)
+
+    def _episode_layout(self, i: int, options: dict, state: np.ndarray, target: np.ndarray, rng_factory) -> None:
+        """Env i's obstacles for a new episode: options["obstacles"], else a draw (randomize_obstacles)."""
+        if options.get("obstacles") is not None:
+            if self.layouts is None:
+                raise ValueError("options['obstacles'] needs randomize_obstacles=True (the observation then carries "
+                                 "the layout); for a fixed layout pass obstacles=[...] to the env")
+            self.layouts.set(i, options["obstacles"], state, target, self.model)
+        elif self.layouts is not None:
+            self.layouts.draw(i, rng_factory(), state, target)
+
+    def _layout_features(self, states: np.ndarray, rows=slice(None)):
+        return None if self.layouts is None else self.layouts.features(states, rows)
 
 
 class TimedControlEnv(TaskEnvConfig, gym.Env):
@@ -51,6 +75,11 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
     (‖p − center‖² − r² < −1e-6, the planner's feasibility tolerance) ends the episode at once
     (terminated=True, info["collision"] True; every step of such a task reports it): its reward is
     −(stage cost + w_f·‖x − x_target‖² + COLLISION_PENALTY), COLLISION_PENALTY = 1e4.
+    randomize_obstacles=True takes the task's obstacles as the nominal layout and draws one per episode
+    (bo_ddp_gym.envs.layouts: centers ±0.3 per coordinate, radii ×[0.75, 1.25], start and target ≥ 0.1
+    outside), or reset(options={"obstacles": [...]}) sets it; the observation then ends with per obstacle
+    [c − p, r] (its center relative to the vehicle's position, its radius) and `env.obstacles` is the
+    episode's layout.
 
     reward_shaping="potential" adds Φ(x_{k+1}) − Φ(x_k) with Φ(x) = −w_f·‖x − x_target‖² and Φ = 0 at
     the terminal state (Ng et al. 1999, γ = 1): the return becomes −J − Φ(x_0) = −J + w_f·‖x_0 −
@@ -70,9 +99,10 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
 
     def __init__(self, task: Task, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping: str | None = None, randomize_start: bool = False,
-                 render_mode: str | None = None) -> None:
-        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode)
-        self.action_space, self.observation_space = batch.single_spaces(task)
+                 render_mode: str | None = None, randomize_obstacles: bool = False) -> None:
+        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode,
+                        randomize_obstacles)
+        self.action_space, self.observation_space = self._spaces()
         self.x_target = task.x_target.copy()
         self.state = task.x_start.copy()
         self.k = 0
@@ -88,6 +118,9 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         super().reset(seed=seed)
         self.state, self.x_target = batch.initial_state(self.task, options, self.randomize_start,
                                                         lambda: self.np_random)
+        self._episode_layout(0, options, self.state, self.x_target, lambda: self.np_random)
+        if self._renderer is not None:
+            self._renderer.obstacles = self.obstacles
         self.k = 0
         self._done = False
         self.energy = 0.0
@@ -103,7 +136,7 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         a, clipped = batch.check_actions(action, self._low, self._high, self._slack)
         x = self.state
         r = batch.advance(self.task, self.flow, x[None], a, np.array([self.k + 1]), self.x_target[None], self.noise,
-                          self._draw, self.reward_shaping)
+                          self._draw, self.reward_shaping, self.layouts)
         u, tau, clipped = r.u[0], float(r.tau[0]), bool(clipped[0])
         self.k += 1
         self.energy += float(r.energy[0])
@@ -138,7 +171,7 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         from bo_ddp_gym.envs.rendering import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.model, human=self.render_mode == "human", obstacles=self.task.obstacles)
+            self._renderer = Renderer(self.model, human=self.render_mode == "human", obstacles=self.obstacles)
         frame = self._renderer.draw(np.array(self.path), self.x_target, self.k, self.task.horizon, self.time)
         return frame if self.render_mode == "rgb_array" else None
 
@@ -153,8 +186,14 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
         d = np.asarray(x) - self.x_target
         return self.task.w_f * float(d @ d)
 
+    @property
+    def obstacles(self) -> tuple:
+        """The current episode's obstacles: the task's, or the episode's draw with randomize_obstacles."""
+        return self.task.obstacles if self.layouts is None else self.layouts.obstacles(0)
+
     def _obs(self) -> np.ndarray:
-        return batch.observations(self.state[None], self.x_target[None], np.array([self.k]), self.task.horizon)[0]
+        return batch.observations(self.state[None], self.x_target[None], np.array([self.k]), self.task.horizon,
+                                  self._layout_features(self.state[None]))[0]
 
     def _info(self, clipped: bool, u, tau) -> dict:
         """u and τ are NaN after a reset (no action applied yet), so every info value keeps one type."""

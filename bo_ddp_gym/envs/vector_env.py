@@ -39,7 +39,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
 
     def __init__(self, task: Task, num_envs: int, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping: str | None = None, randomize_start: bool = False, render_mode: str | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, randomize_obstacles: bool = False) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         mode = AutoresetMode(autoreset_mode)
@@ -48,11 +48,12 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.autoreset_mode = mode
         self.num_envs = int(num_envs)
-        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode)
-        self.single_action_space, self.single_observation_space = batch.single_spaces(task)
+        self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode,
+                        randomize_obstacles, self.num_envs)
+        self.single_action_space, self.single_observation_space = self._spaces()
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        K, n = self.num_envs, task.n
+        K = self.num_envs
         self.states = np.tile(task.x_start, (K, 1))
         self.targets = np.tile(task.x_target, (K, 1))
         self.k = np.zeros(K, dtype=np.int64)
@@ -101,7 +102,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(K, bool)
         live = ~resetting
         r = batch.advance(self.task, self.flow, self.states, a, self.k + 1, self.targets, self.noise,
-                          self._draw_for(live), self.reward_shaping)
+                          self._draw_for(live), self.reward_shaping, self.layouts)
         reward = np.where(live, r.reward, 0.0)
         terminated = live & r.terminated
         self.states = np.where(live[:, None], r.states, self.states)
@@ -144,6 +145,8 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self.model, human=False, obstacles=self.task.obstacles)
+        if self.layouts is not None:
+            self._renderer.obstacles = self.layouts.obstacles(0)
         return self._renderer.draw(np.array(self._path0 or [self.states[0]]), self.targets[0], int(self.k[0]),
                                    self.task.horizon, float(self.time[0]))
 
@@ -175,6 +178,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         for i in np.flatnonzero(mask):
             self.states[i], self.targets[i] = batch.initial_state(self.task, options, self.randomize_start,
                                                                   lambda i=i: self._rng(i))
+            self._episode_layout(i, options, self.states[i], self.targets[i], lambda i=i: self._rng(i))
         self.k[mask] = 0
         self.energy[mask] = 0.0
         self.time[mask] = 0.0
@@ -182,7 +186,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
             self._path0 = [self.states[0].copy()]
 
     def _observations(self) -> np.ndarray:
-        return batch.observations(self.states, self.targets, self.k, self.task.horizon)
+        return batch.observations(self.states, self.targets, self.k, self.task.horizon, self._layout_features(self.states))
 
     def _infos(self, present: np.ndarray, clipped: np.ndarray, diverged: np.ndarray, u=None, tau=None,
                reset=None, only=None, collided=None) -> dict:
@@ -239,10 +243,19 @@ class VectorEnvSlot:
     def x_target(self) -> np.ndarray:
         return self.vec.targets[self.index]
 
+    @property
+    def obstacles(self) -> tuple:
+        """Env i's current obstacles (its episode's draw with randomize_obstacles)."""
+        return self.task.obstacles if self.vec.layouts is None else self.vec.layouts.obstacles(self.index)
+
+    @property
+    def layouts(self):
+        return self.vec.layouts
+
     def _obs(self) -> np.ndarray:
         i = self.index
         return batch.observations(self.vec.states[i:i + 1], self.vec.targets[i:i + 1], self.vec.k[i:i + 1],
-                                  self.task.horizon)[0]
+                                  self.task.horizon, self.vec._layout_features(self.vec.states[i:i + 1], slice(i, i + 1)))[0]
 
 
 class _SystemVectorEnv(TimedControlVectorEnv):
@@ -253,14 +266,15 @@ class _SystemVectorEnv(TimedControlVectorEnv):
     def __init__(self, num_envs: int = 1, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None,
                  start=None, target=None, tau_max=None, tau_min=None, model=None, order: int = 4,
                  integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
-                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, obstacles=None) -> None:
+                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, obstacles=None,
+                 randomize_obstacles: bool = False) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
                           tau_max=tau_max, tau_min=tau_min, model=model,
                           obstacles=self.default_obstacles if obstacles is None else obstacles)
         super().__init__(task, num_envs, order=order, integrator=integrator, noise=noise,
                          reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode,
-                         autoreset_mode=autoreset_mode)
+                         autoreset_mode=autoreset_mode, randomize_obstacles=randomize_obstacles)
 
 
 class CarVectorEnv(_SystemVectorEnv):
@@ -298,7 +312,9 @@ class TaskVectorEnv(TimedControlVectorEnv):
 
     def __init__(self, num_envs: int = 1, task: Task | None = None, *, model=None, order: int = 4,
                  integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
-                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, **task_fields) -> None:
+                 render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, randomize_obstacles: bool = False,
+                 **task_fields) -> None:
         super().__init__(resolve_task(task, model, task_fields), num_envs, order=order, integrator=integrator,
                          noise=noise, reward_shaping=reward_shaping, randomize_start=randomize_start,
-                         render_mode=render_mode, autoreset_mode=autoreset_mode)
+                         render_mode=render_mode, autoreset_mode=autoreset_mode,
+                         randomize_obstacles=randomize_obstacles)

@@ -43,13 +43,13 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
 
     task = env.task
     remaining = task.horizon - k
-    sub = task.remaining(remaining, x, target)
+    sub = task.remaining(remaining, x, target, getattr(env, "obstacles", None))  # the episode's layout
     U0 = T0 = None
     if previous is not None and len(previous.T) == remaining + 1:
         U0, T0 = previous.U[1:], previous.T[1:]
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
-    more = carried_multipliers(previous, 1) if task.obstacles and U0 is not None else {}
+    more = carried_multipliers(previous, 1) if sub.obstacles and U0 is not None else {}
     plan = solve_constrained(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
     action = np.clip(np.r_[plan.U[0], plan.T[0]], env._low, env._high)
