@@ -174,7 +174,8 @@ def write(result: dict, out: Path) -> None:
         ax.set_ylabel("xyz"[b] + " [m]")
         ax.set_title(title + "; x: IPOPT", fontsize=10)
         if rows:
-            ax.legend(fontsize=7, title="w_t/w_e (obstacle outlines in the case's color)", title_fontsize=7, loc="best")
+            ax.legend(fontsize=7, title="w_t/w_e (obstacle outlines in the case's color)", title_fontsize=7,
+                      loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)   # below: the paths fill the axes
     ax = axes[2]
     for i, row in enumerate(result["cases"]):
         p = problem(row["system"], row["ratio"])

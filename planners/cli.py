@@ -329,7 +329,8 @@ def _train(args) -> int:
     else:
         res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
                     init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
-                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq, resume=args.resume)
+                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
+                    hyperparams=_parse_kwargs(args.hyperparam) or None)
     ev = evaluate_run(args.out, episodes=5)
     print(f"{args.algo} on {args.env}: {res.get('timesteps', 0)} env steps in {time.perf_counter() - t0:.1f} s -> {args.out}")
     print(f"  evaluation (5 episodes, fixed start): return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}, "
@@ -462,6 +463,9 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--env", required=True)
     tr.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="env keyword (JSON value)")
     tr.add_argument("--wt-we", type=_ratio, default=None)
+    tr.add_argument("--hyperparam", action="append", metavar="KEY=VALUE",
+                    help="override a YAML hyperparameter of ppo/sac/td3 (JSON value), e.g. learning_rate=lin_3e-4 "
+                         "or target_kl=0.02 (repeatable; recorded in the run's config.json)")
     tr.add_argument("--timesteps", type=int, default=100_000)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", required=True)

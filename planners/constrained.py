@@ -35,7 +35,7 @@ def carried_multipliers(plan: SolveResult | None, shift: int) -> dict:
 def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, tol: float = 1e-6,
                       penalty: float = 10.0, penalty_factor: float = 10.0, max_outer: int = 20,
                       multipliers: np.ndarray | None = None, intermediate_tol: tuple = (1e-6, 1e-5),
-                      penalty_max: float = 1e8,
+                      penalty_max: float = 1e8, improvement_tol: float = 1e-8,
                       **option_overrides) -> SolveResult:
     """Minimize eq. (9) with the task's obstacles (module docstring). Without obstacles this is `solve`.
 
@@ -45,10 +45,20 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
     BODDPPolicy's MPC); by default λ = 0, ρ = 10. A start within tol of an obstacle's boundary is allowed
     (a plan's own states are feasible only to tol); one deeper inside raises ValueError.
 
+    Rounds after the first continue from the last plan with box-QP iterations only (barrier "off", as MPC
+    re-plans do): measured on the quadcopter at w_t/w_e = ∞ with a sphere on its path, re-running the
+    interior-point stages from a plan at its bang-bang bounds pulled it off them every round (J 2.996, 2.2 %
+    above IPOPT, 5,028 iterations, not converged); without them J 2.942 (+0.34 %), 1,786 iterations.
+
+    A feasible round counts as better only if it lowers J by more than improvement_tol (relative): measured
+    on the car at ∞, whose w_e = 0 inner solves end at their iteration limit, rounds 3-12 each spent 1,000
+    iterations lowering J by 1e-9 relative (11,226 iterations, 18 s) where two stale rounds now end it.
+
     ρ grows to at most penalty_max (ALTRO's 1e8: beyond it the backward pass of the quadcopter at w_t/w_e = ∞
     failed and its plan jumped from J ≈ 3 to 196). Returns the best feasible inner solve's plan (the
     lowest J among the rounds at the final tolerances whose step states are within tol; it stops at a
-    converged one, or after two feasible rounds without a lower J; the last plan if none was feasible),
+    converged one, or after two feasible rounds without a lower J, which also counts as converged; the last
+    plan if none was feasible),
     with cost, energy and time of eq. (9) itself (the augmented terms removed), `violation` (max r² − ‖p − center‖² over the step states: ≤ tol means feasible), `outer`
     records (ρ, violation, inner iterations, J) and the total iterations; `converged` is False, with the
     reason saying so, when the violation is still above tol after max_outer outer iterations."""
@@ -76,8 +86,8 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
         final = last_violation <= 10 * tol or it == max_outer - 1  # ALTRO: loose inner solves until nearly feasible
         sub = problem.with_multipliers(lam, rho)
         overrides = option_overrides if final else option_overrides | loose
-        if it > 0:   # the warm start of eq. (10) is for the first round; later rounds start from the last plan
-            overrides = overrides | {"warm_start": False}
+        if it > 0:   # the warm start of eq. (10) and the interior-point stages (w_e = 0) are for the first
+            overrides = overrides | {"warm_start": False, "barrier": "off"}   # round; later ones go on from its plan
         result = solve(sub, U0=U0, T0=T0, options=options, **overrides)
         total_iterations += result.iterations
         load += result.load_time_s
@@ -87,7 +97,8 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
         outer.append({"penalty": rho, "violation": violation, "iterations": result.iterations, "final_tolerances": final,
                       "J": J, "converged": result.converged})
         if violation <= tol and final:   # the feasible plans so far: keep the best; stop at a converged one, or
-            if best is None or J < best[0] - 1e-12 * abs(best[0]):  # after two feasible rounds without a better J
+            if best is None or J < best[0] - improvement_tol * abs(best[0]):  # after two feasible rounds without a
+                # better J (lower by more than improvement_tol, relative)
                 best, stale = (J, result, sub, violation), 0
             else:
                 stale += 1
@@ -102,9 +113,12 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
     assert result is not None and sub is not None
     violation = float(np.max(sub.constraint_values(result.X)))
     feasible = violation <= tol
+    settled = stale >= 2   # two feasible rounds after the best one without lowering J by improvement_tol
     reason = (f"{result.reason}; augmented Lagrangian: {len(outer)} outer iterations, max violation {violation:.2e}"
-              + ("" if feasible else f" > tol {tol:g}: NOT feasible"))
+              + ("" if feasible else f" > tol {tol:g}: NOT feasible")
+              + (f"; J unchanged to {improvement_tol:g} (relative) over the last two feasible rounds"
+                 if settled and not result.converged else ""))
     return dataclasses.replace(result, cost=task.total_cost(result.X, result.U, result.T), iterations=total_iterations,
-                               converged=result.converged and feasible, reason=reason, problem=sub,
+                               converged=(result.converged or settled) and feasible, reason=reason, problem=sub,
                                violation=violation, outer=outer, load_time_s=load,
                                solve_time_s=time.perf_counter() - start - load)

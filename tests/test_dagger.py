@@ -187,3 +187,29 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     wa, wb = (torch.load(d / "policy.pt") for d in (run, tmp_path))
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
     np.testing.assert_array_equal(np.load(run / "dataset.npz")["actions"], np.load(tmp_path / "dataset.npz")["actions"])
+
+
+def test_a_finished_run_asked_for_more_rounds_continues_it(run, tmp_path, monkeypatch):
+    import torch
+
+    import planners.rl.dagger as module
+
+    settings = dict(episodes_per_round=2, seed=0, env_kwargs={"w_t_over_w_e": 1.0, "horizon": 15}, epochs=5,
+                    eval_episodes=2, workers=2)
+    dagger("BODDP-Car-v0", tmp_path, rounds=1, **settings)
+    jobs = {"n": 0}
+    original = module._run_jobs
+
+    def counting(*args, **kwargs):
+        jobs["n"] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, "_run_jobs", counting)
+    result = dagger("BODDP-Car-v0", tmp_path, rounds=2, **settings)    # the budget raised by one round
+    assert jobs["n"] == 1 and result["labels"] == 90 and result["rounds"] == 2
+    a, b = (json.loads((d / "rounds.json").read_text()) for d in (run, tmp_path))
+    assert [x["J_fixed"] for x in a] == pytest.approx([y["J_fixed"] for y in b], rel=1e-9)
+    wa, wb = (torch.load(d / "policy.pt") for d in (run, tmp_path))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)                    # as if it had asked for 2 from the start
+    with pytest.raises(ValueError, match="already holds 2 DAgger rounds"):
+        dagger("BODDP-Car-v0", tmp_path, rounds=1, **settings)

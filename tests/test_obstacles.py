@@ -212,6 +212,27 @@ def test_dagger_labels_respect_the_envs_obstacles():
     assert plan2.cost == pytest.approx(plan.cost - first, rel=1e-4)
 
 
+def test_the_interior_point_stages_run_in_the_first_round_only_and_the_quadcopter_at_inf_reaches_ipopt(monkeypatch):
+    """Later rounds continue from the last plan with box-QP iterations only: with the stages re-run the
+    quadcopter at ∞ ended 2.2 % above IPOPT's 2.9317 (benchmarks/obstacles.py)."""
+    import math
+
+    import planners.constrained as module
+    from benchmarks.obstacles import problem
+
+    asked = []
+    original = module.solve
+
+    def recording(p, **kwargs):
+        asked.append(kwargs.get("barrier", "auto"))
+        return original(p, **kwargs)
+
+    monkeypatch.setattr(module, "solve", recording)
+    r = solve_constrained(problem("quadcopter", math.inf))
+    assert asked[0] == "auto" and set(asked[1:]) == {"off"} and len(asked) > 2
+    assert r.violation <= 1e-6 and r.cost <= 2.9317 * 1.01
+
+
 def test_the_eq10_warm_start_runs_in_the_first_round_only(monkeypatch):
     import planners.constrained as module
     from bo_ddp_gym.tasks import QUADCOPTER_OBSTACLES
@@ -228,3 +249,17 @@ def test_the_eq10_warm_start_runs_in_the_first_round_only(monkeypatch):
     r = solve_constrained(quadcopter_problem(199.0, obstacles=QUADCOPTER_OBSTACLES), warm_start=True, tau_starts=())
     assert r.violation <= 1e-6 and len(asked) == len(r.outer) > 1
     assert asked[0] is True and not any(asked[1:])
+
+
+def test_rounds_that_no_longer_lower_j_end_the_outer_loop_as_converged():
+    """The car at ∞ (w_e = 0): its inner solves end at their iteration limit; two feasible rounds without
+    lowering J by 1e-8 end the loop (it used to run all 12 rounds, 11,226 iterations, at the same J)."""
+    import math
+
+    from benchmarks.obstacles import problem
+
+    r = solve_constrained(problem("car", math.inf))
+    assert r.converged and r.violation <= 1e-6 and "J unchanged to 1e-08" in r.reason
+    assert len(r.outer) <= 6 and r.cost <= 2.73906 * 1.005   # IPOPT's optimum (results/obstacles)
+    J = [o["J"] for o in r.outer if o["final_tolerances"] and o["violation"] <= 1e-6]
+    assert len(J) >= 3 and all(abs(b - J[0]) <= 1e-8 * J[0] * 3 for b in J[1:])

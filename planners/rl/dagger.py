@@ -135,7 +135,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
     continues after its last finished round, and ends with the result an uninterrupted run gives (the
-    labels of a round depend only on its seeds and the policy, each fit only on the data and its seed).
+    labels of a round depend only on its seeds and the policy, each fit only on the data and its seed);
+    asking a finished run for more rounds continues it with the extra rounds (raising the budget).
     """
     import torch
 
@@ -254,11 +255,16 @@ def _load_round_state(out: Path, config: dict, model) -> dict | None:
     if not path.exists():
         return None
     state = json.loads(path.read_text())
-    same = [{k: v for k, v in c.items() if k != "backend"}  # local or Ray: the same jobs (workers split the
-            for c in (state["config"], json.loads(json.dumps(config, default=str)))]  # episodes, so they count)
+    # local or Ray: the same jobs (workers split the episodes, so they count); more rounds than the saved
+    # run's continue it (a budget raised to reach a plateau), fewer than it has already done are an error
+    same = [{k: v for k, v in c.items() if k not in ("backend", "rounds")}
+            for c in (state["config"], json.loads(json.dumps(config, default=str)))]
     if same[0] != same[1]:
         print(f"DAgger: {path} is of another configuration; starting over", flush=True)
         return None
+    if state["round"] > config["rounds"]:
+        raise ValueError(f"{out} already holds {state['round']} DAgger rounds after round 0; ask for rounds >= "
+                         f"{state['round']} to continue it, or use another directory (got rounds={config['rounds']})")
     with np.load(folder / "dagger_data.npz") as npz:
         state["data"] = {k: npz[k] for k in npz.files}
     model.policy.load_state_dict(torch.load(folder / "dagger_policy.pt"))
