@@ -18,6 +18,11 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
     assert json.loads((out / "config.json").read_text())["hyperparams"]["gamma"] == 1.0
     assert main(["evaluate", str(out), "--episodes", "2"]) == 0
     assert "random start" in capsys.readouterr().out
+    other = tmp_path / "ppo-lr"   # --hyperparam overrides the YAML's entries, and the run records them
+    assert main(["train", "ppo", "--env", "BODDP-Car-v0", "--timesteps", "512", "--out", str(other), "--no-progress",
+                 "--hyperparam", "learning_rate=lin_1e-4", "--hyperparam", "n_steps=128"]) == 0
+    hp = json.loads((other / "config.json").read_text())["hyperparams"]
+    assert hp["learning_rate"] == "lin_1e-4" and hp["n_steps"] == 128 and hp["gamma"] == 1.0
 
 
 def test_bc_learns_the_demonstrations(tmp_path):
