@@ -122,3 +122,50 @@ def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions
                                converged=(result.converged or settled) and feasible, reason=reason, problem=sub,
                                violation=violation, outer=outer, load_time_s=load,
                                solve_time_s=time.perf_counter() - start - load)
+
+
+def solve_state_barrier(problem: Problem, options: SolverOptions | None = None, weight: float = 1e-2,
+                        factor: float = 0.1, weight_min: float = 1e-8, **option_overrides) -> SolveResult:
+    """The alternative to `solve_constrained` (issue 15 asked for both, measured side by side): a log-barrier
+    −μ·Σ log g(x_k) on every obstacle's clearance at the step states, μ lowered by `factor` from `weight`
+    to `weight_min`, each stage warm-started from the last (box-QP iterations only after the first).
+
+    Feasible-start phase: the barrier needs a first plan whose step states are all outside the obstacles.
+    The solver's default guess (u_ref, τ_init) is tried first; if it passes through one, the plan that does
+    not move (τ = 0 everywhere, so every step state is x_start) is. A start inside an obstacle raises
+    ValueError. Returns the last stage's plan with eq. (9)'s cost, its violation (max −g over the step
+    states: < 0 inside the barrier's domain) and one `outer` record per stage."""
+    task = problem.task
+    if not task.obstacles:
+        return solve(problem, options=options, **option_overrides)
+    if np.any(task.clearances(task.x_start[None])[0] <= 0):
+        raise ValueError("x_start is inside an obstacle (clearance "
+                         f"{task.clearances(task.x_start[None])[0].min():.3g} <= 0): no plan can start there")
+    start = time.perf_counter()
+    N = task.horizon
+    U0 = np.tile(np.clip(task.u_ref, task.u_lower, task.u_upper), (N, 1))
+    T0 = np.full(N, task.tau_init)
+    sub = problem.with_state_barrier(weight)
+    if not np.isfinite(sub.constraint_cost(sub.flow.rollout(task.x_start, U0, T0))):
+        T0 = np.zeros(N)   # the plan that stays at x_start: feasible whenever the start is
+    outer, total, load, result, mu, first = [], 0, 0.0, None, float(weight), True
+    while True:
+        sub = problem.with_state_barrier(mu)
+        overrides = dict(option_overrides, tau_starts=()) | ({} if first else {"warm_start": False, "barrier": "off"})
+        result = solve(sub, U0=U0, T0=T0, options=options, **overrides)
+        total += result.iterations
+        load += result.load_time_s
+        violation = float(np.max(-task.clearances(result.X[1:])))
+        outer.append({"weight": mu, "violation": violation, "iterations": result.iterations,
+                      "J": task.total_cost(result.X, result.U, result.T), "converged": result.converged})
+        U0, T0, first = result.U, result.T, False
+        if mu <= weight_min * (1 + 1e-12):
+            break
+        mu = max(mu * factor, weight_min)
+    assert result is not None
+    violation = outer[-1]["violation"]
+    reason = f"{result.reason}; state log-barrier: {len(outer)} stages down to weight {mu:g}, max −g {violation:.2e}"
+    return dataclasses.replace(result, cost=task.total_cost(result.X, result.U, result.T), iterations=total,
+                               converged=result.converged and violation <= 0, reason=reason, problem=sub,
+                               violation=violation, outer=outer, load_time_s=load,
+                               solve_time_s=time.perf_counter() - start - load)

@@ -60,8 +60,13 @@ def taylor_flow_casadi(task: Task, order: int):
 
 
 def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000, tol: float = 1e-10,
-              max_wall_time: float = 120.0, verbose: bool = False) -> NLPResult:
-    """Solve eq. (9) for `task` by IPOPT from the initial guess (U0, T0) (default: u_ref clipped, τ_init)."""
+              max_wall_time: float = 120.0, verbose: bool = False, warm: bool = False) -> NLPResult:
+    """Solve eq. (9) for `task` by IPOPT from the initial guess (U0, T0) (default: u_ref clipped, τ_init).
+
+    warm: start IPOPT's barrier at μ = 1e-6 with the guess barely pushed inside its bounds (IPOPT's warm-start
+    options), so that it converges to the local optimum next to a guess that is one, instead of leaving it
+    (measured on the car with two circles: from a plan at a constrained optimum, J = 7.8891, the default
+    options went to another one, J = 7.9128)."""
     import casadi as ca
 
     n, m, N = task.n, task.m, task.horizon
@@ -94,6 +99,9 @@ def solve_nlp(task: Task, order: int = 4, U0=None, T0=None, max_iter: int = 3000
     opts = {"ipopt.max_iter": max_iter, "ipopt.tol": tol, "ipopt.acceptable_tol": 1e-8,
             "ipopt.max_wall_time": float(max_wall_time),
             "ipopt.print_level": 5 if verbose else 0, "print_time": False}
+    if warm:
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6, "ipopt.bound_push": 1e-9,
+                     "ipopt.bound_frac": 1e-9, "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
     opti.solver("ipopt", opts)
     t0 = time.perf_counter()
     try:

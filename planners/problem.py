@@ -33,6 +33,10 @@ class Problem:
     # Σ (max(0, λ + ρc)² − λ²)/(2ρ) (Powell-Hestenes-Rockafellar). ρ = 0: the obstacles are not in the cost
     multipliers: np.ndarray | None = None
     penalty: float = 0.0
+    # The alternative to the augmented Lagrangian (planners.constrained.solve_state_barrier): a log-barrier
+    # −state_barrier·Σ log g(x_k) on the obstacles' clearances g > 0 at the step states (+inf where a step
+    # state is inside one); 0: none
+    state_barrier: float = 0.0
 
     @classmethod
     def from_task(cls, task: Task, order: int = 4, backend: str = "auto") -> "Problem":
@@ -52,8 +56,14 @@ class Problem:
 
     @property
     def constrained(self) -> bool:
-        """Whether the cost carries the obstacles' augmented Lagrangian terms."""
-        return self.penalty > 0 and bool(self.task.obstacles)
+        """Whether the cost carries the obstacles' terms (augmented Lagrangian or state log-barrier)."""
+        return (self.penalty > 0 or self.state_barrier > 0) and bool(self.task.obstacles)
+
+    def with_state_barrier(self, weight: float) -> "Problem":
+        if not (math.isfinite(weight) and weight > 0):
+            raise ValueError(f"the state barrier weight must be finite and > 0, got {weight!r}")
+        N, K = self.task.horizon, len(self.task.obstacles)
+        return dataclasses.replace(self, state_barrier=float(weight), multipliers=np.zeros((N, K)), penalty=0.0)
 
     def with_multipliers(self, multipliers: np.ndarray, penalty: float) -> "Problem":
         K = len(self.task.obstacles)
@@ -72,6 +82,11 @@ class Problem:
         """Σ (max(0, λ + ρc)² − λ²)/(2ρ) over the step states and obstacles; 0 when not constrained."""
         if not self.constrained:
             return 0.0
+        if self.state_barrier > 0:
+            g = self.task.clearances(np.asarray(X)[1:])
+            if not np.all(g > 0):   # a step state inside an obstacle (or NaN): outside the barrier's domain
+                return math.inf
+            return -self.state_barrier * float(np.sum(np.log(g)))
         lam, rho = self.multipliers, self.penalty
         with np.errstate(over="ignore", invalid="ignore"):   # a line-search trial that flew off: +inf, rejected
             value = float(np.sum(np.maximum(0.0, lam + rho * self.constraint_values(X)) ** 2 - lam ** 2) / (2 * rho))
@@ -87,6 +102,8 @@ class Problem:
         347 iterations in 6 rounds, converged at IPOPT's optimum."""
         M, n = X_steps.shape
         gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
+        if self.state_barrier > 0:
+            return self._state_barrier_derivatives(X_steps)
         rho = self.penalty
         for j, ob in enumerate(self.task.obstacles):   # c = −clearance: a ball's r² − ‖p − center‖², or −g(x)
             c = -ob.clearance(X_steps)
@@ -99,6 +116,22 @@ class Problem:
                 active = np.flatnonzero(w > 0)
                 vals, vecs = np.linalg.eigh(-w[active, None, None] * ob.hessian(X_steps[active]))
                 gxx[active] += np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
+        return gx, gxx
+
+    def _state_barrier_derivatives(self, X_steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gradient −μ∇g/g and Hessian μ∇g∇gᵀ/g² plus the positive semidefinite part of −μ∇²g/g of the state
+        log-barrier (a ball's −2μI/g is left out, as in the augmented Lagrangian's Gauss-Newton form)."""
+        M, n = X_steps.shape
+        gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
+        mu = self.state_barrier
+        for ob in self.task.obstacles:
+            g = np.maximum(ob.clearance(X_steps), 1e-300)
+            grad = ob.gradient(X_steps)
+            gx -= (mu / g)[:, None] * grad
+            gxx += (mu / g ** 2)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
+            if hasattr(ob, "hessian"):
+                vals, vecs = np.linalg.eigh(-(mu / g)[:, None, None] * ob.hessian(X_steps))
+                gxx += np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
         return gx, gxx
 
     def for_warm_start(self, w_e1: float, w_f1: float) -> "Problem":

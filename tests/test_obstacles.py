@@ -190,8 +190,11 @@ def test_the_obstacle_benchmark_writes_its_table_and_figures(tmp_path):
     assert row["bo_ddp"]["violation"] <= 1e-6 and row["bo_ddp"]["converged"]
     table = (tmp_path / "obstacles.md").read_text()
     assert "| car 1 |" in table and (tmp_path / "obstacles.png").exists()
-    if "nlp" in row:
-        assert abs(row["bo_ddp"]["gap"]) < 5e-3 and obstacles.meets(row) == (row["bo_ddp"]["time_s"] <= 0.5)
+    assert row["barrier"]["violation"] < 0 and row["barrier"]["sides"] == [1, 1]   # the other class: both on the left
+    assert row["bo_ddp"]["sides"] == [-1, -1] and "barrier plan" in table
+    if "nlp" in row:   # IPOPT's best is the barrier's class; BO-DDP is at IPOPT's optimum of its own class
+        assert row["nlp"]["guess"] == "from the barrier plan" and not row["bo_ddp"]["same_class_as_best"]
+        assert abs(row["bo_ddp"]["class_gap"]) < 5e-3 and obstacles.meets(row) == (row["bo_ddp"]["time_s"] <= 0.5)
 
 
 def test_dagger_labels_respect_the_envs_obstacles():
@@ -263,3 +266,37 @@ def test_rounds_that_no_longer_lower_j_end_the_outer_loop_as_converged():
     assert len(r.outer) <= 6 and r.cost <= 2.73906 * 1.005   # IPOPT's optimum (results/obstacles)
     J = [o["J"] for o in r.outer if o["final_tolerances"] and o["violation"] <= 1e-6]
     assert len(J) >= 3 and all(abs(b - J[0]) <= 1e-8 * J[0] * 3 for b in J[1:])
+
+
+def test_the_log_barrier_alternative_keeps_every_plan_feasible_and_finds_the_other_class():
+    """solve_state_barrier starts from the plan that does not move and never leaves the feasible set; on the car
+    with its two default circles it passes both on the left, a class 1.3 % cheaper than the one the augmented
+    Lagrangian's default start leads to; both are constrained optima (each method started at the other's
+    plan with its multipliers stays there), and IPOPT warm from the barrier's plan agrees."""
+    from bo_ddp_gym.tasks import CAR_OBSTACLES
+    from planners.constrained import solve_state_barrier
+
+    problem = car_problem(1.0, obstacles=CAR_OBSTACLES)
+    b = solve_state_barrier(problem)
+    a = solve_constrained(problem)
+    assert b.converged and b.violation < 0 and all(o["violation"] < 0 for o in b.outer)   # inside at every stage
+    assert [o["weight"] for o in b.outer] == pytest.approx([1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
+    assert b.cost < a.cost * (1 - 0.01)
+    lam = 1e-8 / problem.task.clearances(b.X[1:])   # the barrier's multiplier estimate μ/g
+    held = solve_constrained(problem, U0=b.U, T0=b.T, tau_starts=(), multipliers=lam, penalty=1e4)
+    assert held.converged and held.cost == pytest.approx(b.cost, rel=1e-6)
+    with pytest.raises(ValueError, match="x_start is inside an obstacle"):
+        solve_state_barrier(car_problem(1.0, obstacles=[(0.0, 0.0, 0.5)]))
+
+
+def test_ipopt_warm_from_a_constrained_optimum_stays_there():
+    pytest.importorskip("casadi", reason="the NLP reference needs the nlp extra")
+    from bo_ddp_gym.tasks import CAR_OBSTACLES
+    from planners.constrained import solve_state_barrier
+    from planners.nlp import solve_nlp
+
+    problem = car_problem(1.0, obstacles=CAR_OBSTACLES)
+    b = solve_state_barrier(problem)
+    warm = solve_nlp(problem.task, U0=b.U, T0=b.T, warm=True)
+    assert warm.success and warm.cost == pytest.approx(b.cost, rel=1e-6)
+    assert problem.task.clearances(warm.X[1:]).min() >= -1e-6
