@@ -1,4 +1,4 @@
-"""RL against BO-DDP on the same reward: PPO, SAC, TD3, BC and BC-seeded SAC vs BO-DDP open loop/feedback.
+"""RL against BO-DDP on the same reward: PPO, SAC, TD3, BC, BC-seeded SAC and DAgger vs BO-DDP open loop/feedback/MPC.
 
 One restartable sweep: each (system, ratio, contender, seed) is a run directory under --out; a run whose
 eval.json exists is skipped, and a learner killed mid-training continues from its last evaluation's
@@ -14,7 +14,6 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import itertools  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
@@ -25,21 +24,53 @@ import numpy as np  # noqa: E402
 
 SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
 RL = ("ppo", "sac", "td3")
-CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback") + RL + ("bc", "bc-sac")
+OFF_POLICY = ("sac", "td3", "bc-sac")
+CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc") + RL + ("bc", "bc-sac", "dagger")
+HEADLINE = {("car", 1.0), ("quadcopter", 199.0)}   # issue 18's headline cells
 TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
+# Single-thread throughput measured on this project's 2-core machine (env steps per second of training,
+# evaluation included; CPU-hours per DAgger run from the committed runs' expert and fitting time), used by
+# --plan to state what a sweep costs before it runs
+RATES = {"car": {"ppo": 1000.0, "sac": 80.0, "td3": 100.0, "bc-sac": 80.0},
+         "quadcopter": {"ppo": 700.0, "sac": 70.0, "td3": 90.0, "bc-sac": 70.0}}
+DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.6}
 
 
 def _ratio_name(r: float) -> str:
     return "inf" if math.isinf(r) else f"{r:g}"
 
 
-def budgets(quick: bool, ppo_steps: int = 200_000, off_policy_steps: int = 20_000) -> dict:
+def budgets(quick: bool, ppo_steps: int | None = None, off_policy_steps: int | None = None,
+            headline: bool = True) -> dict:
     """Training budgets and the evaluation: the paper's start (deterministic: one episode) and `eval` random
-    starts common to every contender (env seeds EVAL_SEED_RANDOM + i: common random numbers)."""
+    starts common to every contender (env seeds EVAL_SEED_RANDOM + i: common random numbers). Issue 18.3:
+    PPO 5M env steps and SAC/TD3 200k in the headline cells, PPO 1M elsewhere (off-policy learners there
+    only when asked for); ppo_steps / off_policy_steps override."""
     if quick:
         return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 3}
-    return {"ppo": ppo_steps, "sac": off_policy_steps, "td3": off_policy_steps, "bc_demos": 50, "bc_epochs": 300,
-            "bc-sac": off_policy_steps, "eval": 50}
+    ppo = ppo_steps or (5_000_000 if headline else 1_000_000)
+    off = off_policy_steps or 200_000
+    return {"ppo": ppo, "sac": off, "td3": off, "bc_demos": 50, "bc_epochs": 300, "bc-sac": off, "eval": 50}
+
+
+def seeds_for(system: str, ratio: float, contender: str, seeds: int | None) -> int:
+    """Training seeds of a cell (issue 18.5): ≥ 10 for PPO, BC and DAgger in the headline cells, 5 elsewhere
+    and for the off-policy learners; 1 for the planner's own (deterministic) contenders; `seeds` overrides."""
+    if contender.startswith("bo-ddp"):
+        return 1
+    if seeds is not None:
+        return seeds
+    return 10 if (system, ratio) in HEADLINE and contender in ("ppo", "bc", "dagger") else 5
+
+
+def cpu_hours(job: dict) -> float:
+    """The estimated single-thread CPU-hours of a job (RATES, DAGGER_CPU_H; evaluation ~1 min)."""
+    name, system, b = job["contender"], job["system"], job["budgets"]
+    if name.startswith("bo-ddp") or name == "bc":
+        return 0.02 if name != "bo-ddp-mpc" else 0.05
+    if name == "dagger":
+        return DAGGER_CPU_H[system]
+    return b[name] / RATES[system][name] / 3600 + 0.02
 
 
 def run_one(job: dict) -> dict:
@@ -47,10 +78,13 @@ def run_one(job: dict) -> dict:
     from planners.rl.evaluate import evaluate_run, summarize
 
     out = Path(job["dir"])
-    if (out / "eval.json").exists():
-        return json.loads((out / "eval.json").read_text())
-    out.mkdir(parents=True, exist_ok=True)
     env_id, ratio, seed, b = job["env_id"], job["ratio"], job["seed"], job["budgets"]
+    budget = b.get(job["contender"])
+    if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run
+        done = json.loads((out / "eval.json").read_text())
+        if done.get("budget") == budget:
+            return done
+    out.mkdir(parents=True, exist_ok=True)
     env_kwargs = {"w_t_over_w_e": ratio, **job.get("env_kwargs", {})}
     name = job["contender"]
     n_eval = b["eval"]
@@ -62,7 +96,7 @@ def run_one(job: dict) -> dict:
         from planners.rollouts import rollout
 
         env = gym.make(env_id, **env_kwargs)
-        policy = BODDPPolicy(env, mode=name.split("-", 2)[2])
+        policy = BODDPPolicy(env, mode=name.split("-", 2)[2])   # mpc: the full-solve MPC (the reference)
         t0 = time.perf_counter()
         fixed = summarize([rollout(env, policy, seed=EVAL_SEED_FIXED)])
         rand = summarize([rollout(env, policy, seed=EVAL_SEED_RANDOM + i, options={"randomize_start": True})
@@ -73,6 +107,13 @@ def run_one(job: dict) -> dict:
 
         if name in RL:
             train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs, resume=True)
+        elif name == "dagger":   # the settings of experiments/dagger_study.py; resumable by round
+            from experiments.dagger_study import SETTINGS
+            from planners.rl.dagger import dagger
+
+            settings = dict(SETTINGS) if not job.get("quick") else {
+                "rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32]}
+            train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval, **settings)
         else:
             demos = out / "demos.npz"
             _demos(env_id, env_kwargs, b["bc_demos"], seed, demos)
@@ -86,8 +127,8 @@ def run_one(job: dict) -> dict:
                                  init_from=out / "bc", demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
-    record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "train": train, "fixed_start": fixed,
-              "random_start": rand}
+    record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": budget, "train": train,
+              "fixed_start": fixed, "random_start": rand}
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     return record
 
@@ -107,20 +148,52 @@ def _demos(env_id, env_kwargs, episodes, seed, path):
 
 
 def jobs_for(args) -> list[dict]:
-    b = budgets(args.quick, args.ppo_steps, args.off_policy_steps)
+    """Every (system, ratio, contender, seed) run of the sweep: outside the headline cells the off-policy
+    learners only when --contenders names them (issue 18.3: "only if the budget allows")."""
     jobs = []
+    named = args.contenders is not None
     for system in args.systems:
         env_id, ratios = SYSTEMS[system]
         if args.quick:
             ratios = ratios[1:2]
-        for ratio, contender in itertools.product(ratios, args.contenders):
-            seeds = [0] if contender.startswith("bo-ddp") else range(TRAIN_SEEDS0, TRAIN_SEEDS0 + args.seeds)
-            for seed in seeds:
-                d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
-                env_kwargs = {"horizon": 30} if args.quick else {}
-                jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender, "seed": seed,
-                             "dir": str(d), "budgets": b, "env_kwargs": env_kwargs})
+        for ratio in ratios:
+            headline = (system, ratio) in HEADLINE
+            b = budgets(args.quick, args.ppo_steps, args.off_policy_steps, headline)
+            contenders = args.contenders if named else [c for c in CONTENDERS
+                                                        if headline or args.quick or c not in OFF_POLICY]
+            for contender in contenders:
+                for i in range(seeds_for(system, ratio, contender, args.seeds)):
+                    seed = TRAIN_SEEDS0 + i
+                    d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
+                    env_kwargs = {"horizon": 30} if args.quick else {}
+                    jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
+                                 "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
+                                 "quick": args.quick})
     return jobs
+
+
+def _done(job: dict) -> bool:
+    """Whether the job's run has been evaluated at the job's budget."""
+    path = Path(job["dir"]) / "eval.json"
+    return path.exists() and json.loads(path.read_text()).get("budget") == job["budgets"].get(job["contender"])
+
+
+def plan(jobs: list[dict]) -> str:
+    """What the sweep will cost: runs, budgets and estimated CPU-hours per cell and contender, done or not."""
+    rows: dict = {}
+    for j in jobs:
+        key = (j["system"], _ratio_name(j["ratio"]), j["contender"])
+        r = rows.setdefault(key, {"runs": 0, "done": 0, "cpu_h": 0.0, "budget": j["budgets"].get(j["contender"], "")})
+        r["runs"] += 1
+        r["done"] += int(_done(j))
+        r["cpu_h"] += cpu_hours(j)
+    lines = ["| system | w_t/w_e | contender | seeds | done | env steps per run | est. CPU-hours |", "|---|---|---|---:|---:|---:|---:|"]
+    for (system, ratio, contender), r in rows.items():
+        lines.append(f"| {system} | {ratio} | {contender} | {r['runs']} | {r['done']} | {r['budget']} | {r['cpu_h']:.1f} |")
+    total = sum(r["cpu_h"] for r in rows.values())
+    left = sum(cpu_hours(j) for j in jobs if not _done(j))
+    lines += ["", f"Estimated total: {total:.1f} CPU-hours ({left:.1f} still to run; the machine has 2 cores)."]
+    return "\n".join(lines) + "\n"
 
 
 def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
@@ -281,20 +354,27 @@ def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", default=list(SYSTEMS), choices=list(SYSTEMS))
-    parser.add_argument("--contenders", nargs="+", default=list(CONTENDERS), choices=list(CONTENDERS))
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--contenders", nargs="+", default=None, choices=list(CONTENDERS),
+                        help="default: all in the headline cells, all but the off-policy learners elsewhere")
+    parser.add_argument("--seeds", type=int, default=None, help="default: 10 for PPO, BC, DAgger in the headline "
+                        "cells, 5 otherwise")
     parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--ppo-steps", type=int, default=200_000)
-    parser.add_argument("--off-policy-steps", type=int, default=20_000, help="SAC, TD3 and BC-seeded SAC")
-    parser.add_argument("--out", type=Path, default=Path("results/rl"))
+    parser.add_argument("--ppo-steps", type=int, default=None, help="default: 5M in the headline cells, 1M elsewhere")
+    parser.add_argument("--off-policy-steps", type=int, default=None, help="SAC, TD3, BC-seeded SAC (default 200k)")
+    parser.add_argument("--plan", action="store_true", help="only print the runs and their estimated CPU-hours")
+    parser.add_argument("--out", type=Path, default=Path("results/compare"),
+                        help="the sweep's directory (results/rl holds the first, short-budget comparison)")
     args = parser.parse_args(argv)
     if args.quick:
         args.seeds = 1
     jobs = jobs_for(args)
+    if args.plan:
+        print(plan(jobs))
+        return []
     t0 = time.perf_counter()
-    print(f"{len(jobs)} runs ({sum((Path(j['dir']) / 'eval.json').exists() for j in jobs)} already done)", flush=True)
+    print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)
     records = run_all(jobs, args.backend, args.workers)
     rows, md = table(records)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -302,8 +382,11 @@ def main(argv=None) -> list[dict]:
     (args.out / "comparison.md").write_text(md)
     learning_curves(records, jobs, args.out)
     profiles(rows, records, args.out)
+    spent = sum(r["train"].get("train_wall_s", 0.0) + r["train"].get("planning_s", 0.0) for r in records) / 3600
+    (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
+                                            "(single-thread runs; evaluation not counted).\n")
     print(md)
-    print(f"sweep took {time.perf_counter() - t0:.0f} s")
+    print(f"sweep took {time.perf_counter() - t0:.0f} s; the runs' training time {spent:.2f} CPU-hours")
     return rows
 
 

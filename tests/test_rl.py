@@ -50,7 +50,10 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     args = ["--quick", "--systems", "car", "--out", str(tmp_path), "--workers", "1"]
     rows = rl_vs_ddp.main(args)
     assert {r["contender"] for r in rows} == set(rl_vs_ddp.CONTENDERS)
-    assert (tmp_path / "comparison.md").read_text().count("\n") == len(rows) + 2
+    md = (tmp_path / "comparison.md").read_text()
+    assert sum(line.startswith("|") for line in md.splitlines()) == len(rows) + 2 and "CPU-hours" in md
+    by = {r["contender"]: r for r in rows}
+    assert by["dagger"]["seeds"] == 1 and by["bo-ddp-mpc"]["score_random"]["iqm"] > 0.5
     assert (tmp_path / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     for r in rows:
         assert np.isfinite(r["return_fixed"]) and 0 <= r["success_fixed"] <= 1
@@ -64,6 +67,10 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     stamp = {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
     rl_vs_ddp.main(args)  # finished runs are skipped, not redone
     assert stamp == {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
+    plan = rl_vs_ddp.plan(rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=None, seeds=None, quick=False, ppo_steps=None, off_policy_steps=None, out=tmp_path)))
+    assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sac |" not in plan   # issue 18's budgets
+    assert "Estimated total" in plan
 
 
 def test_bad_algo_and_missing_hyperparameters():
