@@ -206,6 +206,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "robustness": lambda r: _md(r / "robustness" / "robustness.md"),
     "envstep": lambda r: _md(r / "env_step.md"),
     "rl-defaults": lambda r: _md(r / "rl_defaults" / "defaults.md"),
+    "rl-long": lambda r: _md(r / "rl_long" / "long_runs.md"),
+    "compare-plan": lambda r: _md(r / "compare" / "plan.md"),
     "dagger-car": lambda r: _md(r / "dagger" / "car-1" / "study.md"),
     "dagger-quad": lambda r: _md(r / "dagger" / "quadcopter-199" / "study.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
@@ -236,6 +238,7 @@ FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png"
            "docs/img/obstacles.png": "results/obstacles/obstacles.png",
            "docs/img/obstacles_front.png": "results/obstacles/front.png",
            "docs/img/rl_defaults_learning_curves.png": "results/rl_defaults/learning_curves.png",
+           "docs/img/rl_long.png": "results/rl_long/long_runs.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png"}
 

@@ -196,3 +196,17 @@ def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(
     assert (tmp_path / "efficiency.png").exists() and "| ppo |" in (tmp_path / "efficiency.md").read_text()
     with pytest.raises(SystemExit):
         sample_efficiency.main([str(tmp_path / "missing"), "--reference", "7.3"])
+
+
+def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
+    from experiments import long_runs
+
+    for name, J in (("flat", [30.0, 12.0, 10.1, 10.0, 10.05]), ("rising", [30.0, 12.0, 10.0, 14.0, 19.0])):
+        run = tmp_path / "car-1" / name / "seed_0"
+        run.mkdir(parents=True)
+        np.savez(run / "evaluations.npz", timesteps=np.arange(1, 6) * 1000, results=-np.array(J)[:, None])
+    rows = {r["variant"]: r for r in long_runs.main(["--root", str(tmp_path)])}
+    assert rows["flat"]["flat"] is True and rows["rising"]["flat"] is False
+    assert rows["rising"]["best_J"] == 10.0 and rows["rising"]["last_J"] == 19.0
+    assert "| car-1 | rising | seed_0 | 5,000 |" in (tmp_path / "long_runs.md").read_text()
+    assert (tmp_path / "long_runs.png").read_bytes()[:4] == b"\x89PNG"

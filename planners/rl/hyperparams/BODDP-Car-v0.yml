@@ -13,7 +13,10 @@ ppo:
   # starts, seeds 30000+, disjoint from the comparison's). Best: trial 10, mean J 13.8 (the median completed
   # trial: 49; search.png). Earlier measurement kept for the record: without the
   # potential shaping J from the paper's start was 28.9 / 29.7 against 58.6 / 57.9 with it (1M steps, seeds 0
-  # and 1, results/rl_defaults); the search also chose no shaping. Not yet checked at 5M steps (issue 18.3).
+  # and 1, results/rl_defaults); the search also chose no shaping. Checked at 5M steps (issue 18.3,
+  # results/rl_long): with this lin_2.1e-3 stretched over 5M steps training collapsed after ~300k (J 277 at
+  # 500k, 2e5 at 2M); with lin_3e-4 it improves steadily (J 23.5 at 500k, 10.9 at 2M): long runs pass
+  # --hyperparam learning_rate=lin_3e-4 (this entry stays the tuned 300k-step setting until they plateau).
   env_kwargs: {reward_shaping: null}
   n_envs: 4
   policy: MlpPolicy
