@@ -213,3 +213,87 @@ def test_a_finished_run_asked_for_more_rounds_continues_it(run, tmp_path, monkey
     assert all(torch.equal(wa[k], wb[k]) for k in wa)                    # as if it had asked for 2 from the start
     with pytest.raises(ValueError, match="already holds 2 DAgger rounds"):
         dagger("BODDP-Car-v0", tmp_path, rounds=1, **settings)
+
+
+def test_the_observation_jacobian_is_that_of_the_observation():
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+    from bo_ddp_gym.envs.batch import observation_state_jacobian
+
+    for env in (gym.make("BODDP-Car-v0").unwrapped, gym.make("BODDP-CarObstacles-v0", randomize_obstacles=True).unwrapped):
+        env.reset(seed=1)
+        L = env.layouts
+        S = observation_state_jacobian(env.task.n, None if L is None else L.indices, 0 if L is None else len(L.nominal_radii))
+        x0 = env.state.copy()
+        for i in range(env.task.n):
+            h = 1e-3
+            env.state = x0 + h * np.eye(env.task.n)[i]
+            up = env._obs().astype(np.float64)
+            env.state = x0 - h * np.eye(env.task.n)[i]
+            down = env._obs().astype(np.float64)
+            np.testing.assert_allclose((up - down) / (2 * h), S[:, i], atol=2e-3)
+
+
+def test_a_labels_gains_predict_the_labels_at_nearby_states():
+    """The gain attached to a label is the planner's own local feedback: the label re-solved from a slightly
+    moved state differs by K·δ (to first order), an independent check of what the Sobolev loss fits."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, horizon=30).unwrapped
+    env.reset(seed=3)
+    x, k = env.state.copy(), 0
+    label, _ = expert_label(env, x, k, env.x_target)
+    assert label.gains.shape == (3, 4) and np.any(label.gains != 0)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        delta = 1e-3 * rng.normal(size=4) * np.array([1, 1, 1, 1])
+        moved, _ = expert_label(env, x + delta, k, env.x_target)
+        free = (label.action > env._low) & (label.action < env._high)
+        predicted = label.action + label.gains @ delta
+        change = label.gains @ delta
+        assert np.all(np.abs(moved.action - predicted)[free] <= 0.2 * np.abs(change)[free] + 1e-5), \
+            (moved.action - label.action, change)
+
+
+def test_gain_supervision_fits_the_slopes_and_generalizes_from_few_samples():
+    """fit_policy with gains on a known smooth policy a(x) = tanh(W x + b) (its Jacobian the 'gains'), 40
+    samples in the car's 4-D state: the slopes and the actions at held-out states come out closer than with
+    the action loss alone (Sobolev training's point: a derivative label carries n values per sample)."""
+    import torch
+
+    from bo_ddp_gym.envs.batch import observation_state_jacobian, observations
+    from planners.rl.setup import load_hyperparams, make_vec_env
+    from planners.rl.train import _build_model, fit_policy, predicted_actions
+
+    rng = np.random.default_rng(0)
+    W, b = rng.normal(0, 0.8, (3, 4)), rng.normal(0, 0.2, 3)
+    target = np.array([2.0, 3.0, 1.5708, 0.0])
+
+    def policy(X):
+        Z = np.tanh(X @ W.T + b)
+        return Z, (1 - Z ** 2)[:, :, None] * W[None]          # a (M, 3) and ∂a/∂x (M, 3, 4)
+
+    def obs(X):
+        return observations(X, np.tile(target, (len(X), 1)), np.zeros(len(X), int), 100).astype(np.float64)
+
+    X_train, X_test = rng.normal(0, 0.7, (40, 4)), rng.normal(0, 0.7, (400, 4))
+    A, G = policy(X_train)
+    S = observation_state_jacobian(4)
+    result = {}
+    for weight in (0.0, 1.0):
+        hp, cfg = load_hyperparams("BODDP-Car-v0", "ppo")
+        hp["policy_kwargs"] = {"net_arch": [64, 64]}
+        torch.manual_seed(0)
+        venv = make_vec_env("BODDP-Car-v0", {}, 1, 0, training=True)
+        model = _build_model("ppo", venv, hp, 0, None)
+        fit_policy(model, "ppo", venv, obs(X_train), A.astype(np.float32), 600, 3e-3, 0, batch=40,
+                   gains=G if weight else None, state_jacobian=S, gain_weight=weight)
+        with torch.no_grad():
+            pred = predicted_actions(model, "ppo", torch.as_tensor(venv.normalize_obs(obs(X_test)), dtype=torch.float32))
+        result[weight] = float(np.mean((pred.numpy() - policy(X_test)[0]) ** 2))
+    assert result[1.0] < 0.6 * result[0.0], result
+
+

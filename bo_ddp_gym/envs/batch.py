@@ -81,6 +81,18 @@ def observations(states: np.ndarray, targets: np.ndarray, k: np.ndarray, horizon
     return np.concatenate(parts, axis=1).astype(np.float32)
 
 
+def observation_state_jacobian(n: int, layout_indices: list | None = None, obstacles: int = 0) -> np.ndarray:
+    """∂ observation / ∂ x of `observations` (obs_dim, n): I for x, I for x − x_target, 0 for the steps left,
+    and with randomized obstacles −1 on the position states for each c − p entry, 0 for each radius."""
+    rows = [np.eye(n), np.eye(n), np.zeros((1, n))]
+    for _ in range(obstacles):
+        d = len(layout_indices)
+        rel = np.zeros((d + 1, n))
+        rel[np.arange(d), layout_indices] = -1.0
+        rows.append(rel)
+    return np.concatenate(rows, axis=0)
+
+
 def distances(states: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """‖x − x_target‖ per env, (K,)."""
     d = states - targets

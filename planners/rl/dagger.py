@@ -33,6 +33,7 @@ class Label:
     J: float               # the planned cost-to-go from the state
     solve_time_s: float
     converged: bool
+    gains: np.ndarray | None = None   # ∂[u, τ]/∂x (m+1, n): the plan's first DDP gain, 0 where the action is clipped
 
 
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
@@ -52,8 +53,11 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     more = carried_multipliers(previous, 1) if sub.obstacles and U0 is not None else {}
     plan = solve_constrained(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
-    action = np.clip(np.r_[plan.U[0], plan.T[0]], env._low, env._high)
-    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged), plan
+    raw = np.r_[plan.U[0], plan.T[0]]
+    action = np.clip(raw, env._low, env._high)
+    at_bound = (action != raw) | (action <= env._low) | (action >= env._high)   # the action does not move there
+    gains = np.where(at_bound[:, None], 0.0, plan.K[0])
+    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged, gains), plan
 
 
 def labelled_episodes(job: dict) -> list[dict]:
@@ -87,8 +91,10 @@ def labelled_episodes(job: dict) -> list[dict]:
                 previous = None  # the learner left the expert's path: start the next label afresh
         low, high = env._low, env._high
         acts = np.array([row[1].action for row in rows])
+        gains = np.array([row[1].gains for row in rows])
         out.append({"observations": np.array([row[0] for row in rows], dtype=np.float32), "actions": acts,
                     "actions_normalized": (2.0 * (acts - low) / (high - low) - 1.0).astype(np.float32),
+                    "gains": gains, "gains_normalized": (2.0 / (high - low))[None, :, None] * gains,
                     "expert_J": np.array([row[1].J for row in rows]), "states": np.array([row[2] for row in rows]),
                     "steps": np.array([row[3] for row in rows]), "targets": np.array([row[4] for row in rows]),
                     "executed_actions": np.array([row[5] for row in rows]), "rewards": np.array(rewards),
@@ -124,13 +130,18 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
-           eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True) -> dict:
+           eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
+           gain_weight: float = 0.0) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
     rounds 1..`rounds` add `episodes_per_round` learner episodes each (expert mixed in with β^i). After
     every round the policy is refit on the whole aggregate (`epochs` passes, continuing from its weights)
     and evaluated on the paper's start and on `eval_episodes` random starts (seeds disjoint from training).
+
+    gain_weight > 0 adds the planner's feedback gains as supervision (Sobolev training, Czarnecki et al.
+    2017): every label also carries K = ∂[u, τ]/∂x of its plan's first step, and the fit matches the
+    policy's derivative along a random state direction per sample to K's (planners.rl.train.fit_policy).
 
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
@@ -140,6 +151,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     """
     import torch
 
+    from bo_ddp_gym.envs.batch import observation_state_jacobian
     from planners.rl.evaluate import evaluate_run
     from planners.rl.setup import load_hyperparams, make_vec_env
     from planners.rl.train import _build_model, fit_policy
@@ -160,18 +172,28 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     env_kwargs_eval = {k: v for k, v in kwargs.items() if k != "randomize_start"}
     venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
     model = _build_model(algo, venv, hp, seed, None)
+    probe = _probe_env(env_id, env_kwargs_eval)   # ∂ observation / ∂ x for the gain supervision
+    L = probe.layouts
+    state_jacobian = observation_state_jacobian(probe.task.n, None if L is None else L.indices,
+                                                0 if L is None else len(L.nominal_radii))
     config = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
               "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
+    if gain_weight:
+        config["gain_weight"] = float(gain_weight)
     keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
-            "executed_actions", "rewards", "terminals", "next_observations")
+            "executed_actions", "rewards", "terminals", "next_observations", "gains", "gains_normalized")
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
     history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
     first, earlier_s = 0, 0.0
     state = _load_round_state(out, config, model) if resume else None
     if state is not None:
         data = {k: [v] for k, v in state["data"].items()}
+        for key in ("gains", "gains_normalized"):   # a state saved before labels carried gains: unknown (NaN)
+            if key not in data:
+                M, n, m1 = len(state["data"]["actions"]), state["data"]["states"].shape[1], state["data"]["actions"].shape[1]
+                data[key] = [np.full((M, m1, n), np.nan)]
         history, expert_s, episode_id = state["history"], state["expert_s"], state["episode_id"]
         first, earlier_s = state["round"] + 1, state["elapsed_s"]
         print(f"DAgger: resuming {out} after round {state['round']} ({history[-1]['labels']} labels)", flush=True)
@@ -194,8 +216,12 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
             expert_s += ep["expert_s"]
         obs = np.concatenate(data["observations"]).astype(np.float64)
         acts = np.concatenate(data["actions_normalized"])
+        sobolev = {}
+        if gain_weight:
+            sobolev = {"gains": np.concatenate(data["gains_normalized"]), "state_jacobian": state_jacobian,
+                       "gain_weight": float(gain_weight)}
         t0 = time.perf_counter()
-        net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed + r)
+        net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed + r, **sobolev)
         fit_s = time.perf_counter() - t0
         model.save(out / "model.zip")
         venv.save(str(out / "vecnormalize.pkl"))
@@ -221,6 +247,14 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
               "train_wall_s": earlier_s + time.perf_counter() - t_start}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def _probe_env(env_id: str, env_kwargs: dict):
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    return gym.make(env_id, **env_kwargs).unwrapped
 
 
 def _save_round_state(out: Path, config: dict, model, data: dict, history: list, r: int, expert_s: float,

@@ -204,19 +204,35 @@ def predicted_actions(model, algo: str, x):
 
 
 def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs: int, lr: float, seed: int,
-               batch: int = 256, decay: bool = True) -> tuple:
+               batch: int = 256, decay: bool = True, gains: np.ndarray | None = None,
+               state_jacobian: np.ndarray | None = None, gain_weight: float = 0.0) -> tuple:
     """Regress the policy's deterministic action on `acts` (normalized, (M, m+1)) at `obs` (raw, (M, d)):
     the observation statistics of `venv` (VecNormalize) are set to the data's own, frozen; Adam on the mean
     squared error, its learning rate annealed from `lr` to 0 over the fit (cosine) when `decay`, so that the
     weights end at a minimum of the data's loss rather than wherever the last minibatches left them
     (measured: without it DAgger's J from the paper's start jumped by ~15 % between rounds). Returns
-    (network, per-epoch last-batch losses). Used by BC and by every DAgger round."""
+    (network, per-epoch last-batch losses). Used by BC and by every DAgger round.
+
+    Gain supervision (Sobolev training): with gains G (M, m+1, n) — the expert's ∂a_norm/∂x per sample, NaN
+    where unknown — and state_jacobian S = ∂obs/∂x (d, n), the loss adds gain_weight × the mean squared
+    error of the policy's directional derivative along one random state direction v per sample and step,
+    (π(o + εw) − π(o − εw))/2ε with w = D·S·v (D the observation normalization), against G·v; v ~ N(0, σ_x²)
+    with σ_x the states' spread in the data, so that w is of unit scale (a stochastic projection of the
+    Jacobian match, as in Czarnecki et al. 2017: two extra forward passes per batch, not n)."""
     import torch
 
     venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
     x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
     y = torch.as_tensor(np.clip(acts, -1, 1), dtype=torch.float32)
     net = policy_network(model, algo)
+    use_gains = gains is not None and gain_weight > 0
+    if use_gains:
+        known = torch.as_tensor(np.all(np.isfinite(gains), axis=(1, 2)), dtype=torch.float32)
+        G = torch.as_tensor(np.nan_to_num(gains), dtype=torch.float32)                       # (M, m+1, n)
+        DS = torch.as_tensor(state_jacobian / np.sqrt(venv.obs_rms.var + venv.epsilon)[:, None],
+                             dtype=torch.float32)                                             # (d, n)
+        sigma = torch.as_tensor(np.sqrt(venv.obs_rms.var[:state_jacobian.shape[1]]) + 1e-8, dtype=torch.float32)
+        eps, gen = 1e-2, torch.Generator().manual_seed(int(seed))
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     steps = epochs * ((len(x) + batch - 1) // batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1)) if decay else None
@@ -227,6 +243,13 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
         for i in range(0, len(x), batch):
             idx = torch.as_tensor(perm[i:i + batch])
             loss = torch.mean((predicted_actions(model, algo, x[idx]) - y[idx]) ** 2)
+            if use_gains:
+                v = torch.randn(len(idx), DS.shape[1], generator=gen) * sigma                 # (B, n)
+                w = v @ DS.T                                                                  # (B, d)
+                slope = (predicted_actions(model, algo, x[idx] + eps * w)
+                         - predicted_actions(model, algo, x[idx] - eps * w)) / (2 * eps)       # (B, m+1)
+                target = torch.einsum("bij,bj->bi", G[idx], v)
+                loss = loss + gain_weight * torch.mean(known[idx, None] * (slope - target) ** 2)
             opt.zero_grad()
             loss.backward()
             opt.step()
