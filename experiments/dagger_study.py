@@ -132,6 +132,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="2 rounds of 2 episodes, N = 15, 2 seeds (the tests)")
     parser.add_argument("--out", type=Path, default=Path("results/dagger"))
     parser.add_argument("--summarize", action="store_true", help="only evaluate and report the seeds that have finished")
+    parser.add_argument("--gain-weight", type=float, default=0.0,
+                        help="the planner's gains as extra supervision (Sobolev); > 0 writes to <cell>-gains<w>")
+    parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default {SETTINGS['rounds']}); "
+                        "more than a finished seed has continue it")
     args = parser.parse_args(argv)
     from planners.rl.dagger import dagger
 
@@ -144,15 +148,23 @@ def main(argv=None) -> dict:
         settings.update(rounds=1, episodes_per_round=2, initial_episodes=2, epochs=3, net_arch=[32, 32])
         env_kwargs["horizon"] = 15
         args.seeds = min(args.seeds, 2)
-    out = args.out / f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+    if args.rounds is not None:
+        settings["rounds"] = args.rounds
+    if args.gain_weight:
+        settings["gain_weight"] = args.gain_weight
+    out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+                      + (f"-gains{args.gain_weight:g}" if args.gain_weight else ""))
     runs = {}
     for seed in range(args.seeds):
         run_dir = out / f"seed_{seed}"
         if args.summarize and not (run_dir / "result.json").exists():
             continue
-        if not (run_dir / "result.json").exists():
+        done = (run_dir / "result.json").exists() and json.loads((run_dir / "result.json").read_text()).get(
+            "rounds") == settings["rounds"]
+        if not done and not args.summarize:   # new, interrupted, or asked for more rounds: continued by dagger()
             dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
                    workers=args.workers, backend=args.backend, **settings)
+            (run_dir / "final_eval.json").unlink(missing_ok=True)   # evaluate the final policy again
         runs[seed] = evaluate_seed(run_dir)
         print(f"seed {seed}: J {runs[seed]['J_fixed']:.5g}", flush=True)
     ref = reference(env_id, ratio, out) if not args.quick else _quick_reference(env_id, env_kwargs, out)

@@ -136,6 +136,10 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert 0 <= lo <= summary["success_random"] <= hi <= 1
     again = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])  # restart: nothing re-trained
     assert again["J_fixed"] == summary["J_fixed"]
+    more = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "2", "--seeds", "1"])
+    assert json.loads((out / "seed_0" / "result.json").read_text())["rounds"] == 2 and more["seeds"] == [0]
+    gains = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--gain-weight", "1", "--seeds", "1"])
+    assert gains["settings"]["gain_weight"] == 1.0 and (tmp_path / "car-1-gains1" / "study.md").exists()
 
 
 def test_the_plateau_criterion():
