@@ -29,7 +29,9 @@ def carried_multipliers(plan: SolveResult | None, shift: int) -> dict:
     before = None if plan is None else plan.problem
     if before is None or not before.constrained:
         return {}
-    return {"multipliers": before.multipliers[shift:], "penalty": before.penalty}
+    # a state-barrier plan (solve_state_barrier) carries its multiplier estimate μ/g; with ρ = 1e4 the augmented
+    # Lagrangian started there stays in the plan's homotopy class (measured on the car with two circles)
+    return {"multipliers": before.multipliers[shift:], "penalty": before.penalty if before.penalty > 0 else 1e4}
 
 
 def solve_constrained(problem: Problem, U0=None, T0=None, options: SolverOptions | None = None, tol: float = 1e-6,
@@ -134,7 +136,9 @@ def solve_state_barrier(problem: Problem, options: SolverOptions | None = None, 
     The solver's default guess (u_ref, τ_init) is tried first; if it passes through one, the plan that does
     not move (τ = 0 everywhere, so every step state is x_start) is. A start inside an obstacle raises
     ValueError. Returns the last stage's plan with eq. (9)'s cost, its violation (max −g over the step
-    states: < 0 inside the barrier's domain) and one `outer` record per stage."""
+    states: < 0 inside the barrier's domain), one `outer` record per stage, and in `problem.multipliers` the
+    barrier's multiplier estimate μ/g (N, K) (carried_multipliers hands it to solve_constrained, which then
+    stays in the plan's homotopy class)."""
     task = problem.task
     if not task.obstacles:
         return solve(problem, options=options, **option_overrides)
@@ -164,6 +168,7 @@ def solve_state_barrier(problem: Problem, options: SolverOptions | None = None, 
         mu = max(mu * factor, weight_min)
     assert result is not None
     violation = outer[-1]["violation"]
+    sub = dataclasses.replace(sub, multipliers=mu / np.maximum(task.clearances(result.X[1:]), 1e-300))  # the
     reason = f"{result.reason}; state log-barrier: {len(outer)} stages down to weight {mu:g}, max −g {violation:.2e}"
     return dataclasses.replace(result, cost=task.total_cost(result.X, result.U, result.T), iterations=total,
                                converged=result.converged and violation <= 0, reason=reason, problem=sub,

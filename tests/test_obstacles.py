@@ -282,8 +282,10 @@ def test_the_log_barrier_alternative_keeps_every_plan_feasible_and_finds_the_oth
     assert b.converged and b.violation < 0 and all(o["violation"] < 0 for o in b.outer)   # inside at every stage
     assert [o["weight"] for o in b.outer] == pytest.approx([1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
     assert b.cost < a.cost * (1 - 0.01)
-    lam = 1e-8 / problem.task.clearances(b.X[1:])   # the barrier's multiplier estimate μ/g
-    held = solve_constrained(problem, U0=b.U, T0=b.T, tau_starts=(), multipliers=lam, penalty=1e4)
+    from planners.constrained import carried_multipliers
+
+    np.testing.assert_allclose(b.problem.multipliers, 1e-8 / problem.task.clearances(b.X[1:]))   # μ/g
+    held = solve_constrained(problem, U0=b.U, T0=b.T, tau_starts=(), **carried_multipliers(b, 0))
     assert held.converged and held.cost == pytest.approx(b.cost, rel=1e-6)
     with pytest.raises(ValueError, match="x_start is inside an obstacle"):
         solve_state_barrier(car_problem(1.0, obstacles=[(0.0, 0.0, 0.5)]))
