@@ -2,8 +2,9 @@
 
 The RL sweep (experiments/rl_vs_ddp.py) evaluates every contender on the plant it was trained and planned
 on. Here BO-DDP (open loop, DDP feedback, MPC) and learned policies (BC, PPO; trained by the sweep's own
-runner into --out, restartable) meet on the nominal Taylor plant, on the exact ODE and on the Taylor plant
-with process noise x += σ·sqrt(τ)·ε (the plants of experiments/robustness.py). Every contender sees the
+runner into --out, restartable) meet on the nominal Taylor plant, on the exact ODE, on the Taylor plant
+with process noise x += σ·sqrt(τ)·ε and (quadcopter) with its mass or arm length mismatched (the plants of
+experiments/robustness.py). Every contender sees the
 same evaluation seeds (common random numbers); learned policies are evaluated per training seed and
 pooled. Writes rl_robustness.json/.md and rl_robustness.png into --out.
 python experiments/rl_robustness.py [--quick] [--system car] [--ratio 1] [--seeds 5] [--out results/rl_robustness]
@@ -26,12 +27,12 @@ import numpy as np  # noqa: E402
 from experiments import robustness, rl_vs_ddp  # noqa: E402
 
 PLANNERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc")
-LEARNERS = ("bc", "ppo")
+LEARNERS = ("bc", "ppo", "dagger")
 EVAL_SEED = 70_000  # disjoint from the training and the sweep's evaluation seeds
 
 
-def plants(quick: bool) -> list[tuple[str, dict]]:
-    return [("nominal (Taylor)", {})] + robustness.plants(quick)
+def plants(quick: bool, system: str | None = None) -> list[tuple[str, dict]]:
+    return [("nominal (Taylor)", {})] + robustness.plants(quick, system)
 
 
 def train_jobs(args) -> list[dict]:
@@ -91,7 +92,7 @@ def run(args) -> list[dict]:
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
     seeds = list(range(EVAL_SEED, EVAL_SEED + args.episodes))
-    rows, todo = [], plants(args.quick)
+    rows, todo = [], plants(args.quick, args.system)
     total, done = len(todo) * (len(PLANNERS) + len(LEARNERS)), 0
     for plant_name, plant_kw in todo:
         for name in PLANNERS + LEARNERS:

@@ -1,7 +1,8 @@
 """Issue 5's robustness study: open loop vs DDP feedback vs MPC when the plant is not the plan's model.
 
-Plants: the exact ODE (`integrator="exact"`) and the Taylor plant with seeded process noise
-x += σ·sqrt(τ)·ε at several σ. For each (system, plant, mode) over --seeds episodes: return, terminal
+Plants: the exact ODE (`integrator="exact"`), the Taylor plant with seeded process noise
+x += σ·sqrt(τ)·ε at several σ, and (quadcopter) a plant whose mass or arm length differ from the
+planner's model (env keyword plant=). For each (system, plant, mode) over --seeds episodes: return, terminal
 error, success rate (terminal error < --tol) and planning time per step. Writes JSON, a Markdown table
 and a PNG into --out.  python experiments/robustness.py [--quick] [--seeds 20] [--out results/robustness]
 """
@@ -27,23 +28,35 @@ SYSTEMS = {"car": ("BODDP-Car-v0", {"w_t_over_w_e": 1.0}), "quadcopter": ("BODDP
 MODES = ("open_loop", "feedback", "mpc")
 
 
-def plants(quick: bool) -> list[tuple[str, dict]]:
+# Parameter mismatch (issue 18.6): the simulated quadcopter's mass or arm length differ from the planner's
+# model by 5-10 % (env keyword plant=; the task, its costs and bounds stay nominal). +10 % mass is not in the
+# list: its hover speed, 651 rad/s, is above the rotors' 650 rad/s bound, so no controller can hover. The
+# car is kinematic (no physical constants to mismatch).
+MISMATCH = {"quadcopter": [("mass +5 %", {"mass": 0.468 * 1.05}), ("mass −10 %", {"mass": 0.468 * 0.9}),
+                           ("arm length −10 %", {"arm_length": 0.225 * 0.9})]}
+
+
+def plants(quick: bool, system: str | None = None) -> list[tuple[str, dict]]:
+    """(name, env keywords) of the off-nominal plants: the exact ODE, process noise at several σ and, for
+    a system with physical parameters, the MISMATCH plants."""
     sigmas = [0.01, 0.05] if quick else [0.01, 0.03, 0.1]
-    return [("exact ODE", {"integrator": "exact"})] + [(f"noise σ={s:g}", {"noise": s}) for s in sigmas]
+    out = [("exact ODE", {"integrator": "exact"})] + [(f"noise σ={s:g}", {"noise": s}) for s in sigmas]
+    mismatch = MISMATCH.get(system, []) if system else []
+    return out + [(name, {"plant": p}) for name, p in (mismatch[:1] if quick else mismatch)]
 
 
 def run(args) -> list[dict]:
     rows = []
     seeds = list(range(1000, 1000 + args.seeds))
     systems = args.systems
-    total = len(systems) * len(plants(args.quick)) * len(MODES)
+    total = sum(len(plants(args.quick, system)) for system in systems) * len(MODES)
     done = 0
     for system in systems:
         env_id, base = SYSTEMS[system]
         kw = dict(base)
         if args.quick:
             kw["horizon"] = 30
-        for plant_name, plant_kw in plants(args.quick):
+        for plant_name, plant_kw in plants(args.quick, system):
             for mode in MODES:
                 env = gym.make(env_id, **kw, **plant_kw)
                 policy = BODDPPolicy(env, mode=mode, mpc_max_iter=args.mpc_iter)

@@ -158,7 +158,7 @@ class BODDPPolicy:
         self.mpc_max_iter = int(mpc_max_iter)
         self.real_time = bool(real_time)
         task = self.env.task
-        flow = self.env.flow if self.env.integrator == "taylor" else None
+        flow = getattr(self.env, "planner_flow", None)   # the task's own model, whatever plant the env simulates
         self.problem = Problem.from_task(task, order=self.env.order) if flow is None else Problem(task, flow)
         self._to_env = [getattr(c, "to_env_action", None) or physical_to_env_action(c) for c in chains]
         # the envs whose float64 state may refine an observation (module docstring); rebuilt copies never step

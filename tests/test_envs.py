@@ -227,3 +227,32 @@ def test_rgb_frames(env_id):
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 10 and np.any(frame != first)  # something is drawn and it moves
     env.close()
+
+
+def test_a_mismatched_plant_changes_the_dynamics_not_the_task_and_the_planner_keeps_the_nominal_model():
+    import gymnasium as gym
+
+    from planners.policy import BODDPPolicy
+    from planners.problem import quadcopter_problem
+    from planners.solver import solve
+
+    plan = solve(quadcopter_problem(199.0), warm_start=True)
+    nominal = gym.make("BODDP-Quadcopter-v0")
+    light = gym.make("BODDP-Quadcopter-v0", plant={"arm_length": 0.2025})
+    for env in (nominal, light):
+        env.reset(seed=0)
+    R = {}
+    for name, env in (("nominal", nominal), ("light", light)):
+        total = 0.0
+        for k in range(100):
+            _, r, _, _, info = env.step(np.r_[plan.U[k], plan.T[k]])
+            total += r
+        R[name] = (total, info["state"])
+    assert R["nominal"][0] == pytest.approx(-plan.cost, rel=1e-9)                  # the nominal plant is the plan's
+    assert np.linalg.norm(R["light"][1] - R["nominal"][1]) > 1e-3                  # the mismatched one is not
+    np.testing.assert_array_equal(light.unwrapped.task.u_ref, nominal.unwrapped.task.u_ref)   # same reward
+    policy = BODDPPolicy(light, mode="feedback")
+    assert policy.problem.flow.model.params == nominal.unwrapped.model.params      # plans on the nominal model
+    assert light.unwrapped.flow.model.params.arm_length == 0.2025
+    with pytest.raises(TypeError, match="unknown parameter"):
+        gym.make("BODDP-Quadcopter-v0", plant={"weight": 1.0})

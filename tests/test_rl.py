@@ -97,6 +97,8 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     saved = json.loads((tmp_path / "rl_robustness.json").read_text())
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
+    mismatch = [kw["plant"] for _, kw in rl_robustness.plants(False, "quadcopter") if "plant" in kw]
+    assert {"mass": 0.468 * 1.05} in mismatch and not any("plant" in kw for _, kw in rl_robustness.plants(False, "car"))
 
 
 def test_rl_zoo3_conf_files_are_generated_from_the_project_hyperparameters():

@@ -36,14 +36,14 @@ class _SystemEnv(TimedControlEnv):
     def __init__(self, *, w_e=None, w_t=None, w_f=None, w_t_over_w_e=None, horizon=None, start=None, target=None,
                  tau_max=None, tau_min=None, model=None, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping=None, randomize_start: bool = False, render_mode=None, obstacles=None,
-                 randomize_obstacles: bool = False) -> None:
+                 randomize_obstacles: bool = False, plant: dict | None = None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
                           tau_max=tau_max, tau_min=tau_min, model=model,
                           obstacles=self.default_obstacles if obstacles is None else obstacles)
         super().__init__(task, order=order, integrator=integrator, noise=noise, reward_shaping=reward_shaping,
                          randomize_start=randomize_start, render_mode=render_mode,
-                         randomize_obstacles=randomize_obstacles)
+                         randomize_obstacles=randomize_obstacles, plant=plant)
 
 
 class CarEnv(_SystemEnv):

@@ -20,9 +20,11 @@ class TaskEnvConfig:
 
     def _configure(self, task: Task, order: int, integrator: str, noise, reward_shaping: str | None,
                    randomize_start: bool, render_mode: str | None, randomize_obstacles: bool = False,
-                   num_envs: int = 1) -> None:
+                   num_envs: int = 1, plant: dict | None = None) -> None:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if plant is not None and not isinstance(plant, dict):
+            raise TypeError(f"plant must be a dict of model parameters, got {plant!r}")
         if reward_shaping not in (None, "potential"):
             raise ValueError(f"reward_shaping must be None or 'potential', got {reward_shaping!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -32,8 +34,13 @@ class TaskEnvConfig:
         self.noise = batch.check_construction(task, noise, randomize_start)
         self.order = order
         self.integrator = integrator
-        self.flow = TaylorFlow(self.model, order) if integrator == "taylor" else (
-            ExactFlow(self.model) if integrator == "exact" else RK4Flow(self.model))
+        # the simulated plant: the task's model, or (plant=) the same model class with some parameters changed,
+        # while the task (costs, bounds, u_ref) stays the nominal model's: a model mismatch for the planner
+        self.plant = dict(plant or {})
+        body = type(self.model)(self.model.params, **self.plant) if self.plant else self.model
+        self.flow = TaylorFlow(body, order) if integrator == "taylor" else (
+            ExactFlow(body) if integrator == "exact" else RK4Flow(body))
+        self._planner_flow = self.flow if integrator == "taylor" and not self.plant else None
         self.reward_shaping = reward_shaping
         self.randomize_start = bool(randomize_start)
         if not isinstance(randomize_obstacles, (bool, np.bool_)):
@@ -43,6 +50,13 @@ class TaskEnvConfig:
         self.layouts = Layouts(task, num_envs) if self.randomize_obstacles else None
         self.render_mode = render_mode
         self._low, self._high, self._slack = batch.action_box(task)
+
+    @property
+    def planner_flow(self) -> TaylorFlow:
+        """The flow a planner optimizes: the Taylor flow of the task's (nominal) model, whatever the plant."""
+        if self._planner_flow is None:
+            self._planner_flow = TaylorFlow(self.model, self.order)
+        return self._planner_flow
 
     def _spaces(self):
         dims = None if self.layouts is None else self.layouts.nominal_centers.shape
@@ -88,6 +102,8 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
     Observation (float32): [x, x − x_target, steps left / N]. info: float64 "state", cumulative
     "energy" and "time", "distance" to the target, "action_clipped", the applied "u" and "tau".
 
+    plant: model parameters the simulated plant has instead of the task's (e.g. {"mass": 0.515}), the task
+    itself (costs, bounds, u_ref) unchanged: a model mismatch for a planner, which plans on the task's model.
     integrator: "taylor" (the TaylorFlow the planner optimizes; default), "exact" (DOP853, the real
     plant) or "rk4". noise σ (scalar or per state) adds σ·sqrt(τ)·ε, ε ~ N(0, I), after each step, drawn
     from the env's seeded generator (a zero-length step adds no noise).
@@ -99,9 +115,9 @@ class TimedControlEnv(TaskEnvConfig, gym.Env):
 
     def __init__(self, task: Task, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping: str | None = None, randomize_start: bool = False,
-                 render_mode: str | None = None, randomize_obstacles: bool = False) -> None:
+                 render_mode: str | None = None, randomize_obstacles: bool = False, plant: dict | None = None) -> None:
         self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode,
-                        randomize_obstacles)
+                        randomize_obstacles, plant=plant)
         self.action_space, self.observation_space = self._spaces()
         self.x_target = task.x_target.copy()
         self.state = task.x_start.copy()

@@ -39,7 +39,8 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
 
     def __init__(self, task: Task, num_envs: int, order: int = 4, integrator: str = "taylor", noise=0.0,
                  reward_shaping: str | None = None, randomize_start: bool = False, render_mode: str | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, randomize_obstacles: bool = False) -> None:
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, randomize_obstacles: bool = False,
+                 plant: dict | None = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         mode = AutoresetMode(autoreset_mode)
@@ -49,7 +50,7 @@ class TimedControlVectorEnv(TaskEnvConfig, VectorEnv):
         self.autoreset_mode = mode
         self.num_envs = int(num_envs)
         self._configure(task, order, integrator, noise, reward_shaping, randomize_start, render_mode,
-                        randomize_obstacles, self.num_envs)
+                        randomize_obstacles, self.num_envs, plant)
         self.single_action_space, self.single_observation_space = self._spaces()
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -244,6 +245,10 @@ class VectorEnvSlot:
         return self.vec.targets[self.index]
 
     @property
+    def planner_flow(self):
+        return self.vec.planner_flow
+
+    @property
     def obstacles(self) -> tuple:
         """Env i's current obstacles (its episode's draw with randomize_obstacles)."""
         return self.task.obstacles if self.vec.layouts is None else self.vec.layouts.obstacles(self.index)
@@ -267,14 +272,14 @@ class _SystemVectorEnv(TimedControlVectorEnv):
                  start=None, target=None, tau_max=None, tau_min=None, model=None, order: int = 4,
                  integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
                  render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, obstacles=None,
-                 randomize_obstacles: bool = False) -> None:
+                 randomize_obstacles: bool = False, plant: dict | None = None) -> None:
         task = build_task(type(self).task_factory, self.default_ratio, w_e=w_e, w_t=w_t, w_f=w_f,
                           w_t_over_w_e=w_t_over_w_e, horizon=horizon, start=start, target=target,
                           tau_max=tau_max, tau_min=tau_min, model=model,
                           obstacles=self.default_obstacles if obstacles is None else obstacles)
         super().__init__(task, num_envs, order=order, integrator=integrator, noise=noise,
                          reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode,
-                         autoreset_mode=autoreset_mode, randomize_obstacles=randomize_obstacles)
+                         autoreset_mode=autoreset_mode, randomize_obstacles=randomize_obstacles, plant=plant)
 
 
 class CarVectorEnv(_SystemVectorEnv):

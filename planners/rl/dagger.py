@@ -51,7 +51,7 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
     more = carried_multipliers(previous, 1) if sub.obstacles and U0 is not None else {}
-    plan = solve_constrained(Problem(sub, env.flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
+    plan = solve_constrained(Problem(sub, env.planner_flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
