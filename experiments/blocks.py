@@ -207,6 +207,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "envstep": lambda r: _md(r / "env_step.md"),
     "rl-defaults": lambda r: _md(r / "rl_defaults" / "defaults.md"),
     "rl-long": lambda r: _md(r / "rl_long" / "long_runs.md"),
+    "gain-supervision": lambda r: _md(r / "dagger" / "gain_supervision" / "gain_supervision.md"),
     "compare-plan": lambda r: _md(r / "compare" / "plan.md"),
     "dagger-car": lambda r: _md(r / "dagger" / "car-1" / "study.md"),
     "dagger-quad": lambda r: _md(r / "dagger" / "quadcopter-199" / "study.md"),

@@ -301,3 +301,12 @@ def test_gain_supervision_fits_the_slopes_and_generalizes_from_few_samples():
     assert result[1.0] < 0.6 * result[0.0], result
 
 
+
+
+def test_the_gain_supervision_experiment_writes_its_table(tmp_path):
+    from experiments import gain_supervision
+
+    rows = gain_supervision.main(["--episodes", "1", "--weights", "0", "0.1", "--seeds", "1", "--out", str(tmp_path)])
+    assert [r["weight"] for r in rows] == [0.0, 0.1] and all(np.isfinite(r["J_fixed"]) for r in rows)
+    table = (tmp_path / "gain_supervision.md").read_text()
+    assert "| 0.1 |" in table and "100 BO-DDP labels" in table
