@@ -36,6 +36,10 @@ RATES = {"car": {"ppo": 1000.0, "sac": 80.0, "td3": 100.0, "bc-sac": 80.0},
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.6}
 
 
+def _parse_ratio(text: str) -> float:
+    return math.inf if text.lower() in ("inf", "infinity") else float(text)
+
+
 def _ratio_name(r: float) -> str:
     return "inf" if math.isinf(r) else f"{r:g}"
 
@@ -157,6 +161,8 @@ def jobs_for(args) -> list[dict]:
         if args.quick:
             ratios = ratios[1:2]
         for ratio in ratios:
+            if args.ratios is not None and ratio not in args.ratios:
+                continue
             headline = (system, ratio) in HEADLINE
             b = budgets(args.quick, args.ppo_steps, args.off_policy_steps, headline)
             contenders = args.contenders if named else [c for c in CONTENDERS
@@ -356,6 +362,8 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--systems", nargs="+", default=list(SYSTEMS), choices=list(SYSTEMS))
     parser.add_argument("--contenders", nargs="+", default=None, choices=list(CONTENDERS),
                         help="default: all in the headline cells, all but the off-policy learners elsewhere")
+    parser.add_argument("--ratios", type=_parse_ratio, nargs="+", default=None,
+                        help="only these w_t/w_e (e.g. 1 199 inf; default: every cell's)")
     parser.add_argument("--seeds", type=int, default=None, help="default: 10 for PPO, BC, DAgger in the headline "
                         "cells, 5 otherwise")
     parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")

@@ -68,7 +68,8 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     rl_vs_ddp.main(args)  # finished runs are skipped, not redone
     assert stamp == {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
     plan = rl_vs_ddp.plan(rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
-        systems=["car"], contenders=None, seeds=None, quick=False, ppo_steps=None, off_policy_steps=None, out=tmp_path)))
+        systems=["car"], contenders=None, seeds=None, quick=False, ppo_steps=None, off_policy_steps=None, out=tmp_path,
+        ratios=None)))
     assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sac |" not in plan   # issue 18's budgets
     assert "Estimated total" in plan
 

@@ -14,9 +14,9 @@ ppo:
   # trial: 49; search.png). Earlier measurement kept for the record: without the
   # potential shaping J from the paper's start was 28.9 / 29.7 against 58.6 / 57.9 with it (1M steps, seeds 0
   # and 1, results/rl_defaults); the search also chose no shaping. Checked at 5M steps (issue 18.3,
-  # results/rl_long): with this lin_2.1e-3 stretched over 5M steps training collapsed after ~300k (J 277 at
-  # 500k, 2e5 at 2M); with lin_3e-4 it improves steadily (J 23.5 at 500k, 10.9 at 2M): long runs pass
-  # --hyperparam learning_rate=lin_3e-4 (this entry stays the tuned 300k-step setting until they plateau).
+  # results/rl_long): the tuned learning rate lin_2.1e-3, stretched over 5M steps, collapsed after ~300k
+  # (J 277 at 500k, 2e5 at 2M); lin_3e-4 improves steadily (J 23.5 at 500k, 10.1 at 3M). The comparison
+  # trains 5M steps, so the learning rate here is lin_3e-4; the rest is the 300k-step search's best.
   env_kwargs: {reward_shaping: null}
   n_envs: 4
   policy: MlpPolicy
@@ -26,7 +26,7 @@ ppo:
   gamma: 1.0
   n_epochs: 20
   ent_coef: 0.00035070240538116184
-  learning_rate: lin_0.002096728401300885
+  learning_rate: lin_3e-4   # the search's best at 300k steps: lin_0.002096728401300885 (see above)
   clip_range: 0.2
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}}

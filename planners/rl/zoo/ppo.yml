@@ -9,7 +9,7 @@ BODDP-Car-v0:
   gamma: 1.0
   n_epochs: 20
   ent_coef: 0.00035070240538116184
-  learning_rate: lin_0.002096728401300885
+  learning_rate: lin_3e-4
   clip_range: 0.2
   policy_kwargs: '{''net_arch'': {''pi'': [64, 64], ''vf'': [256, 256]}}'
   normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
