@@ -310,3 +310,22 @@ def test_the_gain_supervision_experiment_writes_its_table(tmp_path):
     assert [r["weight"] for r in rows] == [0.0, 0.1] and all(np.isfinite(r["J_fixed"]) for r in rows)
     table = (tmp_path / "gain_supervision.md").read_text()
     assert "| 0.1 |" in table and "100 BO-DDP labels" in table
+
+
+def test_a_label_after_a_learner_step_is_warm_started_and_matches_a_cold_solve():
+    """After a step the expert did not take, the next label starts from the previous label's plan rolled
+    out closed loop from the new state: the cold solve's J (1e-3), in fewer iterations."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    env = gym.make("BODDP-Quadcopter-v0", w_t_over_w_e=199.0, horizon=40).unwrapped
+    env.reset(seed=5)
+    label, plan = expert_label(env, env.state, 0, env.x_target)
+    rng = np.random.default_rng(1)
+    learner = np.clip(label.action * (1 + 0.01 * rng.normal(size=label.action.shape)), env._low, env._high)
+    env.step(learner)                                   # a step off the planned one
+    warm, warm_plan = expert_label(env, env.state, env.k, env.x_target, plan)
+    cold, cold_plan = expert_label(env, env.state, env.k, env.x_target)
+    assert warm.J == pytest.approx(cold.J, rel=1e-3)
+    assert warm_plan.iterations < cold_plan.iterations

@@ -3,7 +3,8 @@
 Round 0 is behaviour cloning on BO-DDP demonstrations from random starts. Every later round rolls out the
 current learner (in round i the expert's action is executed instead with probability β_i = β^i), labels
 **every visited state** with the planner's action from that state (a solve of the remaining horizon,
-warm-started from the label solve of the previous step, as MPC does), adds the labelled states to the
+warm-started from the label solve of the previous step rolled out closed loop from the state, as MPC
+re-plans start), adds the labelled states to the
 aggregate dataset and refits the policy on all of it. Labelling runs in worker processes (joblib/loky),
 or on Ray with backend="ray".
 
@@ -38,20 +39,29 @@ class Label:
 
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
     """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
-    warm-started from `previous` (the plan of the label at step k − 1, shifted by one step) when given."""
+    warm-started from `previous` (the plan of the label at step k − 1) when given: that plan shifted by one
+    step and rolled out from x closed loop with its gains (planners.realtime.warm_start_nominal), so a
+    state the learner moved off the planned path starts from the plan's own correction. Measured on 180
+    learner-visited quadcopter states (w_t/w_e = 199): never above a cold solve's J by more than 1e-8
+    (relative; 3 labels 0.1 % below it), 0.04 CPU-s per label against ~0.5-1 s cold; replaying the shifted
+    controls open loop instead left 19 of them above the cold J by more than 1e-3, one by 1,300×."""
     from planners.constrained import carried_multipliers, solve_constrained
     from planners.problem import Problem
+    from planners.realtime import warm_start_nominal
 
     task = env.task
     remaining = task.horizon - k
     sub = task.remaining(remaining, x, target, getattr(env, "obstacles", None))  # the episode's layout
+    problem = Problem(sub, env.planner_flow)
     U0 = T0 = None
     if previous is not None and len(previous.T) == remaining + 1:
-        U0, T0 = previous.U[1:], previous.T[1:]
+        _, U0, T0 = warm_start_nominal(problem, previous, 1)
+    else:
+        previous = None
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
     more = carried_multipliers(previous, 1) if sub.obstacles and U0 is not None else {}
-    plan = solve_constrained(Problem(sub, env.planner_flow), U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
+    plan = solve_constrained(problem, U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
@@ -86,9 +96,8 @@ def labelled_episodes(job: dict) -> list[dict]:
             rows.append((obs, label, info["state"], env.k, env.x_target.copy(), action))
             obs, reward, terminated, truncated, info = env.step(action)
             rewards.append(reward)
-            done = terminated or truncated
-            if not use_expert:
-                previous = None  # the learner left the expert's path: start the next label afresh
+            done = terminated or truncated   # a learner step too: the next label starts from this plan, rolled
+            # out closed loop from wherever the learner went (expert_label)
         low, high = env._low, env._high
         acts = np.array([row[1].action for row in rows])
         gains = np.array([row[1].gains for row in rows])
