@@ -24,6 +24,9 @@ import numpy as np  # noqa: E402
 CELLS = {"car": ("BODDP-Car-v0", 1.0), "quadcopter": ("BODDP-Quadcopter-v0", 199.0)}
 SETTINGS = {"rounds": 8, "episodes_per_round": 20, "initial_episodes": 50, "epochs": 100, "net_arch": [256, 256],
             "beta": 0.5}
+# Rounds per cell: the quadcopter's curve was not flat after 8 (seed 0: in-training success over 20 random
+# starts 40 % after round 8, 70 % after 9, 95 % after 10, 100 % after 11), so its study runs 16
+ROUNDS = {"car": 8, "quadcopter": 16}
 EVAL_RANDOM, N_RANDOM, EVAL_FIXED = 60_000, 50, 50_000
 
 
@@ -134,7 +137,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--summarize", action="store_true", help="only evaluate and report the seeds that have finished")
     parser.add_argument("--gain-weight", type=float, default=0.0,
                         help="the planner's gains as extra supervision (Sobolev); > 0 writes to <cell>-gains<w>")
-    parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default {SETTINGS['rounds']}); "
+    parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default per cell: {ROUNDS}); "
                         "more than a finished seed has continue it")
     args = parser.parse_args(argv)
     from planners.rl.dagger import dagger
@@ -148,8 +151,8 @@ def main(argv=None) -> dict:
         settings.update(rounds=1, episodes_per_round=2, initial_episodes=2, epochs=3, net_arch=[32, 32])
         env_kwargs["horizon"] = 15
         args.seeds = min(args.seeds, 2)
-    if args.rounds is not None:
-        settings["rounds"] = args.rounds
+    if args.rounds is not None or not args.quick:
+        settings["rounds"] = ROUNDS[args.system] if args.rounds is None else args.rounds
     if args.gain_weight:
         settings["gain_weight"] = args.gain_weight
     out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"

@@ -33,7 +33,7 @@ TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
 # --plan to state what a sweep costs before it runs
 RATES = {"car": {"ppo": 1000.0, "sac": 80.0, "td3": 100.0, "bc-sac": 80.0},
          "quadcopter": {"ppo": 700.0, "sac": 70.0, "td3": 90.0, "bc-sac": 70.0}}
-DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.6}
+DAGGER_CPU_H = {"car": 0.2, "quadcopter": 0.8}   # the quadcopter's with the closed-loop warm-started labels, 16 rounds
 
 
 def _parse_ratio(text: str) -> float:
@@ -112,10 +112,10 @@ def run_one(job: dict) -> dict:
         if name in RL:
             train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs, resume=True)
         elif name == "dagger":   # the settings of experiments/dagger_study.py; resumable by round
-            from experiments.dagger_study import SETTINGS
+            from experiments.dagger_study import ROUNDS, SETTINGS
             from planners.rl.dagger import dagger
 
-            settings = dict(SETTINGS) if not job.get("quick") else {
+            settings = dict(SETTINGS, rounds=ROUNDS[job["system"]]) if not job.get("quick") else {
                 "rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32]}
             train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval, **settings)
         else:
