@@ -43,7 +43,8 @@ def train_jobs(args) -> list[dict]:
         for seed in range(args.seeds):
             d = args.out / args.system / rl_vs_ddp._ratio_name(args.ratio) / name / f"seed_{seed}"
             jobs.append({"system": args.system, "env_id": env_id, "ratio": args.ratio, "contender": name, "seed": seed,
-                         "dir": str(d), "budgets": b, "env_kwargs": {"horizon": 30} if args.quick else {}})
+                         "dir": str(d), "budgets": b, "env_kwargs": {"horizon": 30} if args.quick else {},
+                         "quick": args.quick})
     return jobs
 
 

@@ -263,13 +263,15 @@ def _scores(records: list[dict], J_star: np.ndarray) -> np.ndarray:
     return np.array([normalized_score(-np.array(x["random_start"]["returns"]), J_star) for x in records])
 
 
-def table(records: list[dict]) -> tuple[list[dict], str]:
+def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
     """One row per (system, ratio, contender), reported as rliable recommends (Agarwal et al. 2021): J from
     the paper's start as the interquartile mean over training seeds; the normalized score J*/J per random
     start (J* the BO-DDP open-loop plan's J from that same start, so 1 = the planner's optimum) as the IQM
     over seeds × starts with a 95 % stratified-bootstrap interval; success (terminal error < 0.1) over all
     seed-start pairs with a Wilson interval; and the probability that the contender scores above BO-DDP's
-    feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only."""
+    feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only.
+    reps: bootstrap repetitions of the intervals (--quick uses 200: rliable's probability of improvement is
+    ~8 s per cell at 2,000)."""
     from planners.rl.stats import interval_estimates, iqm, probability_of_improvement, wilson_interval
 
     rows = []
@@ -304,10 +306,10 @@ def table(records: list[dict]) -> tuple[list[dict], str]:
         if ddp:
             J_star = -np.array(ddp[0]["random_start"]["returns"])
             scores = _scores(rs, J_star)
-            row["score_random"] = interval_estimates({"s": scores})["s"]
+            row["score_random"] = interval_estimates({"s": scores}, reps=reps)["s"]
             fb = groups.get((system, ratio, "bo-ddp-feedback"))
             if fb and contender != "bo-ddp-feedback":
-                row["p_better_than_feedback"] = probability_of_improvement(scores, _scores(fb, J_star))
+                row["p_better_than_feedback"] = probability_of_improvement(scores, _scores(fb, J_star), reps=reps)
         rows.append(row)
     lines = ["| system | w_t/w_e | contender | seeds | J, paper's start: IQM (range) | J / J_BO-DDP − 1 | "
              "score J*/J, random starts: IQM [95 % CI] | success, random starts [95 %] | P(above BO-DDP feedback) | "
@@ -384,7 +386,7 @@ def main(argv=None) -> list[dict]:
     t0 = time.perf_counter()
     print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)
     records = run_all(jobs, args.backend, args.workers)
-    rows, md = table(records)
+    rows, md = table(records, reps=200 if args.quick else 2000)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)
