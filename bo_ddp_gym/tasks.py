@@ -92,6 +92,16 @@ class Obstacle:
         out[..., list(self.indices)] = 2.0 * (X[..., list(self.indices)] - np.asarray(self.center))
         return out
 
+    def clearance_and_gradient(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """(clearance (…), its gradient (…, n)) per state (…, n)."""
+        return self.clearance(X), self.gradient(X)
+
+    def convex_curvature(self, X, weights) -> np.ndarray:
+        """The positive semidefinite part of weights·∇²c, c = −clearance, per state: (M, n, n). A ball's
+        ∇²c = −2I is negative definite, so this is 0 (what ALTRO's Gauss-Newton form leaves out)."""
+        X = np.asarray(X, dtype=np.float64)
+        return np.zeros(X.shape[:-1] + (X.shape[-1], X.shape[-1]))
+
     def symbolic(self, x: list, module=None) -> object:
         """The clearance of the states x (a list of n expressions, e.g. casadi's for the NLP reference)."""
         return sum((x[i] - c) ** 2 for i, c in zip(self.indices, self.center)) - self.radius ** 2
@@ -167,6 +177,17 @@ class StateConstraint:
         n = len(self.state_names)
         H = np.stack(self._values(X)[n + 1:], axis=-1)
         return H.reshape(H.shape[:-1] + (n, n))
+
+    def clearance_and_gradient(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """(g (…), ∇g (…, n)) per state (…, n), from one evaluation of the generated code."""
+        values, n = self._values(X), len(self.state_names)
+        return np.array(values[0]), np.stack(values[1:n + 1], axis=-1)
+
+    def convex_curvature(self, X, weights) -> np.ndarray:
+        """The positive semidefinite part of weights·∇²c, c = −g, per state (eigenvalues clipped at 0):
+        X (M, n), weights (M,) ≥ 0 → (M, n, n)."""
+        vals, vecs = np.linalg.eigh(-np.asarray(weights)[:, None, None] * self.hessian(X))
+        return np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
 
     def symbolic(self, x: list, module) -> object:
         """g of the states x (a list of n expressions of `module`: casadi for the NLP reference)."""

@@ -38,16 +38,14 @@ def runs(root: Path) -> list[dict]:
 
 def reference(cell: str) -> float | None:
     """BO-DDP's J from the paper's start for a cell named like 'car-1' or 'quadcopter-199' (None otherwise)."""
-    import math
-
+    from planners.cli import parse_ratio
     from planners.problem import PROBLEMS
     from planners.solver import solve
 
     system, _, ratio = cell.partition("-")
     if system not in PROBLEMS or not ratio:
         return None
-    r = math.inf if ratio == "inf" else float(ratio)
-    return solve(PROBLEMS[system](r), warm_start=system == "quadcopter").cost
+    return solve(PROBLEMS[system](parse_ratio(ratio)), warm_start=system == "quadcopter").cost
 
 
 def write(rows: list[dict], root: Path) -> None:

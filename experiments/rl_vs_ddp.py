@@ -22,6 +22,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from planners.cli import parse_ratio  # noqa: E402
+
 SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
 RL = ("ppo", "sac", "td3")
 OFF_POLICY = ("sac", "td3", "bc-sac")
@@ -34,10 +36,6 @@ TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
 RATES = {"car": {"ppo": 1000.0, "sac": 80.0, "td3": 100.0, "bc-sac": 80.0},
          "quadcopter": {"ppo": 700.0, "sac": 70.0, "td3": 90.0, "bc-sac": 70.0}}
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 0.8}   # the quadcopter's with the closed-loop warm-started labels, 16 rounds
-
-
-def _parse_ratio(text: str) -> float:
-    return math.inf if text.lower() in ("inf", "infinity") else float(text)
 
 
 def _ratio_name(r: float) -> str:
@@ -364,7 +362,7 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--systems", nargs="+", default=list(SYSTEMS), choices=list(SYSTEMS))
     parser.add_argument("--contenders", nargs="+", default=None, choices=list(CONTENDERS),
                         help="default: all in the headline cells, all but the off-policy learners elsewhere")
-    parser.add_argument("--ratios", type=_parse_ratio, nargs="+", default=None,
+    parser.add_argument("--ratios", type=parse_ratio, nargs="+", default=None,
                         help="only these w_t/w_e (e.g. 1 199 inf; default: every cell's)")
     parser.add_argument("--seeds", type=int, default=None, help="default: 10 for PPO, BC, DAgger in the headline "
                         "cells, 5 otherwise")

@@ -66,7 +66,8 @@ def _obstacles(text: str) -> list[list[float]]:
         raise argparse.ArgumentTypeError(f"expected 'cx,cy,r;cx,cy,r' (floats; cx,cy,cz,r for 3-D), got {text!r}") from None
 
 
-def _ratio(text: str) -> float:
+def parse_ratio(text: str) -> float:
+    """A w_t/w_e ratio from text: a number, or inf / infinity / ∞ (w_e = 0)."""
     return math.inf if text.lower() in ("inf", "infinity", "∞") else float(text)
 
 
@@ -412,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     plan.add_argument("system", help="car, quadcopter, cartpole, or your model as MODULE:CLASS (mypkg.boat:Boat, "
                                      "path/to/boat.py:Boat; planned on bo_ddp_gym.make_task's defaults)")
-    plan.add_argument("--wt-we", type=_ratio, default=None, metavar="RATIO", help="w_t/w_e (inf: w_e = 0, w_t = 1)")
+    plan.add_argument("--wt-we", type=parse_ratio, default=None, metavar="RATIO", help="w_t/w_e (inf: w_e = 0, w_t = 1)")
     plan.add_argument("--we", type=float, default=None)
     plan.add_argument("--wt", type=float, default=None)
     plan.add_argument("--wf", type=float, default=None)
@@ -463,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("algo", choices=["ppo", "sac", "td3", "bc", "dagger"])
     tr.add_argument("--env", required=True)
     tr.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="env keyword (JSON value)")
-    tr.add_argument("--wt-we", type=_ratio, default=None)
+    tr.add_argument("--wt-we", type=parse_ratio, default=None)
     tr.add_argument("--hyperparam", action="append", metavar="KEY=VALUE",
                     help="override a YAML hyperparameter of ppo/sac/td3 (JSON value), e.g. learning_rate=lin_3e-4 "
                          "or target_kl=0.02 (repeatable; recorded in the run's config.json)")

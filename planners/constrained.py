@@ -142,9 +142,9 @@ def solve_state_barrier(problem: Problem, options: SolverOptions | None = None, 
     task = problem.task
     if not task.obstacles:
         return solve(problem, options=options, **option_overrides)
-    if np.any(task.clearances(task.x_start[None])[0] <= 0):
-        raise ValueError("x_start is inside an obstacle (clearance "
-                         f"{task.clearances(task.x_start[None])[0].min():.3g} <= 0): no plan can start there")
+    clearance = task.clearances(task.x_start[None])[0]
+    if np.any(clearance <= 0):
+        raise ValueError(f"x_start is inside an obstacle (clearance {clearance.min():.3g} <= 0): no plan can start there")
     start = time.perf_counter()
     N = task.horizon
     U0 = np.tile(np.clip(task.u_ref, task.u_lower, task.u_upper), (N, 1))

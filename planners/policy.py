@@ -291,7 +291,7 @@ class BODDPPolicy:
             U0, T0 = shift_from.plan.U[j:j + remaining], shift_from.plan.T[j:j + remaining]
         t0 = time.perf_counter()
         barrier = self.options.barrier if shift_from is None else "off"
-        more = {} if shift_from is None or not task.obstacles else carried_multipliers(shift_from.plan, j)
+        more = {} if shift_from is None else carried_multipliers(shift_from.plan, j)   # {} without obstacles
         plan = solve_constrained(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm,
                                  barrier=barrier, **more)  # solve() itself when the task has no obstacles
         self.planning_times.append(time.perf_counter() - t0)
@@ -316,7 +316,7 @@ class BODDPPolicy:
         t0 = time.perf_counter()
         task = self.env.task.remaining(self.env.task.horizon - k, x, target, self._planned(obstacles, x))
         problem, j = Problem(task, self.problem.flow), k - shift_from.offset
-        carried = carried_multipliers(shift_from.plan, j) if task.obstacles else {}
+        carried = carried_multipliers(shift_from.plan, j)
         if carried:
             problem = problem.with_multipliers(carried["multipliers"], carried["penalty"])
         plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options)

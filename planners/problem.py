@@ -100,22 +100,20 @@ class Problem:
         the car with the parabola x ≥ 0.15y² − 0.05, which binds along an arc, Gauss-Newton alone left every
         inner solve at its iteration limit (29,523 iterations in 20 rounds, 34 s, not converged), with it
         347 iterations in 6 rounds, converged at IPOPT's optimum."""
-        M, n = X_steps.shape
-        gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
         if self.state_barrier > 0:
             return self._state_barrier_derivatives(X_steps)
+        M, n = X_steps.shape
+        gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
         rho = self.penalty
         for j, ob in enumerate(self.task.obstacles):   # c = −clearance: a ball's r² − ‖p − center‖², or −g(x)
-            c = -ob.clearance(X_steps)
-            w = np.maximum(0.0, lam[:, j] + rho * c)
-            grad = -ob.gradient(X_steps)
-            gx += w[:, None] * grad
+            clearance, gradient = ob.clearance_and_gradient(X_steps)
+            w = np.maximum(0.0, lam[:, j] - rho * clearance)
+            gx -= w[:, None] * gradient
             on = (w > 0).astype(np.float64)
-            gxx += (rho * on)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
-            if hasattr(ob, "hessian") and np.any(w > 0):
-                active = np.flatnonzero(w > 0)
-                vals, vecs = np.linalg.eigh(-w[active, None, None] * ob.hessian(X_steps[active]))
-                gxx[active] += np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
+            gxx += (rho * on)[:, None, None] * np.einsum("ki,kj->kij", gradient, gradient)
+            active = np.flatnonzero(w > 0)
+            if active.size:
+                gxx[active] += ob.convex_curvature(X_steps[active], w[active])
         return gx, gxx
 
     def _state_barrier_derivatives(self, X_steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -124,14 +122,12 @@ class Problem:
         M, n = X_steps.shape
         gx, gxx = np.zeros((M, n)), np.zeros((M, n, n))
         mu = self.state_barrier
-        for ob in self.task.obstacles:
-            g = np.maximum(ob.clearance(X_steps), 1e-300)
-            grad = ob.gradient(X_steps)
+        for ob in self.task.obstacles:   # −μ log g: ∇ = −μ∇g/g, ∇² = μ∇g∇gᵀ/g² + (μ/g)·∇²c with c = −g
+            g, grad = ob.clearance_and_gradient(X_steps)
+            g = np.maximum(g, 1e-300)
             gx -= (mu / g)[:, None] * grad
             gxx += (mu / g ** 2)[:, None, None] * np.einsum("ki,kj->kij", grad, grad)
-            if hasattr(ob, "hessian"):
-                vals, vecs = np.linalg.eigh(-(mu / g)[:, None, None] * ob.hessian(X_steps))
-                gxx += np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, 0.0), vecs)
+            gxx += ob.convex_curvature(X_steps, mu / g)
         return gx, gxx
 
     def for_warm_start(self, w_e1: float, w_f1: float) -> "Problem":

@@ -60,12 +60,12 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
         previous = None
     warm = env.model.name == "quadcopter" and previous is None
     barrier = "auto" if previous is None else "off"
-    more = carried_multipliers(previous, 1) if sub.obstacles and U0 is not None else {}
+    more = carried_multipliers(previous, 1)   # {} without a previous constrained plan
     plan = solve_constrained(problem, U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
                              **more)   # solve() itself when the task has no obstacles
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
-    at_bound = (action != raw) | (action <= env._low) | (action >= env._high)   # the action does not move there
+    at_bound = (action <= env._low) | (action >= env._high)   # clipped or on the bound: the action does not move
     gains = np.where(at_bound[:, None], 0.0, plan.K[0])
     return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged, gains), plan
 
@@ -160,7 +160,6 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     """
     import torch
 
-    from bo_ddp_gym.envs.batch import observation_state_jacobian
     from planners.rl.evaluate import evaluate_run
     from planners.rl.setup import load_hyperparams, make_vec_env
     from planners.rl.train import _build_model, fit_policy
@@ -181,16 +180,14 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     env_kwargs_eval = {k: v for k, v in kwargs.items() if k != "randomize_start"}
     venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
     model = _build_model(algo, venv, hp, seed, None)
-    probe = _probe_env(env_id, env_kwargs_eval)   # ∂ observation / ∂ x for the gain supervision
-    L = probe.layouts
-    state_jacobian = observation_state_jacobian(probe.task.n, None if L is None else L.indices,
-                                                0 if L is None else len(L.nominal_radii))
     config = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
               "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
+    state_jacobian = None
     if gain_weight:
         config["gain_weight"] = float(gain_weight)
+        state_jacobian = _state_jacobian(env_id, env_kwargs_eval)   # ∂ observation / ∂ x
     keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
             "executed_actions", "rewards", "terminals", "next_observations", "gains", "gains_normalized")
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
@@ -258,12 +255,17 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     return result
 
 
-def _probe_env(env_id: str, env_kwargs: dict):
+def _state_jacobian(env_id: str, env_kwargs: dict) -> np.ndarray:
+    """∂ observation / ∂ x of the env's observations (for the gain supervision)."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
+    from bo_ddp_gym.envs.batch import observation_state_jacobian
 
-    return gym.make(env_id, **env_kwargs).unwrapped
+    env = gym.make(env_id, **env_kwargs).unwrapped
+    L = env.layouts
+    return observation_state_jacobian(env.task.n, None if L is None else L.indices,
+                                      0 if L is None else len(L.nominal_radii))
 
 
 def _save_round_state(out: Path, config: dict, model, data: dict, history: list, r: int, expert_s: float,

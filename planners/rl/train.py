@@ -214,8 +214,8 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
     (network, per-epoch last-batch losses). Used by BC and by every DAgger round.
 
     Gain supervision (Sobolev training): with gains G (M, m+1, n) — the expert's ∂a_norm/∂x per sample, NaN
-    where unknown — and state_jacobian S = ∂obs/∂x (d, n), the loss adds gain_weight × the mean squared
-    error of the policy's directional derivative along one random state direction v per sample and step,
+    where unknown — and state_jacobian S = ∂obs/∂x (d, n), the loss adds gain_weight × the mean Huber loss
+    (δ = 1: the largest gains, ~400 at the car's last steps, do not dominate) of the policy's directional derivative along one random state direction v per sample and step,
     (π(o + εw) − π(o − εw))/2ε with w = D·S·v (D the observation normalization), against G·v; v ~ N(0, σ_x²)
     with σ_x the states' spread in the data, so that w is of unit scale (a stochastic projection of the
     Jacobian match, as in Czarnecki et al. 2017: two extra forward passes per batch, not n)."""
