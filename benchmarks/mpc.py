@@ -28,6 +28,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
+import re  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -47,14 +48,20 @@ TARGET_J_GAP = 0.01
 
 
 def make_policy(env, contender: str):
-    """The BODDPPolicy of a contender name ('full' or 'rti-K')."""
+    """The BODDPPolicy of a contender name: 'full', 'rti-K' (K iterations per re-plan), 'rti-K@Dms' (at
+    most K iterations within a deadline of D ms per re-plan) or 'rti-K@Fx' (a deadline of F × the system's
+    p90 target, TARGET_P90_MS)."""
     from planners.policy import BODDPPolicy
 
     if contender == "full":
         return BODDPPolicy(env, mode="mpc")
-    if contender.startswith("rti-"):
-        return BODDPPolicy(env, mode="mpc", real_time=True, mpc_max_iter=int(contender[4:]))
-    raise ValueError(f"contender must be 'full' or 'rti-K', got {contender!r}")
+    match = re.fullmatch(r"rti-(\d+)(?:@(\d+(?:\.\d*)?)(ms|x))?", contender)
+    if match is None:
+        raise ValueError(f"contender must be 'full', 'rti-K', 'rti-K@Dms' or 'rti-K@Fx', got {contender!r}")
+    budget = None if match[2] is None else float(match[2])
+    if match[3] == "x":
+        budget *= TARGET_P90_MS[env.spec.id]
+    return BODDPPolicy(env, mode="mpc", real_time=True, mpc_max_iter=int(match[1]), mpc_time_budget_ms=budget)
 
 
 def paired_gap(J: np.ndarray, J_ref: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:

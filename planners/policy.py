@@ -111,7 +111,9 @@ class BODDPPolicy:
       records each solve. real_time=True makes each re-plan a real-time iteration
       (planners.realtime.real_time_iteration: the shifted plan and its gains, `mpc_max_iter` iterations,
       default 1, μ carried from plan to plan); the default (False) solves every re-plan to convergence
-      within mpc_max_iter (default 20) iterations.
+      within mpc_max_iter (default 20) iterations. mpc_time_budget_ms (real_time only): a deadline per
+      re-plan, counted from the observation (building the re-plan's task included): iterations continue,
+      up to mpc_max_iter, while the next one is expected to end inside it (at least one always runs).
 
     env: a bo_ddp_gym env (possibly wrapped), a Gymnasium vector env or an SB3 VecEnv of them (all with the
     same task). Actions are float64 in the action space of that env (of each env index), inside its box.
@@ -127,7 +129,7 @@ class BODDPPolicy:
 
     def __init__(self, env, mode: str = "feedback", options: SolverOptions | None = None, warm_start: bool | None = None,
                  mpc_max_iter: int | None = None, exact_state: bool = True, real_time: bool = False,
-                 obstacle_margin: float = 0.0) -> None:
+                 obstacle_margin: float = 0.0, mpc_time_budget_ms: float | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (isinstance(obstacle_margin, (int, float, np.floating)) and np.isfinite(obstacle_margin)
@@ -136,6 +138,13 @@ class BODDPPolicy:
         self.obstacle_margin = float(obstacle_margin)
         if not isinstance(real_time, (bool, np.bool_)):
             raise TypeError(f"real_time must be True or False, got {real_time!r}")
+        if mpc_time_budget_ms is not None:
+            if not real_time:
+                raise ValueError("mpc_time_budget_ms needs real_time=True (a full-solve re-plan has no deadline)")
+            if (isinstance(mpc_time_budget_ms, bool) or not isinstance(mpc_time_budget_ms, (int, float, np.floating))
+                    or not (np.isfinite(mpc_time_budget_ms) and mpc_time_budget_ms > 0)):
+                raise ValueError(f"mpc_time_budget_ms must be a finite number > 0, got {mpc_time_budget_ms!r}")
+        self.mpc_time_budget_ms = None if mpc_time_budget_ms is None else float(mpc_time_budget_ms)
         if mpc_max_iter is None:
             mpc_max_iter = 1 if real_time else 20
         if isinstance(mpc_max_iter, bool) or not isinstance(mpc_max_iter, (int, np.integer)) or mpc_max_iter < 1:
@@ -319,7 +328,10 @@ class BODDPPolicy:
         carried = carried_multipliers(shift_from.plan, j)
         if carried:
             problem = problem.with_multipliers(carried["multipliers"], carried["penalty"])
-        plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options)
+        budget = None
+        if self.mpc_time_budget_ms is not None:   # what is left of the deadline after building the task
+            budget = max(1e-3 * self.mpc_time_budget_ms - (time.perf_counter() - t0), 1e-9)
+        plan = real_time_iteration(problem, shift_from.plan, j, max_iter, self.options, time_budget_s=budget)
         self.planning_times.append(time.perf_counter() - t0)
         return plan
 

@@ -21,7 +21,11 @@ convergence the re-plan takes one (or a few) BO-DDP iterations from it:
    SolverOptions.tol_fun·|J| (the shifted plan was already optimal), ends a line search once the step's
    expected reduction falls below that tolerance (at w_t/w_e = ∞ a plan at its optimum otherwise tried all
    11 step sizes at every re-plan) and never runs the work a re-plan does
-   not read (the KKT residual, the final-gain pass, multi-starts, interior-point stages).
+   not read (the KKT residual, the final-gain pass, multi-starts, interior-point stages);
+4. optionally it works to a deadline (time_budget_s) instead of a fixed count: more iterations where they
+   are cheap (a short remaining horizon), as many as fit where they are not. At w_t/w_e = ∞ under noise
+   one iteration per re-plan leaves the quadcopter's closed-loop J ~30 % above the full-solve MPC's
+   (benchmarks/mpc.py), because the corrections a minimum-time plan needs near its end take several.
 
 The gains returned are those of the last backward pass, computed about the nominal before its accepted
 step (one iteration old, as in any RTI scheme); the policy uses them only to warm-start the next re-plan.
@@ -93,7 +97,8 @@ def _line_search(problem: Problem, backend: str):
 
 
 def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1, iterations: int = 1,
-                        options: SolverOptions | None = None, feedback: bool = True) -> SolveResult:
+                        options: SolverOptions | None = None, feedback: bool = True,
+                        time_budget_s: float | None = None) -> SolveResult:
     """A re-plan of `problem` (its x_start is the new state, its horizon the steps left) from `previous`
     shifted by `shift` steps: at most `iterations` BO-DDP iterations (module docstring).
 
@@ -103,10 +108,20 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     steps the shifted plan has left. feedback=False warm-starts with the shifted controls
     alone (the open-loop shift; for the measurements of docs/mpc.md). Returns a SolveResult whose
     `iterations` counts the backward passes taken, `converged` says the expected reduction fell below
-    options.tol_fun·|J| and `mu` is the μ of its last successful backward pass; `history` is empty."""
+    options.tol_fun·|J| and `mu` is the μ of its last successful backward pass; `history` is empty.
+
+    time_budget_s (optional, > 0): a deadline for the re-plan, counted from the call. The first iteration
+    always runs; a further one starts only if the time spent so far plus the longest iteration of this
+    re-plan fits in the budget (the reason then says "time budget"). A deadline makes the number of
+    iterations depend on the machine's speed, so runs with one are not bit-for-bit reproducible; `iterations`
+    stays the cap."""
     opt = options or SolverOptions()
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if time_budget_s is not None and not (isinstance(time_budget_s, (int, float, np.floating))
+                                          and not isinstance(time_budget_s, bool) and time_budget_s > 0
+                                          and math.isfinite(time_budget_s)):
+        raise ValueError(f"time_budget_s must be a finite number of seconds > 0 or None, got {time_budget_s!r}")
     if problem.barrier > 0 or problem.warm_start:
         raise ValueError("real_time_iteration re-plans eq. (9) itself: got a barrier or warm-start problem")
     task, flow = problem.task, problem.flow
@@ -121,7 +136,13 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     k_ff, K_fb = np.zeros((N, m + 1)), previous.K[shift:]
     dmu, mu_ok = 1.0, math.nan
     converged, reason, done = False, "iteration limit (real-time iteration)", 0
+    longest = 0.0   # the longest iteration so far [s]: what the next one is expected to take at most
     for done in range(1, iterations + 1):
+        began = time.perf_counter()
+        if done > 1 and time_budget_s is not None and began - start + longest > time_budget_s:
+            done -= 1
+            reason = f"time budget {1e3 * time_budget_s:g} ms (real-time iteration)"
+            break
         _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
         lz, lzz = problem.stage_derivatives(U, T, X)
         Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
@@ -158,6 +179,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
             mu, dmu = lower_mu(mu, dmu, opt)
         else:
             mu, dmu = raise_mu(mu, dmu, opt)
+        longest = max(longest, time.perf_counter() - began)
     d = X[-1] - task.x_target
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged, reason=reason,

@@ -91,6 +91,30 @@ def test_mu_is_carried_from_plan_to_plan(car_plan):
     assert math.isfinite(plan.mu)  # solve() records the μ its iterations ended with
 
 
+def test_a_time_budget_stops_between_iterations_and_never_changes_what_they_compute(car_plan, monkeypatch):
+    import planners.realtime as realtime
+
+    problem, plan = car_plan
+    p = _replan_problem(problem, plan.X[10] + np.array([0.1, -0.08, 0.06, 0.04]), 10)
+    free = real_time_iteration(p, plan, 10, 4)
+    assert free.iterations == 4 and not free.converged  # four iterations do not reach the optimum here
+    # a clock that advances 1 s per reading: each iteration "takes" ≥ 1 s, so a budget of n + 0.5 s fits
+    # the iterations that can end inside it, and the iterate after k iterations is the budget-free one's
+    clock = iter(range(10 ** 6))
+    monkeypatch.setattr(realtime.time, "perf_counter", lambda: float(next(clock)))
+    capped = {b: real_time_iteration(p, plan, 10, 4, time_budget_s=b) for b in (0.5, 3.5, 4.5, 1e6)}
+    monkeypatch.undo()
+    assert capped[1e6].iterations == 4 and capped[1e6].cost == free.cost
+    assert capped[0.5].iterations == 1 and "time budget 500 ms" in capped[0.5].reason  # the first always runs
+    assert capped[0.5].cost == real_time_iteration(p, plan, 10, 1).cost
+    assert capped[3.5].iterations == 1   # a second iteration could start in time but not end in it
+    k = capped[4.5].iterations
+    assert 1 < k < 4 and capped[4.5].cost == real_time_iteration(p, plan, 10, k).cost
+    for bad in (0, -1.0, math.inf, math.nan, True, "1"):
+        with pytest.raises(ValueError, match="time_budget_s must be a finite number of seconds > 0"):
+            real_time_iteration(p, plan, 10, 1, time_budget_s=bad)
+
+
 def test_bad_arguments_are_named(car_plan):
     problem, plan = car_plan
     p = _replan_problem(problem, plan.X[1], 1)
@@ -124,6 +148,44 @@ def test_real_time_must_be_a_bool():
     env = gym.make("BODDP-Car-v0")
     with pytest.raises(TypeError, match="real_time must be True or False"):
         BODDPPolicy(env, mode="mpc", real_time="yes")
+
+
+def test_the_policy_passes_what_is_left_of_its_deadline_to_the_iterations(monkeypatch):
+    import planners.policy as policy_module
+
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, noise=0.01)
+    budgets = []
+
+    def recording(*args, time_budget_s=None, **kwargs):
+        budgets.append(time_budget_s)
+        return real_time_iteration(*args, **kwargs)
+
+    monkeypatch.setattr(policy_module, "real_time_iteration", recording)
+    rollout(env, BODDPPolicy(env, mode="mpc", real_time=True, mpc_max_iter=3, mpc_time_budget_ms=5.0), seed=0)
+    assert len(budgets) == 99 and all(0 < b < 5e-3 for b in budgets)  # the task's construction is counted
+    budgets.clear()
+    rollout(env, BODDPPolicy(env, mode="mpc", real_time=True, mpc_max_iter=3), seed=0)
+    assert budgets == [None] * 99
+    with pytest.raises(ValueError, match="mpc_time_budget_ms needs real_time=True"):
+        BODDPPolicy(env, mode="mpc", mpc_time_budget_ms=1.0)
+    for bad in (0.0, -2, math.inf, True):
+        with pytest.raises(ValueError, match="mpc_time_budget_ms must be a finite number > 0"):
+            BODDPPolicy(env, mode="mpc", real_time=True, mpc_time_budget_ms=bad)
+
+
+def test_benchmark_contender_names_parse_to_policies():
+    from benchmarks.mpc import make_policy
+
+    env = gym.make("BODDP-Car-v0")
+    settings = {c: (p.real_time, p.mpc_max_iter, p.mpc_time_budget_ms)
+                for c in ("full", "rti-1", "rti-20@0.8ms", "rti-20@0.8x")
+                for p in [make_policy(env, c)]}
+    assert settings == {"full": (False, 20, None), "rti-1": (True, 1, None), "rti-20@0.8ms": (True, 20, 0.8),
+                        "rti-20@0.8x": (True, 20, 0.8)}  # 0.8 × the car's 1 ms target
+    quad = make_policy(gym.make("BODDP-Quadcopter-v0"), "rti-20@0.8x")
+    assert quad.mpc_time_budget_ms == pytest.approx(4.0)
+    with pytest.raises(ValueError, match="contender must be"):
+        make_policy(env, "rti-2@fast")
 
 
 def test_the_mpc_benchmark_writes_times_gaps_and_a_profile(tmp_path):
