@@ -1,6 +1,6 @@
 """Receding-horizon BO-DDP: re-plan time and closed-loop J of the full-solve MPC against real-time iterations (issue 16).
 
-    python benchmarks/mpc.py [--seeds 10] [--contenders full rti-1 rti-2] [--out results/mpc]
+    python benchmarks/mpc.py [--seeds 20] [--contenders full rti-1 rti-3 rti-20@0.8x] [--out results/mpc]
 
 Cases: the car at w_t/w_e ∈ {1, ∞}, the quadcopter at {199, ∞}, process noise σ ∈ {0, 0.01}; the paper's
 start, one episode at σ = 0 (it is deterministic) and --seeds episodes at σ = 0.01 (noise seeds 0 …,
@@ -9,7 +9,9 @@ one cold plan at step 0:
 
 - full: every re-plan solved by planners.solver.solve from the shifted plan, at most 20 iterations
   (mpc_max_iter's default: the MPC this benchmark measures against);
-- rti-K: planners.realtime.real_time_iteration, at most K iterations per re-plan (real_time=True).
+- rti-K: planners.realtime.real_time_iteration, at most K iterations per re-plan (real_time=True);
+- rti-K@Dms / rti-K@Fx: at most K iterations within a deadline per re-plan (mpc_time_budget_ms) of D ms, or
+  of F × the system's p90 target (rti-20@0.8x: 0.8 ms for the car, 4 ms for the quadcopter).
 
 Re-plan times are the policy's planning_times of steps 1 … N−1 (never the cold plan at step 0), pooled over the episodes
 of a case (median, p90, max); closed-loop J is the episode's −return, and the gap of a contender is its
@@ -42,7 +44,7 @@ if str(ROOT) not in sys.path:
 CASES = [("BODDP-Car-v0", 1.0), ("BODDP-Car-v0", math.inf), ("BODDP-Quadcopter-v0", 199.0),
          ("BODDP-Quadcopter-v0", math.inf)]
 NOISES = [0.0, 0.01]
-CONTENDERS = ["full", "rti-1", "rti-2"]
+CONTENDERS = ["full", "rti-1", "rti-3", "rti-20@0.8x"]
 TARGET_P90_MS = {"BODDP-Car-v0": 1.0, "BODDP-Quadcopter-v0": 5.0}   # issue 16
 TARGET_J_GAP = 0.01
 
@@ -220,7 +222,8 @@ def write(result: dict, out: Path) -> None:
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10, help="noise seeds per case at σ = 0.01")
+    parser.add_argument("--seeds", type=int, default=20, help="noise seeds per case at σ = 0.01 (closed-loop J at "
+                        "w_t/w_e = ∞ is heavy-tailed: 10 seeds left ±15-20 % intervals)")
     parser.add_argument("--contenders", nargs="+", default=CONTENDERS, help="'full' first, then rti-K entries")
     parser.add_argument("--quick", action="store_true", help="the car at w_t/w_e = 1 only (what the tests run)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "mpc")

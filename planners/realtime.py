@@ -52,22 +52,32 @@ def shifted(plan: SolveResult, shift: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, feedback: bool = True,
                        backend: str = "auto") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(X, U, T) a re-plan starts its iterations from: the closed-loop rollout of `previous`'s plan shifted by
-    `shift` steps from problem.task.x_start with its gains, û_k = [ū_k, τ̄_k] + K_k·(x_k − x̄_k) clipped to
-    the box and rule (11) applied (feedback=True; the open-loop shift if that rollout is not finite), or
-    the shifted controls replayed open loop (feedback=False)."""
+    """(X, U, T) a re-plan starts its iterations from: with feedback=True the better (lower J of eq. (9)) of
+    the closed-loop rollout of `previous`'s plan shifted by `shift` steps from problem.task.x_start with its
+    gains, û_k = [ū_k, τ̄_k] + K_k·(x_k − x̄_k) clipped to the box and rule (11) applied, and the shifted
+    controls replayed open loop; with feedback=False the open-loop replay alone.
+
+    Why both: the gains correct a disturbance to first order, but they are one iteration old, and far from
+    their nominal a gain on τ can send the rollout somewhere much worse (measured: car, w_t/w_e = 1,
+    σ = 0.01, noise seed 17 — the closed-loop nominal at 23 steps left cost 2,099 against ~1.8, and one
+    iteration per re-plan never recovered: episode J 32.9 against 7.7). Comparing costs one more rollout."""
     task, flow = problem.task, problem.flow
     X0, U0, T0, K0 = shifted(previous, shift)
     N, m = len(T0), task.m
     if N != task.horizon:
         raise ValueError(f"the problem has {task.horizon} steps but the plan shifted by {shift} has {N} left")
-    if feedback:
-        _, run_forward = _passes(backend, flow)
-        X, U, T = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), K0, 0.0, task.u_lower,
-                              task.u_upper, np.zeros(N), np.full(N, task.tau_max), task.tau_min)
-        if np.all(np.isfinite(X)):
-            return X, U, T
-    return flow.rollout(task.x_start, U0, T0), U0.copy(), T0.copy()
+    _, run_forward = _passes(backend, flow)
+    args = (task.u_lower, task.u_upper, np.zeros(N), np.full(N, task.tau_max), task.tau_min)
+    replay = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), np.zeros_like(K0), 0.0, *args)
+    if not feedback:
+        return replay
+    closed = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), K0, 0.0, *args)
+    if not np.all(np.isfinite(closed[0])):
+        return replay
+    if not np.all(np.isfinite(replay[0])):
+        return closed
+    cost = _line_search(problem, backend)[0]
+    return closed if cost(*closed) <= cost(*replay) else replay
 
 
 def _line_search(problem: Problem, backend: str):

@@ -67,6 +67,28 @@ def test_the_feedback_warm_start_corrects_a_disturbance_to_first_order(car_plan)
     assert closed - optimum < 0.2 * (open_ - optimum)  # first order: the gap shrinks by far more than half
 
 
+def test_the_warm_start_falls_back_to_the_open_loop_replay_when_the_gains_make_it_worse(car_plan):
+    problem, plan = car_plan
+    x = plan.X[10] + np.array([0.02, -0.02, 0.01, 0.01])
+    p = _replan_problem(problem, x, 10)
+    replay = warm_start_nominal(p, plan, 10, feedback=False)
+    wild = dataclasses.replace(plan, K=plan.K * 50.0)   # gains far from their nominal's: a worse closed loop
+    closed_wild = warm_start_nominal(p, dataclasses.replace(wild, K=wild.K), 10, feedback=True)
+    for a, b in zip(closed_wild, replay):
+        np.testing.assert_array_equal(a, b)
+    good = warm_start_nominal(p, plan, 10, feedback=True)
+    assert problem.cost(*good) < problem.cost(*replay)   # with the plan's own gains the closed loop is kept
+
+
+def test_one_real_time_iteration_per_replan_survives_the_noise_draw_that_once_derailed_it():
+    # car, w_t/w_e = 1, σ = 0.01, noise seed 17: the closed-loop warm start at 23 steps left cost 2,099 (not
+    # ~1.8) and the episode ended at J 32.9 before the warm start fell back to the open-loop replay
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, noise=0.01)
+    J_full = -rollout(env, BODDPPolicy(env, mode="mpc"), seed=17).episode_return
+    J_rti = -rollout(env, BODDPPolicy(env, mode="mpc", real_time=True), seed=17).episode_return
+    assert J_rti < 1.05 * J_full, (J_rti, J_full)
+
+
 def test_the_compiled_and_numpy_passes_give_the_same_real_time_plan(car_plan):
     problem, plan = car_plan
     x = plan.X[5] + 0.01
