@@ -12,7 +12,6 @@ from planners.solver import solve
 
 def pass_inputs(problem, rng):
     task = problem.task
-    N = task.horizon
     # a realistic nominal: a few iterations in, with some steps at τ = 0 and some controls at bounds
     start = solve(problem, max_iter=8, backend="numpy", warm_start=problem.task.model.name == "quadcopter", tau_starts=())
     U = np.clip(start.U + rng.normal(size=start.U.shape) * 0.1 * (task.u_upper - task.u_lower), task.u_lower,

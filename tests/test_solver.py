@@ -435,7 +435,7 @@ def test_interior_point_fallback_rescues_a_stalled_box_qp_solve():
     off, auto = solve(problem, barrier="off", max_iter=500, tau_starts=()), solve(problem, max_iter=500, tau_starts=())
     assert not off.converged and auto.stages
     assert auto.cost < off.cost * (1 - 1e-3)  # box-QP alone stalls 4e-3 above IPOPT's 23.155; auto is at 4e-5
-    casadi = pytest.importorskip("casadi", reason="the `nlp` extra is not installed")  # noqa: F841
+    pytest.importorskip("casadi", reason="the `nlp` extra is not installed")
     from planners.nlp import solve_nlp
 
     nlp = min((solve_nlp(problem.task), solve_nlp(problem.task, U0=auto.U, T0=auto.T)), key=lambda r: r.cost)
