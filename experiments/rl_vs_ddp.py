@@ -200,6 +200,17 @@ def plan(jobs: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def missing_runs(jobs: list[dict]) -> str:
+    """A Markdown note of the runs a partial table lacks, by cell and contender (with their seeds)."""
+    cells: dict = {}
+    for j in jobs:
+        cells.setdefault((j["system"], _ratio_name(j["ratio"]), j["contender"]), []).append(j["seed"])
+    parts = [f"{system} {ratio} {contender} (seeds {', '.join(map(str, seeds))})"
+             for (system, ratio, contender), seeds in cells.items()]
+    return (f"Not finished yet, so not in the table ({len(jobs)} runs, ~{sum(map(cpu_hours, jobs)):.0f} CPU-hours "
+            "estimated): " + "; ".join(parts) + ".\n")
+
+
 def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
     if backend == "ray":
         try:
@@ -372,6 +383,8 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--ppo-steps", type=int, default=None, help="default: 5M in the headline cells, 1M elsewhere")
     parser.add_argument("--off-policy-steps", type=int, default=None, help="SAC, TD3, BC-seeded SAC (default 200k)")
     parser.add_argument("--plan", action="store_true", help="only print the runs and their estimated CPU-hours")
+    parser.add_argument("--summarize", action="store_true",
+                        help="only tabulate the runs that have finished (the rest are listed as missing)")
     parser.add_argument("--out", type=Path, default=Path("results/compare"),
                         help="the sweep's directory (results/rl holds the first, short-budget comparison)")
     args = parser.parse_args(argv)
@@ -383,8 +396,17 @@ def main(argv=None) -> list[dict]:
         return []
     t0 = time.perf_counter()
     print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)
-    records = run_all(jobs, args.backend, args.workers)
+    missing = [j for j in jobs if not _done(j)] if args.summarize else []
+    if args.summarize:
+        jobs = [j for j in jobs if _done(j)]
+        if not jobs:
+            raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
+        records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
+    else:
+        records = run_all(jobs, args.backend, args.workers)
     rows, md = table(records, reps=200 if args.quick else 2000)
+    if missing:
+        md += "\n" + missing_runs(missing)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)

@@ -67,6 +67,13 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     stamp = {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
     rl_vs_ddp.main(args)  # finished runs are skipped, not redone
     assert stamp == {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
+    # a partial sweep's table: the finished runs only, the rest named
+    (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").unlink()
+    partial = rl_vs_ddp.main(args + ["--summarize"])
+    assert {r["contender"] for r in partial} == set(rl_vs_ddp.CONTENDERS) - {"ppo"}
+    assert "Not finished yet, so not in the table (1 runs" in (tmp_path / "comparison.md").read_text()
+    assert "car 1 ppo (seeds 0)" in (tmp_path / "comparison.md").read_text()
+    assert not (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").exists()  # nothing was trained
     plan = rl_vs_ddp.plan(rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
         systems=["car"], contenders=None, seeds=None, quick=False, ppo_steps=None, off_policy_steps=None, out=tmp_path,
         ratios=None)))
