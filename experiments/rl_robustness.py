@@ -8,6 +8,13 @@ experiments/robustness.py). Every contender sees the
 same evaluation seeds (common random numbers); learned policies are evaluated per training seed and
 pooled. Writes rl_robustness.json/.md and rl_robustness.png into --out.
 python experiments/rl_robustness.py [--quick] [--system car] [--ratio 1] [--seeds 5] [--out results/rl_robustness]
+python experiments/rl_robustness.py --runs results/compare [--dagger-runs results/dagger] --system car --ratio 1
+
+--runs DIR evaluates the learners the comparison sweep trained (DIR/<system>/<ratio>/<learner>/seed_*, the
+finished runs only: eval.json and the weights present) instead of training short ones; --dagger-runs DIR
+takes DAgger's from the DAgger study (DIR/<system>-<ratio>/seed_*, those with final_eval.json) where the
+sweep has none. A learner without a finished run is left out and named in the table's note. Each row
+carries the inference time per step (a learner's forward pass; a planner's planning spread over the steps).
 """
 from __future__ import annotations
 
@@ -48,6 +55,24 @@ def train_jobs(args) -> list[dict]:
     return jobs
 
 
+def trained_runs(args) -> dict[str, list[str]]:
+    """learner → the finished run directories of --runs (and --dagger-runs) for the cell (module docstring)."""
+    ratio = rl_vs_ddp._ratio_name(args.ratio)
+    found = {}
+    for name in LEARNERS:
+        cell = args.runs / args.system / ratio / name
+        dirs = sorted(d for d in cell.glob("seed_*") if (d / "eval.json").exists() and _weights(d))
+        if not dirs and name == "dagger" and args.dagger_runs is not None:
+            study = args.dagger_runs / f"{args.system}-{ratio}"
+            dirs = sorted(d for d in study.glob("seed_*") if (d / "final_eval.json").exists() and _weights(d))
+        found[name] = [str(d) for d in dirs]
+    return found
+
+
+def _weights(run_dir: Path) -> bool:
+    return (run_dir / "model.zip").exists() or (run_dir / "policy.pt").exists()
+
+
 def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int], tol: float, mpc_iter: int) -> dict:
     import gymnasium as gym
 
@@ -60,7 +85,8 @@ def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int],
     policy = BODDPPolicy(env, mode=mode, mpc_max_iter=mpc_iter)
     t0 = time.perf_counter()
     trajs = [rollout(env, policy, seed=s) for s in seeds]
-    keys = ("return_mean", "return_std", "terminal_error_mean", "terminal_error_std", "success_rate", "episodes")
+    keys = ("return_mean", "return_std", "terminal_error_mean", "terminal_error_std", "success_rate", "episodes",
+            "inference_ms_per_step")
     stats = summarize(trajs, tol)
     return {k: stats[k] for k in keys} | {"wall_s": time.perf_counter() - t0}
 
@@ -76,32 +102,41 @@ def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol
             "return_std_over_training_seeds": float(np.std([r["return_mean"] for r in per_seed])),
             "terminal_error_mean": float(np.mean([r["terminal_error_mean"] for r in per_seed])),
             "terminal_error_std": float(np.std([r["terminal_error_mean"] for r in per_seed])),
-            "success_rate": float(np.mean([r["success_rate"] for r in per_seed])), "episodes": int(R.size)}
+            "success_rate": float(np.mean([r["success_rate"] for r in per_seed])), "episodes": int(R.size),
+            "training_seeds": len(run_dirs),
+            "inference_ms_per_step": float(np.mean([r["inference_ms_per_step"] for r in per_seed]))}
 
 
 def run(args) -> list[dict]:
     from planners.rollouts import progress
 
-    jobs = train_jobs(args)
-    print(f"training {len(jobs)} learner runs (finished ones are skipped)")
-    if args.workers > 1:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            list(pool.map(rl_vs_ddp.run_one, jobs))
+    if args.runs is not None:
+        runs = trained_runs(args)
+        args.missing = [name for name, dirs in runs.items() if not dirs]
+        print("trained runs: " + ", ".join(f"{name} {len(dirs)}" for name, dirs in runs.items()))
     else:
-        for j in jobs:
-            rl_vs_ddp.run_one(j)
+        jobs = train_jobs(args)
+        print(f"training {len(jobs)} learner runs (finished ones are skipped)")
+        if args.workers > 1:
+            with ProcessPoolExecutor(max_workers=args.workers) as pool:
+                list(pool.map(rl_vs_ddp.run_one, jobs))
+        else:
+            for j in jobs:
+                rl_vs_ddp.run_one(j)
+        runs = {name: [j["dir"] for j in jobs if j["contender"] == name] for name in LEARNERS}
+        args.missing = []
+    learners = tuple(name for name in LEARNERS if runs[name])
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
     seeds = list(range(EVAL_SEED, EVAL_SEED + args.episodes))
     rows, todo = [], plants(args.quick, args.system)
-    total, done = len(todo) * (len(PLANNERS) + len(LEARNERS)), 0
+    total, done = len(todo) * (len(PLANNERS) + len(learners)), 0
     for plant_name, plant_kw in todo:
-        for name in PLANNERS + LEARNERS:
+        for name in PLANNERS + learners:
             if name in PLANNERS:
                 res = evaluate_planner(name.split("-", 2)[2], env_id, base | plant_kw, seeds, args.tol, args.mpc_iter)
             else:
-                dirs = [j["dir"] for j in jobs if j["contender"] == name]
-                res = evaluate_learner(dirs, plant_kw, seeds, args.tol)
+                res = evaluate_learner(runs[name], plant_kw, seeds, args.tol)
             rows.append({"system": args.system, "ratio": args.ratio, "plant": plant_name, "contender": name, **res})
             done += 1
             progress(done, total, "rl robustness")
@@ -115,18 +150,21 @@ def write(rows: list[dict], args) -> None:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "rl_robustness.json").write_text(json.dumps(rows, indent=2))
-    lines = [f"| plant | contender | return (mean ± std) | J / J_feedback − 1 | terminal error | success (< {args.tol:g}) |",
-             "|---|---|---|---|---|---|"]
+    lines = [f"| plant | contender | return (mean ± std) | J / J_feedback − 1 | terminal error | success (< {args.tol:g}) "
+             "| inference ms/step |", "|---|---|---|---|---|---|---:|"]
     for r in rows:
-        lines.append(f"| {r['plant']} | {r['contender']} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
+        seeds = f" ({r['training_seeds']} seeds)" if "training_seeds" in r else ""
+        lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
                      f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
-                     f"{100 * r['success_rate']:.0f}% |")
+                     f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
+    if getattr(args, "missing", None):
+        lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(args.missing) + "."]
     (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
     from planners.plotting import pyplot, save_figure
 
     plt = pyplot()
     plant_names = list(dict.fromkeys(r["plant"] for r in rows))
-    names = PLANNERS + LEARNERS
+    names = list(dict.fromkeys(r["contender"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
     width = 0.8 / len(names)
     for i, name in enumerate(names):
@@ -159,7 +197,13 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="N = 30, one seed, two episodes, two noise levels")
     parser.add_argument("--out", type=Path, default=Path("results/rl_robustness"))
+    parser.add_argument("--runs", type=Path, default=None,
+                        help="evaluate the comparison sweep's finished learners from this directory (no training)")
+    parser.add_argument("--dagger-runs", type=Path, default=None,
+                        help="with --runs: DAgger runs of experiments/dagger_study.py where the sweep has none")
     args = parser.parse_args(argv)
+    if args.dagger_runs is not None and args.runs is None:
+        parser.error("--dagger-runs needs --runs")
     if math.isnan(args.ratio) or args.ratio < 0:
         parser.error(f"--ratio must be >= 0, got {args.ratio}")
     if args.quick:

@@ -107,6 +107,25 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
     mismatch = [kw["plant"] for _, kw in rl_robustness.plants(False, "quadcopter") if "plant" in kw]
     assert {"mass": 0.468 * 1.05} in mismatch and not any("plant" in kw for _, kw in rl_robustness.plants(False, "car"))
+    assert all(r["inference_ms_per_step"] > 0 for r in rows)
+    # --runs: the same learners evaluated from their run directories, nothing trained; a learner without a
+    # finished run is named; --dagger-runs supplies DAgger's from a DAgger-study layout
+    import shutil
+
+    cell = tmp_path / "car" / "1"
+    study = tmp_path / "study" / "car-1" / "seed_0"
+    shutil.copytree(cell / "dagger" / "seed_0", study)
+    (study / "final_eval.json").write_text("{}")
+    shutil.rmtree(cell / "dagger")
+    (cell / "bc" / "seed_0" / "eval.json").unlink()
+    again = rl_robustness.main(["--quick", "--out", str(tmp_path / "again"), "--runs", str(tmp_path),
+                                "--dagger-runs", str(tmp_path / "study")])
+    assert {r["contender"] for r in again} == set(rl_robustness.PLANNERS) | {"ppo", "dagger"}
+    before = {(r["plant"], r["contender"]): r["return_mean"] for r in rows}
+    assert all(r["return_mean"] == pytest.approx(before[r["plant"], r["contender"]], rel=1e-9) for r in again)
+    assert "not in the table: bc." in (tmp_path / "again" / "rl_robustness.md").read_text()
+    with pytest.raises(SystemExit):
+        rl_robustness.main(["--quick", "--dagger-runs", str(tmp_path)])
 
 
 def test_rl_zoo3_conf_files_are_generated_from_the_project_hyperparameters():
