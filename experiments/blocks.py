@@ -192,6 +192,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "zoo-variants": lambda r: _md(r / "zoo" / "variants.md"),
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
+    "rl-throughput": lambda r: _md(r / "rl_throughput" / "rl_throughput.md"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),

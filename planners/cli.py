@@ -405,6 +405,11 @@ def _build(args) -> int:
     return 0
 
 
+# planners.rl.setup.TRAINABLE and the imitation learners, spelled out here so that the CLI loads without the
+# `rl` extra (tests/test_rl.py checks that the two agree)
+TRAIN_ALGOS = ("ppo", "sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc", "bc", "dagger")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bo-ddp", description="BO-DDP: energy/time-optimal planning with τ as a control",
                                      epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -461,7 +466,8 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--out", default="results")
     rep.set_defaults(func=_reproduce)
     tr = sub.add_parser("train", help="train an SB3 agent (or behaviour-clone BO-DDP) on an env")
-    tr.add_argument("algo", choices=["ppo", "sac", "td3", "bc", "dagger"])
+    tr.add_argument("algo", choices=TRAIN_ALGOS,
+                    help="sbx-*: the JAX implementations (optional extra `sbx`)")
     tr.add_argument("--env", required=True)
     tr.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="env keyword (JSON value)")
     tr.add_argument("--wt-we", type=parse_ratio, default=None)

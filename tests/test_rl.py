@@ -177,7 +177,7 @@ def test_an_algorithm_entry_can_override_the_env_section():
     assert load_hyperparams("BODDP-Car-v0", "sac")[1]["reward_shaping"] == "potential"
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "sbx-sac"])
 def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     """A run stopped after its second evaluation (as a kill would stop it, one checkpoint interval later)
     continues from out/resume to the full budget: the step count adds up, the learning curve keeps the
@@ -186,18 +186,22 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
 
     from planners.rl.train import train
 
+    if algo.startswith("sbx-"):
+        pytest.importorskip("sbx", reason="the `sbx` extra is not installed")
+
     class StopAfterTwo(BaseCallback):
         def _on_step(self) -> bool:
             return self.n_calls < 2
 
     hp = {"ppo": {"n_envs": 2, "n_steps": 128, "batch_size": 64, "n_epochs": 1},
-          "sac": {"n_envs": 1, "learning_starts": 100, "batch_size": 32}}[algo]
+          "sac": {"n_envs": 1, "learning_starts": 100, "batch_size": 32},
+          "sbx-sac": {"n_envs": 1, "learning_starts": 100, "batch_size": 32}}[algo]
     kw = dict(env_kwargs={"horizon": 10}, eval_freq=512, n_eval_episodes=1, hyperparams=hp, seed=3)
     first = train(algo, "BODDP-Car-v0", tmp_path, 2048, after_eval=StopAfterTwo(), **kw)
     assert 1024 <= first["timesteps"] < 2048 and first["resumed_from"] == 0
     state = json.loads((tmp_path / "resume" / "state.json").read_text())
     assert state["num_timesteps"] == first["timesteps"]
-    if algo == "sac":
+    if algo != "ppo":
         assert (tmp_path / "resume" / "replay_buffer.pkl").stat().st_size > 0
     before = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()
     second = train(algo, "BODDP-Car-v0", tmp_path, 2048, resume=True, **kw)
@@ -206,6 +210,27 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     assert after[:len(before)] == before and len(after) > len(before) and after == sorted(after)
     fresh = train(algo, "BODDP-Car-v0", tmp_path / "fresh", 1024, resume=True, **kw)   # nothing to resume: a new run
     assert fresh["resumed_from"] == 0
+    if algo.startswith("sbx-"):   # the JAX model is evaluated like the others, and BC weights cannot seed it
+        import sbx
+
+        from planners.rl.evaluate import SB3Agent, evaluate_run
+
+        assert isinstance(SB3Agent(tmp_path).model, sbx.SAC)
+        ev = evaluate_run(tmp_path, episodes=2, seed=0)
+        assert ev["episodes"] == 2 and np.isfinite(ev["return_mean"])
+        with pytest.raises(ValueError, match="cannot seed sbx-sac"):
+            train(algo, "BODDP-Car-v0", tmp_path / "bc_init", 100, init_from=tmp_path, **kw)
+
+
+def test_the_cli_offers_every_trainable_algorithm():
+    from planners.cli import TRAIN_ALGOS
+    from planners.rl.setup import TRAINABLE
+
+    assert TRAIN_ALGOS == TRAINABLE + ("bc", "dagger")
+    for env_id in ("BODDP-Car-v0", "BODDP-Quadcopter-v0"):   # every algorithm has hyperparameters for both envs
+        from planners.rl.setup import load_hyperparams
+
+        assert all(load_hyperparams(env_id, a)[0] for a in TRAINABLE)
 
 
 def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(tmp_path):
@@ -239,3 +264,17 @@ def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
     assert rows["rising"]["best_J"] == 10.0 and rows["rising"]["last_J"] == 19.0
     assert "| car-1 | rising | seed_0 | 5,000 |" in (tmp_path / "long_runs.md").read_text()
     assert (tmp_path / "long_runs.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_throughput_benchmark_builds_each_learner_from_the_yaml_and_tabulates_ratios(tmp_path):
+    from benchmarks import rl_throughput
+
+    model, starts = rl_throughput.build("sac", "BODDP-Car-v0")
+    assert starts == 1000 and model.batch_size == 256 and model.gamma == 1.0   # the YAML's sac entry
+    fake = {"env_id": "BODDP-Car-v0", "date": "today", "reps": 2, "steps": 10,
+            "steps_per_s": {"ppo": {"median": 1000.0}, "sac": {"median": 50.0}, "sbx-sac": {"median": 75.0},
+                            "td3": {"median": 80.0}, "sbx-tqc": {"median": 40.0}}}
+    rl_throughput.write(fake, tmp_path)
+    md = (tmp_path / "rl_throughput.md").read_text()
+    assert "| SAC | 50 | 75 | 1.50× |" in md and "| TD3 | 80 | — | — |" in md and "| TQC | — | 40 | — |" in md
+    assert json.loads((tmp_path / "rl_throughput.json").read_text())["steps_per_s"]["sac"]["median"] == 50.0

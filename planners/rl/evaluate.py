@@ -16,13 +16,14 @@ class SB3Agent:
         import pickle
 
         import torch
-        from stable_baselines3 import PPO, SAC, TD3
+
+        from planners.rl.train import algo_class
 
         torch.set_num_threads(1)
         run_dir = Path(run_dir)
         self.config = json.loads((run_dir / "config.json").read_text())
         algo = self.config.get("policy_algo", self.config["algo"])
-        self.model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo].load(run_dir / "model.zip", device="cpu")
+        self.model = algo_class(algo).load(run_dir / "model.zip", device="cpu")
         with open(run_dir / "vecnormalize.pkl", "rb") as fh:
             self.vecnorm = pickle.load(fh)
         self.vecnorm.training = False

@@ -12,12 +12,25 @@ from pathlib import Path
 
 import numpy as np
 
-from planners.rl.setup import ALGOS, load_hyperparams, make_vec_env, schedule
+from planners.rl.setup import JAX_ALGOS, TRAINABLE, load_hyperparams, make_vec_env, schedule
 
 
-def _algo_class(algo: str):
+def algo_class(algo: str):
+    """The model class of `algo`: SB3's PPO/SAC/TD3, or sbx's SAC/TD3/TQC for "sbx-…" (JAX on one CPU thread:
+    XLA_FLAGS is set before sbx imports jax, unless the process has set it or imported jax already)."""
+    if algo in JAX_ALGOS:
+        import os
+
+        os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+        try:
+            import sbx
+        except ImportError:
+            raise ImportError(f"{algo} needs the optional extra `sbx`: pip install -e '.[sbx]'") from None
+        return {"sbx-sac": sbx.SAC, "sbx-td3": sbx.TD3, "sbx-tqc": sbx.TQC}[algo]
     from stable_baselines3 import PPO, SAC, TD3
 
+    if algo not in ("ppo", "sac", "td3"):
+        raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
     return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
 
 
@@ -32,13 +45,13 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     for key in ("learning_rate", "clip_range"):
         if key in hp:
             hp[key] = schedule(hp[key])
-    if algo == "td3":
+    if algo in ("td3", "sbx-td3"):
         from stable_baselines3.common.noise import NormalActionNoise
 
         std = hp.pop("action_noise_std", 0.1)
         n = venv.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(n), std * np.ones(n))
-    return _algo_class(algo)(policy, venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard, **hp)
+    return algo_class(algo)(policy, venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard, **hp)
 
 
 RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
@@ -102,8 +115,10 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    if algo not in TRAINABLE:
+        raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
+    if init_from is not None and algo in JAX_ALGOS:
+        raise ValueError(f"init_from (a BC run's PyTorch weights) cannot seed {algo}: use sac or td3")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     hp, env_cfg = load_hyperparams(env_id, algo)
@@ -118,7 +133,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     resumed_from = 0
     if resume and state_file.exists():
         resumed_from = int(json.loads(state_file.read_text())["num_timesteps"])
-        model = _algo_class(algo).load(out / RESUME / "model.zip", env=venv, device="cpu",
+        model = algo_class(algo).load(out / RESUME / "model.zip", env=venv, device="cpu",
                                        tensorboard_log=str(out / "tb") if tensorboard else None)
         stats = VecNormalize.load(str(out / RESUME / "vecnormalize.pkl"), venv.venv)
         venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
@@ -128,7 +143,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
         if init_from is not None:
             _load_bc(model, venv, Path(init_from))
-        if demos is not None and algo in ("sac", "td3"):
+        if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
             _seed_replay_buffer(model, Path(demos))
     freq = eval_freq or max(timesteps // 10, 1000)
     evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),

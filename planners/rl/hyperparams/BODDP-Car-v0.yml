@@ -30,7 +30,7 @@ ppo:
   clip_range: 0.2
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}}
-sac:
+sac: &sac
   n_envs: 1
   policy: MlpPolicy
   learning_rate: 1.0e-3
@@ -39,7 +39,7 @@ sac:
   learning_starts: 1000
   batch_size: 256
   policy_kwargs: {net_arch: [256, 256]}
-td3:
+td3: &td3
   n_envs: 1
   policy: MlpPolicy
   learning_rate: 1.0e-3
@@ -49,6 +49,11 @@ td3:
   batch_size: 256
   action_noise_std: 0.1
   policy_kwargs: {net_arch: [256, 256]}
+# The same settings for the JAX implementations (sbx, planners.rl.setup.JAX_ALGOS; TQC as SAC with sbx's
+# default quantiles): not tuned on their own
+sbx-sac: *sac
+sbx-tqc: *sac
+sbx-td3: *td3
 env:
   reward_shaping: potential
   randomize_start: true

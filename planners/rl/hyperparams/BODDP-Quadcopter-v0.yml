@@ -19,7 +19,7 @@ ppo:
   learning_rate: 3.0e-4
   clip_range: 0.2
   policy_kwargs: {net_arch: [64, 64]}
-sac:
+sac: &sac
   n_envs: 1
   policy: MlpPolicy
   learning_rate: 1.0e-3
@@ -28,7 +28,7 @@ sac:
   learning_starts: 1000
   batch_size: 256
   policy_kwargs: {net_arch: [256, 256]}
-td3:
+td3: &td3
   n_envs: 1
   policy: MlpPolicy
   learning_rate: 1.0e-3
@@ -38,6 +38,11 @@ td3:
   batch_size: 256
   action_noise_std: 0.1
   policy_kwargs: {net_arch: [256, 256]}
+# The same settings for the JAX implementations (sbx, planners.rl.setup.JAX_ALGOS; TQC as SAC with sbx's
+# default quantiles): not tuned on their own
+sbx-sac: *sac
+sbx-tqc: *sac
+sbx-td3: *td3
 env:
   reward_shaping: potential
   randomize_start: true
