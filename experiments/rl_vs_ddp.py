@@ -1,4 +1,4 @@
-"""RL against BO-DDP on the same reward: PPO, SAC, TD3, BC, BC-seeded SAC and DAgger vs BO-DDP open loop/feedback/MPC.
+"""RL against BO-DDP on the same reward: PPO, SAC, TD3 (SB3 or sbx), TQC, BC, BC-seeded SAC and DAgger vs BO-DDP open loop/feedback/MPC.
 
 One restartable sweep: each (system, ratio, contender, seed) is a run directory under --out; a run whose
 eval.json exists is skipped, and a learner killed mid-training continues from its last evaluation's
@@ -25,16 +25,25 @@ import numpy as np  # noqa: E402
 from planners.cli import parse_ratio  # noqa: E402
 
 SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
-RL = ("ppo", "sac", "td3")
-OFF_POLICY = ("sac", "td3", "bc-sac")
+RL = ("ppo", "sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc")
+OFF_POLICY = ("sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc", "bc-sac")
 CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc") + RL + ("bc", "bc-sac", "dagger")
+# What a sweep runs unless --contenders names others: SAC and TD3 in their JAX implementation (sbx; the same
+# algorithms and YAML settings as SB3's, 1.3-1.5× faster per core: results/rl_throughput), SB3's SAC for the
+# BC-seeded run (BC initialization needs its PyTorch actor); SB3's SAC/TD3 and sbx's TQC when named
+DEFAULT_CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc", "ppo", "sbx-sac", "sbx-td3", "bc", "bc-sac",
+                      "dagger")
 HEADLINE = {("car", 1.0), ("quadcopter", 199.0)}   # issue 18's headline cells
 TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
 # Single-thread throughput measured on this project's 2-core machine (env steps per second of training,
 # evaluation included; CPU-hours per DAgger run from the committed runs' expert and fitting time), used by
 # --plan to state what a sweep costs before it runs
-RATES = {"car": {"ppo": 1000.0, "sac": 80.0, "td3": 100.0, "bc-sac": 80.0},
-         "quadcopter": {"ppo": 700.0, "sac": 70.0, "td3": 90.0, "bc-sac": 70.0}}
+# (car: results/rl_throughput, one pinned core; the quadcopter's off-policy rates scaled by the car's SB3
+# quadcopter/car ratio, 0.875)
+RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 45.0, "sbx-sac": 65.0, "sbx-td3": 84.0,
+                 "sbx-tqc": 51.0},
+         "quadcopter": {"ppo": 700.0, "sac": 39.0, "td3": 55.0, "bc-sac": 39.0, "sbx-sac": 57.0, "sbx-td3": 74.0,
+                        "sbx-tqc": 45.0}}
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 0.8}   # the quadcopter's with the closed-loop warm-started labels, 16 rounds
 
 
@@ -49,10 +58,10 @@ def budgets(quick: bool, ppo_steps: int | None = None, off_policy_steps: int | N
     PPO 5M env steps and SAC/TD3 200k in the headline cells, PPO 1M elsewhere (off-policy learners there
     only when asked for); ppo_steps / off_policy_steps override."""
     if quick:
-        return {"ppo": 2048, "sac": 600, "td3": 600, "bc_demos": 3, "bc_epochs": 20, "bc-sac": 600, "eval": 3}
+        return {"ppo": 2048, **dict.fromkeys(OFF_POLICY, 600), "bc_demos": 3, "bc_epochs": 20, "eval": 3}
     ppo = ppo_steps or (5_000_000 if headline else 1_000_000)
     off = off_policy_steps or 200_000
-    return {"ppo": ppo, "sac": off, "td3": off, "bc_demos": 50, "bc_epochs": 300, "bc-sac": off, "eval": 50}
+    return {"ppo": ppo, **dict.fromkeys(OFF_POLICY, off), "bc_demos": 50, "bc_epochs": 300, "eval": 50}
 
 
 def seeds_for(system: str, ratio: float, contender: str, seeds: int | None) -> int:
@@ -163,7 +172,7 @@ def jobs_for(args) -> list[dict]:
                 continue
             headline = (system, ratio) in HEADLINE
             b = budgets(args.quick, args.ppo_steps, args.off_policy_steps, headline)
-            contenders = args.contenders if named else [c for c in CONTENDERS
+            contenders = args.contenders if named else [c for c in DEFAULT_CONTENDERS
                                                         if headline or args.quick or c not in OFF_POLICY]
             for contender in contenders:
                 for i in range(seeds_for(system, ratio, contender, args.seeds)):
@@ -372,7 +381,8 @@ def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", default=list(SYSTEMS), choices=list(SYSTEMS))
     parser.add_argument("--contenders", nargs="+", default=None, choices=list(CONTENDERS),
-                        help="default: all in the headline cells, all but the off-policy learners elsewhere")
+                        help=f"default: {' '.join(DEFAULT_CONTENDERS)} in the headline cells, all but the off-policy "
+                             "learners elsewhere")
     parser.add_argument("--ratios", type=parse_ratio, nargs="+", default=None,
                         help="only these w_t/w_e (e.g. 1 199 inf; default: every cell's)")
     parser.add_argument("--seeds", type=int, default=None, help="default: 10 for PPO, BC, DAgger in the headline "

@@ -49,7 +49,7 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
 
     args = ["--quick", "--systems", "car", "--out", str(tmp_path), "--workers", "1"]
     rows = rl_vs_ddp.main(args)
-    assert {r["contender"] for r in rows} == set(rl_vs_ddp.CONTENDERS)
+    assert {r["contender"] for r in rows} == set(rl_vs_ddp.DEFAULT_CONTENDERS)
     md = (tmp_path / "comparison.md").read_text()
     assert sum(line.startswith("|") for line in md.splitlines()) == len(rows) + 2 and "CPU-hours" in md
     by = {r["contender"]: r for r in rows}
@@ -70,14 +70,15 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     # a partial sweep's table: the finished runs only, the rest named
     (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").unlink()
     partial = rl_vs_ddp.main(args + ["--summarize"])
-    assert {r["contender"] for r in partial} == set(rl_vs_ddp.CONTENDERS) - {"ppo"}
+    assert {r["contender"] for r in partial} == set(rl_vs_ddp.DEFAULT_CONTENDERS) - {"ppo"}
     assert "Not finished yet, so not in the table (1 runs" in (tmp_path / "comparison.md").read_text()
     assert "car 1 ppo (seeds 0)" in (tmp_path / "comparison.md").read_text()
     assert not (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").exists()  # nothing was trained
     plan = rl_vs_ddp.plan(rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
         systems=["car"], contenders=None, seeds=None, quick=False, ppo_steps=None, off_policy_steps=None, out=tmp_path,
         ratios=None)))
-    assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sac |" not in plan   # issue 18's budgets
+    assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sbx-sac |" not in plan   # issue 18's budgets
+    assert "| car | 1 | sbx-sac | 5 | 0 | 200000 |" in plan and "| car | 1 | sac |" not in plan      # SB3's only by name
     assert "Estimated total" in plan
 
 
