@@ -120,39 +120,43 @@ def torch_contender():
 
 
 def jax_contender():
+    """The jitted JAX contender in float64 — inside jax.enable_x64 contexts only (setup and every call), so
+    that the process's JAX stays float32 for everything else (a global jax_enable_x64 broke sbx's learners
+    in the same test process)."""
     import jax
     import jax.numpy as jnp
 
-    jax.config.update("jax_enable_x64", True)
-    model, U, T = problem()
-    ns: dict = {"np": jnp}
-    exec(vector_field_source(model), ns)
-    raw, n = ns["f"], model.n
+    with jax.enable_x64(True):
+        model, U, T = problem()
+        ns: dict = {"np": jnp}
+        exec(vector_field_source(model), ns)
+        raw, n = ns["f"], model.n
 
-    def f(x, u):
-        vals = raw(*[x[i] for i in range(n)], *[u[j] for j in range(model.m)])
-        return jnp.stack([jnp.asarray(v, dtype=jnp.float64) for v in vals])
+        def f(x, u):
+            vals = raw(*[x[i] for i in range(n)], *[u[j] for j in range(model.m)])
+            return jnp.stack([jnp.asarray(v, dtype=jnp.float64) for v in vals])
 
-    def step(z):
-        return _rk4_generic(f, z[:n], z[n:-1], z[-1])
+        def step(z):
+            return _rk4_generic(f, z[:n], z[n:-1], z[-1])
 
-    def scan_body(x, ut):
-        xn = _rk4_generic(f, x, ut[:-1], ut[-1])
-        return xn, xn
+        def scan_body(x, ut):
+            xn = _rk4_generic(f, x, ut[:-1], ut[-1])
+            return xn, xn
 
-    UT = jnp.asarray(np.concatenate([U, T[:, None]], 1))
-    x0 = jnp.asarray(model.x_start)
+        UT = jnp.asarray(np.concatenate([U, T[:, None]], 1))
+        x0 = jnp.asarray(model.x_start)
 
-    @jax.jit
-    def everything(x0, UT):
-        _, Xn = jax.lax.scan(scan_body, x0, UT)
-        X = jnp.concatenate([x0[None], Xn])
-        Z = jnp.concatenate([X[:-1], UT], 1)
-        return Xn, jax.vmap(jax.jacfwd(step))(Z), jax.vmap(jax.jacfwd(jax.jacfwd(step)))(Z)
+        @jax.jit
+        def everything(x0, UT):
+            _, Xn = jax.lax.scan(scan_body, x0, UT)
+            X = jnp.concatenate([x0[None], Xn])
+            Z = jnp.concatenate([X[:-1], UT], 1)
+            return Xn, jax.vmap(jax.jacfwd(step))(Z), jax.vmap(jax.jacfwd(jax.jacfwd(step)))(Z)
 
     def run():
-        out = everything(x0, UT)
-        jax.block_until_ready(out)
+        with jax.enable_x64(True):   # ~2 µs per call against the ~ms the contender takes
+            out = everything(x0, UT)
+            jax.block_until_ready(out)
         return out
 
     return run

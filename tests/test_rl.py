@@ -221,6 +221,14 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
         assert ev["episodes"] == 2 and np.isfinite(ev["return_mean"])
         with pytest.raises(ValueError, match="cannot seed sbx-sac"):
             train(algo, "BODDP-Car-v0", tmp_path / "bc_init", 100, init_from=tmp_path, **kw)
+        import jax
+
+        jax.config.update("jax_enable_x64", True)   # what a float64 JAX user (or benchmark) might have set
+        try:
+            with pytest.raises(RuntimeError, match="jax_enable_x64 is on"):
+                train(algo, "BODDP-Car-v0", tmp_path / "x64", 100, **kw)
+        finally:
+            jax.config.update("jax_enable_x64", False)
 
 
 def test_the_cli_offers_every_trainable_algorithm():

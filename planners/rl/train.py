@@ -26,6 +26,11 @@ def algo_class(algo: str):
             import sbx
         except ImportError:
             raise ImportError(f"{algo} needs the optional extra `sbx`: pip install -e '.[sbx]'") from None
+        import jax
+
+        if jax.config.jax_enable_x64:   # sbx's networks and optimizers are float32: x64 breaks them mid-training
+            raise RuntimeError(f"{algo} needs JAX in float32, but jax_enable_x64 is on in this process: use "
+                               "`with jax.enable_x64(True):` where float64 is needed instead of the global flag")
         return {"sbx-sac": sbx.SAC, "sbx-td3": sbx.TD3, "sbx-tqc": sbx.TQC}[algo]
     from stable_baselines3 import PPO, SAC, TD3
 
