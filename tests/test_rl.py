@@ -207,6 +207,13 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     before = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()
     second = train(algo, "BODDP-Car-v0", tmp_path, 2048, resume=True, **kw)
     assert second["resumed_from"] == first["timesteps"] and second["timesteps"] >= 2048
+    # the training time counts both segments (state.json carries it), and a 0-step continuation adds ~nothing
+    assert second["train_wall_known"] and second["train_wall_s"] == pytest.approx(
+        state["train_wall_s"] + second["segment_wall_s"], rel=1e-12)
+    assert state["train_wall_s"] == pytest.approx(first["train_wall_s"], rel=1e-12)
+    third = train(algo, "BODDP-Car-v0", tmp_path, 2048, resume=True, **kw)
+    assert third["train_wall_s"] == pytest.approx(second["train_wall_s"] + third["segment_wall_s"], rel=1e-12)
+    assert third["segment_wall_s"] < 0.5 * second["segment_wall_s"]
     after = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()
     assert after[:len(before)] == before and len(after) > len(before) and after == sorted(after)
     fresh = train(algo, "BODDP-Car-v0", tmp_path / "fresh", 1024, resume=True, **kw)   # nothing to resume: a new run

@@ -62,10 +62,11 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
 RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
 
 
-def _resume_callback(out: Path, venv, freq: int):
+def _resume_callback(out: Path, venv, freq: int, wall=None):
     """An SB3 callback that saves everything a run needs to continue (model.zip with its optimizer,
-    vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count) into out/resume
-    every `freq` env steps, each file written to a temporary name and renamed, state.json last."""
+    vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count and `wall()`, the
+    training seconds so far over all segments) into out/resume every `freq` env steps, each file written to
+    a temporary name and renamed, state.json last."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ResumeCheckpoint(BaseCallback):
@@ -76,14 +77,15 @@ def _resume_callback(out: Path, venv, freq: int):
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last >= freq:
                 self.last = self.num_timesteps
-                save_resume_state(self.model, venv, out)
+                save_resume_state(self.model, venv, out, None if wall is None else wall())
             return True
 
     return ResumeCheckpoint()
 
 
-def save_resume_state(model, venv, out: Path) -> None:
-    """Write out/resume atomically enough that an interrupted write leaves the previous state usable."""
+def save_resume_state(model, venv, out: Path, train_wall_s: float | None = None) -> None:
+    """Write out/resume atomically enough that an interrupted write leaves the previous state usable;
+    train_wall_s (the training seconds of every segment so far) goes into state.json beside the step count."""
     import os
 
     d = out / RESUME
@@ -96,7 +98,10 @@ def save_resume_state(model, venv, out: Path) -> None:
         files.append(("replay_buffer.tmp.pkl", "replay_buffer.pkl"))
     for tmp, final in files:
         os.replace(d / tmp, d / final)
-    (d / "state.tmp.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
+    state = {"num_timesteps": int(model.num_timesteps)}
+    if train_wall_s is not None:
+        state["train_wall_s"] = float(train_wall_s)
+    (d / "state.tmp.json").write_text(json.dumps(state))
     os.replace(d / "state.tmp.json", d / "state.json")
 
 
@@ -135,9 +140,16 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     state_file = out / RESUME / "state.json"
-    resumed_from = 0
+    resumed_from, wall_before = 0, 0.0   # wall_before: training seconds of the earlier segments (None: unknown)
     if resume and state_file.exists():
-        resumed_from = int(json.loads(state_file.read_text())["num_timesteps"])
+        state = json.loads(state_file.read_text())
+        resumed_from = int(state["num_timesteps"])
+        wall_before = state.get("train_wall_s")
+        previous = out / "result.json"
+        if wall_before is None and previous.exists():   # a state saved before the time was recorded there
+            done = json.loads(previous.read_text())
+            if done.get("timesteps") == resumed_from and done.get("train_wall_known", True):
+                wall_before = float(done["train_wall_s"])
         model = algo_class(algo).load(out / RESUME / "model.zip", env=venv, device="cpu",
                                        tensorboard_log=str(out / "tb") if tensorboard else None)
         stats = VecNormalize.load(str(out / RESUME / "vecnormalize.pkl"), venv.venv)
@@ -160,22 +172,26 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_timesteps = earlier["timesteps"][keep].tolist()
         evaluation.evaluations_results = earlier["results"][keep].tolist()
         evaluation.evaluations_length = earlier["ep_lengths"][keep].tolist()
-    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq)]
+    t0 = time.perf_counter()
+    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq,
+                                              lambda: (wall_before or 0.0) + time.perf_counter() - t0)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
-    t0 = time.perf_counter()
     model.learn(total_timesteps=max(timesteps - resumed_from, 0), callback=callbacks, progress_bar=progress_bar,
                 reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
-    save_resume_state(model, venv, out)
+    save_resume_state(model, venv, out, (wall_before or 0.0) + wall)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
               "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
               "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
+    # is lost); train_wall_known is False when a segment's time was never recorded (older runs)
     result = {"algo": algo, "env_id": env_id, "seed": seed, "timesteps": int(model.num_timesteps),
-              "train_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
+              "train_wall_s": (wall_before or 0.0) + wall, "train_wall_known": wall_before is not None,
+              "segment_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
               "resumed_from": resumed_from}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     return result
