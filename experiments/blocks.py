@@ -218,6 +218,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "rlquad-best": lambda r: best_learners(r, "quadcopter", "rl_quadcopter"),
     "rlrobust": lambda r: _md(r / "rl_robustness" / "rl_robustness.md"),
     "rlrobust-trained-car": lambda r: _md(r / "rl_robustness" / "trained" / "car-1" / "rl_robustness.md"),
+    "rlrobust-trained-quad": lambda r: _md(r / "rl_robustness" / "trained" / "quadcopter-199" / "rl_robustness.md"),
     "reproduce": lambda r: "Table II (car), as the paper lays it out, with the NLP optimum as a third row:\n\n"
                            + _md(r / "paper" / "table2.md", drop_title=True)
                            + "\nTable III (quadcopter):\n\n" + _md(r / "paper" / "table3.md", drop_title=True)
@@ -244,7 +245,9 @@ FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png"
            "docs/img/rl_long.png": "results/rl_long/long_runs.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png",
-           "docs/img/rl_robustness_trained_car-1.png": "results/rl_robustness/trained/car-1/rl_robustness.png"}
+           "docs/img/rl_robustness_trained_car-1.png": "results/rl_robustness/trained/car-1/rl_robustness.png",
+           "docs/img/rl_robustness_trained_quadcopter-199.png":
+               "results/rl_robustness/trained/quadcopter-199/rl_robustness.png"}
 
 
 def sync_figures(root: Path = ROOT) -> list[str]:

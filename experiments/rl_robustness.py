@@ -174,7 +174,7 @@ def write(rows: list[dict], args) -> None:
         axes[1].bar(x, [s["terminal_error_mean"] for s in sub], width, yerr=[s["terminal_error_std"] for s in sub],
                     capsize=2, label=name)
     for ax, ylabel in zip(axes, ("cost J = −return (mean)", "terminal error |x_N − x_target|")):
-        ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8)
+        ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8, rotation=25, ha="right")
         ax.set_yscale("log")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, axis="y")
