@@ -112,7 +112,6 @@ def run(args) -> list[dict]:
 
     if args.runs is not None:
         runs = trained_runs(args)
-        args.missing = [name for name, dirs in runs.items() if not dirs]
         print("trained runs: " + ", ".join(f"{name} {len(dirs)}" for name, dirs in runs.items()))
     else:
         jobs = train_jobs(args)
@@ -124,7 +123,6 @@ def run(args) -> list[dict]:
             for j in jobs:
                 rl_vs_ddp.run_one(j)
         runs = {name: [j["dir"] for j in jobs if j["contender"] == name] for name in LEARNERS}
-        args.missing = []
     learners = tuple(name for name in LEARNERS if runs[name])
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
@@ -157,8 +155,9 @@ def write(rows: list[dict], args) -> None:
         lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
                      f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
-    if getattr(args, "missing", None):
-        lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(args.missing) + "."]
+    missing = [name for name in LEARNERS if name not in {r["contender"] for r in rows}]
+    if missing:
+        lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(missing) + "."]
     (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
     from planners.plotting import pyplot, save_figure
 

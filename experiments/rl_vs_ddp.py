@@ -23,10 +23,11 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from planners.cli import parse_ratio  # noqa: E402
+from planners.rl.setup import TRAINABLE  # noqa: E402
 
 SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
-RL = ("ppo", "sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc")
-OFF_POLICY = ("sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc", "bc-sac")
+RL = TRAINABLE                                                   # SB3's PPO/SAC/TD3 and sbx's SAC/TD3/TQC
+OFF_POLICY = tuple(a for a in RL if a != "ppo") + ("bc-sac",)
 CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc") + RL + ("bc", "bc-sac", "dagger")
 # What a sweep runs unless --contenders names others: SAC and TD3 in their JAX implementation (sbx; the same
 # algorithms and YAML settings as SB3's, 1.3-1.5× faster per core: results/rl_throughput), SB3's SAC for the

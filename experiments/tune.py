@@ -133,8 +133,10 @@ def write(study, out: Path) -> None:
 def main(argv=None):
     import optuna
 
+    from planners.rl.setup import TRAINABLE
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--algo", choices=["ppo", "sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc"], default="ppo")
+    parser.add_argument("--algo", choices=TRAINABLE, default="ppo")
     parser.add_argument("--env", default="BODDP-Car-v0")
     parser.add_argument("--ratio", type=float, default=1.0)
     parser.add_argument("--trials", type=int, default=40)

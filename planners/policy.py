@@ -34,7 +34,7 @@ from bo_ddp_gym.tasks import Obstacle
 from bo_ddp_gym.wrappers import physical_to_env_action
 from planners.problem import Problem
 from planners.constrained import carried_multipliers, solve_constrained
-from planners.realtime import real_time_iteration
+from planners.realtime import positive_seconds, real_time_iteration
 from planners.solver import SolveResult, SolverOptions
 
 MODES = ("open_loop", "feedback", "mpc")
@@ -141,8 +141,7 @@ class BODDPPolicy:
         if mpc_time_budget_ms is not None:
             if not real_time:
                 raise ValueError("mpc_time_budget_ms needs real_time=True (a full-solve re-plan has no deadline)")
-            if (isinstance(mpc_time_budget_ms, bool) or not isinstance(mpc_time_budget_ms, (int, float, np.floating))
-                    or not (np.isfinite(mpc_time_budget_ms) and mpc_time_budget_ms > 0)):
+            if not positive_seconds(mpc_time_budget_ms):
                 raise ValueError(f"mpc_time_budget_ms must be a finite number > 0, got {mpc_time_budget_ms!r}")
         self.mpc_time_budget_ms = None if mpc_time_budget_ms is None else float(mpc_time_budget_ms)
         if mpc_max_iter is None:

@@ -50,6 +50,12 @@ def shifted(plan: SolveResult, shift: int) -> tuple[np.ndarray, np.ndarray, np.n
     return plan.X[shift:], plan.U[shift:], plan.T[shift:], plan.K[shift:]
 
 
+def positive_seconds(value) -> bool:
+    """Whether `value` is a usable deadline: a finite real number > 0 (not a bool)."""
+    return (isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+            and value > 0)
+
+
 def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, feedback: bool = True,
                        backend: str = "auto") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(X, U, T) a re-plan starts its iterations from: with feedback=True the better (lower J of eq. (9)) of
@@ -61,6 +67,12 @@ def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, 
     their nominal a gain on τ can send the rollout somewhere much worse (measured: car, w_t/w_e = 1,
     σ = 0.01, noise seed 17 — the closed-loop nominal at 23 steps left cost 2,099 against ~1.8, and one
     iteration per re-plan never recovered: episode J 32.9 against 7.7). Comparing costs one more rollout."""
+    X, U, T, _ = _warm_start(problem, previous, shift, feedback, backend, _line_search(problem, backend)[0])
+    return X, U, T
+
+
+def _warm_start(problem: Problem, previous: SolveResult, shift: int, feedback: bool, backend: str, cost):
+    """warm_start_nominal's (X, U, T) and its cost J = cost(X, U, T), evaluated once."""
     task, flow = problem.task, problem.flow
     X0, U0, T0, K0 = shifted(previous, shift)
     N, m = len(T0), task.m
@@ -70,14 +82,15 @@ def warm_start_nominal(problem: Problem, previous: SolveResult, shift: int = 1, 
     args = (task.u_lower, task.u_upper, np.zeros(N), np.full(N, task.tau_max), task.tau_min)
     replay = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), np.zeros_like(K0), 0.0, *args)
     if not feedback:
-        return replay
+        return (*replay, cost(*replay))
     closed = run_forward(flow, task.x_start, X0, U0, T0, np.zeros((N, m + 1)), K0, 0.0, *args)
     if not np.all(np.isfinite(closed[0])):
-        return replay
+        return (*replay, cost(*replay))
+    J_closed = cost(*closed)
     if not np.all(np.isfinite(replay[0])):
-        return closed
-    cost = _line_search(problem, backend)[0]
-    return closed if cost(*closed) <= cost(*replay) else replay
+        return (*closed, J_closed)
+    J_replay = cost(*replay)
+    return (*closed, J_closed) if J_closed <= J_replay else (*replay, J_replay)
 
 
 def _line_search(problem: Problem, backend: str):
@@ -128,9 +141,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     opt = options or SolverOptions()
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
-    if time_budget_s is not None and not (isinstance(time_budget_s, (int, float, np.floating))
-                                          and not isinstance(time_budget_s, bool) and time_budget_s > 0
-                                          and math.isfinite(time_budget_s)):
+    if time_budget_s is not None and not positive_seconds(time_budget_s):
         raise ValueError(f"time_budget_s must be a finite number of seconds > 0 or None, got {time_budget_s!r}")
     if problem.barrier > 0 or problem.warm_start:
         raise ValueError("real_time_iteration re-plans eq. (9) itself: got a barrier or warm-start problem")
@@ -139,9 +150,8 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     start = time.perf_counter()
     run_backward, _ = _passes(opt.backend, flow)
     reg, scaled = _regularization(opt, task)
-    X, U, T = warm_start_nominal(problem, previous, shift, feedback, opt.backend)
     cost, step_sizes = _line_search(problem, opt.backend)
-    J = cost(X, U, T)
+    X, U, T, J = _warm_start(problem, previous, shift, feedback, opt.backend, cost)
     mu = previous.mu / opt.mu_factor if math.isfinite(previous.mu) else opt.mu_init  # one notch below the last
     k_ff, K_fb = np.zeros((N, m + 1)), previous.K[shift:]
     dmu, mu_ok = 1.0, math.nan

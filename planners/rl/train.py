@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planners.rl.setup import JAX_ALGOS, TRAINABLE, load_hyperparams, make_vec_env, schedule
+from planners.rl.setup import ALGOS, JAX_ALGOS, TRAINABLE, load_hyperparams, make_vec_env, schedule
 
 
 def algo_class(algo: str):
@@ -34,7 +34,7 @@ def algo_class(algo: str):
         return {"sbx-sac": sbx.SAC, "sbx-td3": sbx.TD3, "sbx-tqc": sbx.TQC}[algo]
     from stable_baselines3 import PPO, SAC, TD3
 
-    if algo not in ("ppo", "sac", "td3"):
+    if algo not in ALGOS:
         raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
     return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
 
@@ -173,14 +173,18 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_results = earlier["results"][keep].tolist()
         evaluation.evaluations_length = earlier["ep_lengths"][keep].tolist()
     t0 = time.perf_counter()
-    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq,
-                                              lambda: (wall_before or 0.0) + time.perf_counter() - t0)]
+
+    def elapsed() -> float:   # training seconds over every segment so far
+        return (wall_before or 0.0) + time.perf_counter() - t0
+
+    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq, elapsed)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
     model.learn(total_timesteps=max(timesteps - resumed_from, 0), callback=callbacks, progress_bar=progress_bar,
                 reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
-    save_resume_state(model, venv, out, (wall_before or 0.0) + wall)
+    total = (wall_before or 0.0) + wall   # elapsed() at the end of training
+    save_resume_state(model, venv, out, total)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
@@ -190,7 +194,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
     # is lost); train_wall_known is False when a segment's time was never recorded (older runs)
     result = {"algo": algo, "env_id": env_id, "seed": seed, "timesteps": int(model.num_timesteps),
-              "train_wall_s": (wall_before or 0.0) + wall, "train_wall_known": wall_before is not None,
+              "train_wall_s": total, "train_wall_known": wall_before is not None,
               "segment_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
               "resumed_from": resumed_from}
     (out / "result.json").write_text(json.dumps(result, indent=2))
