@@ -50,7 +50,8 @@ class SolverOptions:
     # Interior-point stages (log-barrier on the box of [u, τ], see Problem.barrier) before the box-QP
     # BO-DDP. "auto": first when w_e = 0, where the box-QP iterations stall (README, solver status);
     # otherwise only if the box-QP iterations end unconverged, from the same start, keeping the better plan
-    # (max_iter then bounds each of the two attempts)
+    # (max_iter then bounds each of the two attempts), and in a cold multi-start solve (tau_starts) also from
+    # the best start when that one stopped on the stall test (SolveResult.stalled)
     barrier: str = "auto"              # "auto", "on" or "off"
     barrier_schedule: tuple = (3e-2, 3e-3, 3e-4, 3e-5, 3e-6)
     barrier_max_iter: int = 100        # per barrier stage
@@ -176,6 +177,9 @@ class SolveResult:
     violation: float = math.nan        # obstacles (planners.constrained): max r² − ‖p − center‖² over the step
     #                                    states (≤ 0 outside every obstacle); NaN for a problem without them
     outer: list = dataclasses.field(default_factory=list)  # the augmented Lagrangian's outer iterations
+    stalled: bool = False              # stopped by the stall-and-probe test (SolverOptions.tol_stall): a first-order
+    #                                    point, but possibly a poorer local minimum (a cold multi-start solve then
+    #                                    also runs the interior-point stages from its best start, SolverOptions.barrier)
     mu: float = math.nan               # the Levenberg-Marquardt μ of the last backward pass that succeeded (the
     #                                    damping the problem needed near this plan; a real-time re-plan,
     #                                    planners.realtime, starts one notch below it)
@@ -268,9 +272,19 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     task = problem.task
     taus = [float(T[0])] if T0 is not None or problem.warm_start else \
         list(dict.fromkeys([task.tau_init] + [f * task.tau_max for f in options.tau_starts]))
-    runs = [_solve_from(problem, U, T if T0 is not None else np.full(task.horizon, tau0), options) for tau0 in taus]
+    explore = len(taus) > 1
+    runs = [_solve_from(problem, U, T if T0 is not None else np.full(task.horizon, tau0), options, stall=explore)
+            for tau0 in taus]
     pool = [i for i, r in enumerate(runs) if r.converged] or list(range(len(runs)))
     best = min(pool, key=lambda i: runs[i].cost)
+    if explore and runs[best].stalled and not runs[best].stages and _barrier_mode(options, problem) == "fallback":
+        # the best start stopped on the stall test, at a first-order point that may be a poorer local minimum: the
+        # zoo's cart-pole at w_t/w_e = 3 stalls at 35.247 from τ₀ = τ_max/2, the interior-point stages from the
+        # same start reach 35.201 (IPOPT 35.203); they are one more start, from the best one
+        warm = runs[best].warm_start
+        U_best = warm.U if warm is not None else U
+        runs[best] = _better_of(runs[best], _interior_point(problem, U_best, np.full(task.horizon, taus[best]), options))
+        runs[best].warm_start = warm
     result = runs[best]
     if len(runs) > 1:
         result.starts = [{"tau0": tau0, "J": r.cost, "iterations": r.iterations, "converged": r.converged}
@@ -283,9 +297,11 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     return result
 
 
-def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverOptions) -> SolveResult:
+def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverOptions,
+                stall: bool = False) -> SolveResult:
     """One start: the warm start of eq. (10) if asked for, then the box-QP iterations and/or the
-    interior-point stages (SolverOptions.barrier)."""
+    interior-point stages (SolverOptions.barrier). stall: the box-QP iterations also stop on the
+    stall-and-probe test (one start of a cold multi-start solve)."""
     warm = None
     if options.warm_start and not problem.warm_start:
         ws_problem = problem.for_warm_start(options.w_e1, options.w_f1)
@@ -295,7 +311,13 @@ def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverO
     if mode == "first":
         result = _interior_point(problem, U, T, options)
     else:
-        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start)
+        # in a multi-start solve the box-QP iterations also stop on the stall-and-probe test: without it they run
+        # on to max_iter at a first-order point where μ stays above mu_converge_max (the double integrator of
+        # benchmarks/zoo.py at w_t/w_e = 0.33: J to 7 digits after 45 iterations, then 955 more, then the
+        # fallback). A single start keeps running: a stall there can be a poorer local minimum (cartpole_problem(1)
+        # from τ₀ = τ_max/2 stalls 0.4 % above IPOPT, the fallback after max_iter reaches it), and the interior-point
+        # stages after every stall would triple the paper's iteration counts (car 0.33: 104 → 312, same J)
+        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start, stall=stall and not problem.warm_start)
         if mode == "fallback" and not result.converged:
             result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
@@ -341,9 +363,10 @@ def _barrier_mode(opt: SolverOptions, problem: Problem) -> str:
 
 
 def _better_of(box_qp: SolveResult, interior: SolveResult) -> SolveResult:
-    """The lower-cost plan of an unconverged box-QP solve and an interior-point solve from the same start;
-    iterations count both, the reason says what happened."""
-    if interior.cost < box_qp.cost:
+    """The better plan of a box-QP solve (unconverged, or stalled) and an interior-point solve from the same
+    start: the lower J, except that a converged plan is not replaced by an unconverged one (the rule the
+    multi-start applies between starts); iterations count both, the reason says what happened."""
+    if interior.cost < box_qp.cost and (interior.converged or not box_qp.converged):
         best, note = interior, f"interior-point fallback kept: box-QP iterations ended at J = {box_qp.cost:.10g} ({box_qp.reason})"
     else:
         best, note = box_qp, f"box-QP plan kept: the interior-point fallback ended at J = {interior.cost:.10g}"
@@ -430,7 +453,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     history: list[IterationRecord] = []
     k_ff = np.zeros((N, m + 1))
     K_fb = np.zeros((N, m + 1, n))
-    converged, reason = False, "iteration limit"
+    converged, reason, stalled = False, "iteration limit", False
     mu_ok = math.nan
     derivatives_stale = True
     run_backward, run_forward = _passes(opt.backend, flow)
@@ -524,6 +547,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
                 converged = True
                 reason = (f"stalled at a first-order minimum: J improved by < {opt.tol_stall:g} (relative) over {W} "
                           f"iterations and the best projected-gradient step gains {gain:.1e}")
+                stalled = True
                 break
     if history and history[-1].accepted:
         k_ff, K_fb = _final_gains(problem, X, U, T, opt, fixed_tau, run_backward, mu, k_ff, K_fb)
@@ -531,7 +555,7 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
     return SolveResult(X=X, U=U, T=T, k=k_ff, K=K_fb, cost=J, energy=float(np.sum(task.energy(U, T))),
                        time=float(np.sum(T)), terminal_error=float(np.sqrt(d @ d)), converged=converged,
                        reason=reason, iterations=it, solve_time_s=time.perf_counter() - start, history=history,
-                       problem=problem, mu=mu_ok)
+                       problem=problem, mu=mu_ok, stalled=stalled)
 
 
 def raise_mu(mu: float, dmu: float, opt: SolverOptions) -> tuple[float, float]:

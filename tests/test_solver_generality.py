@@ -66,20 +66,60 @@ def test_a_default_guess_with_a_gradient_is_not_moved(flows):
 
 def test_cold_solves_keep_the_best_of_the_tau_starts(flows):
     """The pendulum swing-up has one local minimum per pump count; which one a solve ends in depends on the
-    initial total time. The default solve is the best of the single-start solves from each τ₀, and counts
-    all their iterations."""
+    initial total time. The default solve runs one start per τ₀, keeps the best converged one and counts all
+    their iterations."""
     task = make_task(Pendulum(), w_t_over_w_e=1.0)
     problem = Problem(task, flows["pendulum"])
     plan = solve(problem)
     fractions = [0.5, *SolverOptions().tau_starts]
-    singles = [solve(problem, T0=np.full(task.horizon, f * task.tau_max)) for f in fractions]
     assert [s["tau0"] for s in plan.starts] == pytest.approx([f * task.tau_max for f in fractions])
-    assert plan.cost == pytest.approx(min(s.cost for s in singles if s.converged), rel=1e-12)
-    assert plan.iterations == sum(s.iterations for s in singles)
+    assert plan.cost == pytest.approx(min(s["J"] for s in plan.starts if s["converged"]), rel=1e-12)
+    assert plan.iterations == sum(s["iterations"] for s in plan.starts)
+    Js = [s["J"] for s in plan.starts]
+    assert max(Js) > 1.02 * min(Js)                      # the starts really end in different minima here
+    singles = [solve(problem, T0=np.full(task.horizon, f * task.tau_max)) for f in fractions]
     assert all(s.starts == [] for s in singles)          # a given T0 is one start
-    assert max(s.cost for s in singles) > 1.02 * plan.cost   # the starts really end in different minima here
+    assert plan.cost <= min(s.cost for s in singles) * (1 + 1e-5)   # no worse than the single starts run longer
     one = solve(problem, tau_starts=())
     assert one.cost == pytest.approx(singles[0].cost, rel=1e-12) and one.starts == []
+
+
+def test_multistart_starts_stop_at_a_stall_instead_of_running_to_max_iter(flows):
+    """The double integrator at w_t/w_e = 0.33: from τ₀ = 0.3·τ_max the box-QP iterations have J to 7 digits
+    after ~45 iterations, then alternate accepted and rejected steps with μ ~ 30-100 (above mu_converge_max)
+    until max_iter. The starts of a cold solve stop on the stall-and-probe test there: the same optimum
+    (IPOPT's) in a fraction of the iterations. tol_stall = 0 turns the test off (the old behaviour)."""
+    task = make_task(DoubleIntegrator(), w_t_over_w_e=0.33)
+    problem = Problem(task, flows["double_integrator"])
+    plan, slow = solve(problem), solve(problem, tol_stall=0.0)
+    assert plan.converged and slow.converged
+    assert any(s["iterations"] >= 1000 for s in slow.starts)          # a start ran to max_iter (and the fallback)
+    assert plan.iterations < 0.5 * slow.iterations
+    assert plan.cost <= slow.cost * (1 + 1e-7)
+    pytest.importorskip("casadi")
+    from planners.nlp import solve_nlp
+
+    nlp = solve_nlp(task, U0=plan.U, T0=plan.T)
+    assert plan.cost <= nlp.cost * (1 + 1e-6)
+
+
+def test_a_stalled_best_start_also_runs_the_interior_point_stages():
+    """A stall can be a poorer local minimum: the zoo's cart-pole at w_t/w_e = 3 (benchmarks/zoo.py case A)
+    stalls at J 35.247 from τ₀ = τ_max/2, its best start; the interior-point stages from that start reach
+    35.201, within 1e-4 of IPOPT started from the plan (without them the cold solve ends 0.13 % higher)."""
+    from bo_ddp_gym.models import make_model
+
+    task = make_task(make_model("cartpole"), w_t_over_w_e=3.0)
+    problem = Problem(task, TaylorFlow(task.model, order=4))
+    plan, box_qp = solve(problem), solve(problem, barrier="off")
+    assert plan.converged and "interior-point fallback kept" in plan.reason, plan.reason
+    assert box_qp.stalled and plan.cost < box_qp.cost * (1 - 1e-3)
+    assert plan.iterations == sum(s["iterations"] for s in plan.starts)
+    pytest.importorskip("casadi")
+    from planners.nlp import solve_nlp
+
+    nlp = solve_nlp(task, U0=plan.U, T0=plan.T)
+    assert plan.cost <= nlp.cost * (1 + 1e-4)
 
 
 @pytest.mark.parametrize("bad", [{"tau_starts": (0.0,)}, {"tau_starts": (1.5,)}, {"tau_starts": (math.nan,)},
@@ -133,3 +173,24 @@ def test_bo_ddp_plan_warns_about_inaccurate_taylor_steps_and_tau_max_fixes_it(ca
     assert "warning: the Taylor steps are inaccurate" in captured.err and "integration" in captured.out
     assert cli(["plan", "cartpole", "--wt-we", "3", "--horizon", "400", "--tau-max", "0.025"]) == 0
     assert "Taylor steps are inaccurate" not in capsys.readouterr().err
+
+
+def test_the_fallback_does_not_replace_a_converged_plan_by_a_lower_unconverged_one(flows):
+    """_better_of applies the multi-start's rule: the lowest J among converged plans, else the lowest J (the
+    zoo's planar quadrotor at w_t/w_e = 1 ended on an interior-point polish at its iteration cap, 1e-5 lower
+    than the converged box-QP plan, and was reported unconverged)."""
+    import dataclasses
+
+    from planners.solver import _better_of
+
+    task = make_task(DoubleIntegrator(), w_t_over_w_e=1.0)
+    base = solve(Problem(task, flows["double_integrator"]), tau_starts=())
+
+    def plan(J, ok):
+        return dataclasses.replace(base, cost=J, converged=ok, reason="", iterations=10)
+
+    assert _better_of(plan(2.0, True), plan(1.9, False)).cost == 2.0        # converged kept over lower unconverged
+    assert _better_of(plan(2.0, True), plan(1.9, True)).cost == 1.9
+    assert _better_of(plan(2.0, False), plan(1.9, False)).cost == 1.9
+    assert _better_of(plan(2.0, False), plan(2.1, True)).cost == 2.0        # lower J when the box-QP one is not converged
+    assert _better_of(plan(2.0, True), plan(1.9, False)).iterations == 20   # both attempts counted
