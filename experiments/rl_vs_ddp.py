@@ -264,8 +264,11 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):
             hit = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
             if hit:
-                J = np.median([-r["fixed_start"]["return_mean"] for r in hit])
-                ax.axhline(J, color=style[0], ls=style[1:], label=f"{'BO-DDP' if name.startswith('bo') else 'BC'} J = {J:.3g}")
+                from planners.rl.stats import iqm
+
+                J = iqm([-r["fixed_start"]["return_mean"] for r in hit])    # the table's statistic
+                label = "BO-DDP J" if name.startswith("bo") else f"BC J (IQM of {len(hit)} seeds)"
+                ax.axhline(J, color=style[0], ls=style[1:], label=f"{label} = {J:.4g}")
         ax.set_yscale("log")
         ax.set_xlabel("environment steps")
         ax.set_ylabel("cost J = −return, fixed start")
@@ -289,8 +292,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
     over seeds × starts with a 95 % stratified-bootstrap interval; success (terminal error < 0.1) over all
     seed-start pairs with a Wilson interval; and the probability that the contender scores above BO-DDP's
     feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only.
-    reps: bootstrap repetitions of the intervals (--quick uses 200: rliable's probability of improvement is
-    ~8 s per cell at 2,000)."""
+    reps: bootstrap repetitions of the intervals (--quick uses 200)."""
     from planners.rl.stats import interval_estimates, iqm, probability_of_improvement, wilson_interval
 
     rows = []

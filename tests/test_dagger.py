@@ -88,6 +88,28 @@ def test_statistics_against_known_values():
     assert est["bad"]["iqm_high"] < est["good"]["iqm_low"]
 
 
+def test_probability_of_improvement_is_rliables_estimate_and_interval():
+    """The vectorized Mann-Whitney estimate equals rliable's per-task scipy one (ties and identical tasks
+    included), and the bootstrap interval through rliable brackets it; P(X > Y) = 1 − P(Y > X)."""
+    from rliable import metrics
+
+    from planners.rl.stats import mann_whitney_improvement, probability_of_improvement
+
+    rng = np.random.default_rng(3)
+    for n_x, n_y in ((10, 10), (5, 10), (3, 7)):
+        x = np.round(rng.uniform(0, 1, (n_x, 50)), 1)            # rounded: many ties
+        y = np.round(rng.uniform(0.1, 1, (n_y, 50)), 1)
+        if n_x == n_y:
+            x[:, 0] = y[:, 0]                                     # a task where both are identical (rliable: 0.5)
+        assert mann_whitney_improvement(x, y) == pytest.approx(metrics.probability_of_improvement(x, y), abs=1e-12)
+        assert mann_whitney_improvement(x, y) + mann_whitney_improvement(y, x) == pytest.approx(1.0, abs=1e-12)
+    # round-off is a tie, not an improvement (the planner's MPC against its feedback law on the nominal plant)
+    assert mann_whitney_improvement(np.ones((1, 50)) + 3e-12, np.ones((1, 50))) == 0.5
+    assert mann_whitney_improvement(np.ones((1, 50)) + 1e-6, np.ones((1, 50))) == 1.0
+    poi = probability_of_improvement(x, y, reps=200)
+    assert poi["low"] <= poi["p"] <= poi["high"] and poi["p"] == pytest.approx(mann_whitney_improvement(x, y))
+
+
 def test_demonstrations_and_dagger_data_export_as_minari_datasets(run, tmp_path, capsys):
     import gymnasium as gym
     import minari

@@ -60,15 +60,26 @@ def interval_estimates(scores: dict, reps: int = 2000, confidence: float = 0.95,
                 "median": float(np.median(arrays[k])), "mean": float(np.mean(arrays[k]))} for k in arrays}
 
 
+def mann_whitney_improvement(x: np.ndarray, y: np.ndarray, tie_tol: float = 1e-9) -> float:
+    """P(X_m > Y_m) averaged over tasks m: rliable.metrics.probability_of_improvement's estimate (the
+    Mann-Whitney U of each task's runs over n_x·n_y, ties counted half), vectorized. rliable's calls scipy
+    once per task, and its bootstrap calls that once per resample: with 50 random starts as tasks and 2000
+    resamples, 100,000 scipy calls per pair of contenders (~2 min each here), where this takes ~50 ms.
+    Scores closer than tie_tol count as ties: the planner's open loop, feedback and MPC reach the same
+    optimum on the nominal plant to round-off (J*/J = 1 ± 1e-12), which an exact comparison would call
+    "better" at every start (P = 1). x (runs_x, tasks), y (runs_y, tasks)."""
+    diff = np.asarray(x, dtype=np.float64)[:, None, :] - np.asarray(y, dtype=np.float64)[None, :, :]
+    return float(np.mean(np.mean((diff > tie_tol) + 0.5 * (np.abs(diff) <= tie_tol), axis=(0, 1))))
+
+
 def probability_of_improvement(x, y, reps: int = 2000, seed: int = 0) -> dict:
-    """P(X > Y) over runs (rliable's Mann-Whitney estimate, averaged over tasks) with a bootstrap interval;
-    x, y arrays (runs, tasks) of normalized scores."""
+    """P(X > Y) over runs (rliable's Mann-Whitney estimate, averaged over tasks, mann_whitney_improvement)
+    with rliable's stratified-bootstrap interval; x, y arrays (runs, tasks) of normalized scores."""
     from rliable import library as rly
-    from rliable import metrics
 
     pair = {"x,y": (np.atleast_2d(np.asarray(x, dtype=np.float64)), np.atleast_2d(np.asarray(y, dtype=np.float64)))}
     np.random.seed(seed)
-    point, ci = rly.get_interval_estimates(pair, metrics.probability_of_improvement, reps=reps)
+    point, ci = rly.get_interval_estimates(pair, mann_whitney_improvement, reps=reps)
     low, high = np.ravel(ci["x,y"])
     return {"p": float(np.ravel(point["x,y"])[0]), "low": float(low), "high": float(high)}
 
