@@ -278,6 +278,22 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     save_figure(fig, out / "learning_curves.png")
 
 
+def flat_at_end(run_dir: Path) -> bool | None:
+    """Issue 18.3's plateau criterion (planners.rl.stats.plateau) on a learner's evaluation curve of J from
+    the paper's start; None for runs without a curve (the planner, BC) or with fewer than two evaluations
+    in the last 20 % of training (too short a curve to tell)."""
+    from planners.rl.stats import plateau
+
+    f = run_dir / "evaluations.npz"
+    if not f.exists():
+        return None
+    d = np.load(f)
+    t, J = np.asarray(d["timesteps"], dtype=np.float64), -np.asarray(d["results"]).mean(axis=1)
+    if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
+        return None
+    return plateau(t, J)["flat"]
+
+
 def _scores(records: list[dict], J_star: np.ndarray) -> np.ndarray:
     """Normalized scores J*/J, shape (seeds, random starts), of a cell's records on the common starts."""
     from planners.rl.stats import normalized_score
@@ -291,7 +307,9 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
     start (J* the BO-DDP open-loop plan's J from that same start, so 1 = the planner's optimum) as the IQM
     over seeds × starts with a 95 % stratified-bootstrap interval; success (terminal error < 0.1) over all
     seed-start pairs with a Wilson interval; and the probability that the contender scores above BO-DDP's
-    feedback policy (Mann-Whitney over seeds, averaged over starts). Means ± std are kept in the JSON only.
+    feedback policy (Mann-Whitney over seeds, averaged over starts); for learners, how many runs pass the
+    plateau criterion at the end of training (flat_at_end; a run that does not needs a larger budget). Means
+    ± std are kept in the JSON only.
     reps: bootstrap repetitions of the intervals (--quick uses 200)."""
     from planners.rl.stats import interval_estimates, iqm, probability_of_improvement, wilson_interval
 
@@ -320,6 +338,8 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
                "env_steps": int(np.mean([x["train"].get("timesteps", 0) for x in rs])),
                "train_wall_s": float(np.mean([x["train"].get("train_wall_s", 0.0) for x in rs])),
                "inference_ms_per_step": stat("fixed_start", "inference_ms_per_step")[0]}
+        flats = [x.get("flat_at_end") for x in rs if x.get("flat_at_end") is not None]
+        row["flat_at_end"] = [sum(flats), len(flats)] if flats else None
         errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
         successes, n = int(np.sum(errors < 0.1)), int(errors.size)
         row["success_random_wilson95"] = list(wilson_interval(successes, n))
@@ -334,8 +354,8 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         rows.append(row)
     lines = ["| system | w_t/w_e | contender | seeds | J, paper's start: IQM (range) | J / J_BO-DDP − 1 | "
              "score J*/J, random starts: IQM [95 % CI] | success, random starts [95 %] | P(above BO-DDP feedback) | "
-             "env steps | train [s] | ms/step |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "env steps | flat at the end | train [s] | ms/step |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         gap = f"{r['gap_to_bo_ddp']:+.2g}" if r["gap_to_bo_ddp"] is not None else "-"
         sc = r.get("score_random")
@@ -343,10 +363,12 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         lo, hi = r["success_random_wilson95"]
         pi = r.get("p_better_than_feedback")
         poi = f"{pi['p']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]" if pi else "-"
+        fl = r.get("flat_at_end")
+        flat = f"{fl[0]} of {fl[1]}" if fl else "-"
         lines.append(f"| {r['system']} | {_ratio_name(r['ratio'])} | {r['contender']} | {r['seeds']} | "
                      f"{r['J_fixed_iqm']:.4g} ({r['J_fixed_range'][0]:.3g}-{r['J_fixed_range'][1]:.3g}) | {gap} | "
                      f"{score} | {100 * r['success_random']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] of "
-                     f"{r['seeds'] * r['random_starts']} | {poi} | {r['env_steps']} | {r['train_wall_s']:.0f} | "
+                     f"{r['seeds'] * r['random_starts']} | {poi} | {r['env_steps']} | {flat} | {r['train_wall_s']:.0f} | "
                      f"{r['inference_ms_per_step']:.2f} |")
     return rows, "\n".join(lines) + "\n"
 
@@ -417,6 +439,8 @@ def main(argv=None) -> list[dict]:
         records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
     else:
         records = run_all(jobs, args.backend, args.workers)
+    for j, r in zip(jobs, records):
+        r["flat_at_end"] = flat_at_end(Path(j["dir"]))
     rows, md = table(records, reps=200 if args.quick else 2000)
     if missing:
         md += "\n" + missing_runs(missing)

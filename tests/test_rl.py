@@ -63,6 +63,7 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     by = {r["contender"]: r for r in rows}
     assert by["bo-ddp-open_loop"]["score_random"]["iqm"] == pytest.approx(1.0)   # J*/J* on every common start
     assert "p" in by["ppo"]["p_better_than_feedback"] and "p_better_than_feedback" not in by["bo-ddp-feedback"]
+    assert by["bo-ddp-open_loop"]["flat_at_end"] is None and "flat at the end" in (tmp_path / "comparison.md").read_text()
     assert (tmp_path / "profiles.png").read_bytes()[:4] == b"\x89PNG"
     stamp = {p: p.stat().st_mtime for p in tmp_path.rglob("eval.json")}
     rl_vs_ddp.main(args)  # finished runs are skipped, not redone
@@ -80,6 +81,24 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sbx-sac |" not in plan   # issue 18's budgets
     assert "| car | 1 | sbx-sac | 5 | 0 | 200000 |" in plan and "| car | 1 | sac |" not in plan      # SB3's only by name
     assert "Estimated total" in plan
+
+
+def test_the_sweep_reports_whether_each_learning_curve_is_flat_at_its_end(tmp_path):
+    """flat_at_end reads a run's evaluations.npz (SB3's EvalCallback layout: returns, so J = −mean) and applies
+    the plateau criterion; runs without a curve, or with one evaluation in the last 20 %, are not judged."""
+    from experiments import rl_vs_ddp
+
+    def run(name, timesteps, J):
+        d = tmp_path / name
+        d.mkdir()
+        np.savez(d / "evaluations.npz", timesteps=np.array(timesteps), results=-np.array(J, dtype=float)[:, None])
+        return d
+
+    steps = [1e6, 2e6, 3e6, 4e6, 4.5e6, 5e6]
+    assert rl_vs_ddp.flat_at_end(run("flat", steps, [30, 12, 11, 10.1, 10.05, 10.0])) is True
+    assert rl_vs_ddp.flat_at_end(run("improving", steps, [30, 12, 11, 10.9, 10.5, 10.0])) is False   # 9 % in the tail
+    assert rl_vs_ddp.flat_at_end(run("short", [1e6, 5e6], [30, 10])) is None
+    assert rl_vs_ddp.flat_at_end(tmp_path / "no_curve") is None
 
 
 def test_bad_algo_and_missing_hyperparameters():
