@@ -1,6 +1,7 @@
 """DAgger with BO-DDP as the expert on a headline cell, over training seeds, reported with rliable (issue 18).
 
     python experiments/dagger_study.py [--system car] [--seeds 10] [--workers 2] [--out results/dagger]
+                                       [--gain-weight W] [--rollout-noise SIGMA]
 
 Each training seed is a restartable run directory (a finished seed is skipped). Every seed's final policy
 is evaluated on the paper's start and on the same 50 random starts (common random numbers: env seeds
@@ -137,6 +138,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--summarize", action="store_true", help="only evaluate and report the seeds that have finished")
     parser.add_argument("--gain-weight", type=float, default=0.0,
                         help="the planner's gains as extra supervision (Sobolev); > 0 writes to <cell>-gains<w>")
+    parser.add_argument("--rollout-noise", type=float, default=0.0,
+                        help="process noise σ of the labelled rollouts (DART-style); > 0 writes to <cell>-noise<σ>")
     parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default per cell: {ROUNDS}); "
                         "more than a finished seed has continue it")
     args = parser.parse_args(argv)
@@ -155,8 +158,11 @@ def main(argv=None) -> dict:
         settings["rounds"] = ROUNDS[args.system] if args.rounds is None else args.rounds
     if args.gain_weight:
         settings["gain_weight"] = args.gain_weight
+    if args.rollout_noise:
+        settings["rollout_noise"] = args.rollout_noise
     out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
-                      + (f"-gains{args.gain_weight:g}" if args.gain_weight else ""))
+                      + (f"-gains{args.gain_weight:g}" if args.gain_weight else "")
+                      + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else ""))
     runs = {}
     for seed in range(args.seeds):
         run_dir = out / f"seed_{seed}"

@@ -12,8 +12,9 @@ python experiments/rl_robustness.py --runs results/compare [--dagger-runs result
 
 --runs DIR evaluates the learners the comparison sweep trained (DIR/<system>/<ratio>/<learner>/seed_*, the
 finished runs only: eval.json and the weights present) instead of training short ones; --dagger-runs DIR
-takes DAgger's from the DAgger study (DIR/<system>-<ratio>/seed_*, those with final_eval.json) where the
-sweep has none. A learner without a finished run is left out and named in the table's note. Each row
+takes DAgger's from the DAgger study (DIR/<system>-<ratio>/seed_*, or DIR/seed_* when DIR is one study's
+directory such as results/dagger/quadcopter-199-noise0.01; those with final_eval.json) where the sweep has
+none. A learner without a finished run is left out and named in the table's note. Each row
 carries the inference time per step (a learner's forward pass; a planner's planning spread over the steps).
 """
 from __future__ import annotations
@@ -63,7 +64,9 @@ def trained_runs(args) -> dict[str, list[str]]:
         cell = args.runs / args.system / ratio / name
         dirs = sorted(d for d in cell.glob("seed_*") if (d / "eval.json").exists() and _weights(d))
         if not dirs and name == "dagger" and args.dagger_runs is not None:
-            study = args.dagger_runs / f"{args.system}-{ratio}"
+            # a DAgger study's directory itself (e.g. results/dagger/quadcopter-199-noise0.01), or the directory
+            # holding the studies, whose <system>-<ratio> is taken
+            study = args.dagger_runs if any(args.dagger_runs.glob("seed_*")) else args.dagger_runs / f"{args.system}-{ratio}"
             dirs = sorted(d for d in study.glob("seed_*") if (d / "final_eval.json").exists() and _weights(d))
         found[name] = [str(d) for d in dirs]
     return found

@@ -316,12 +316,15 @@ def _train(args) -> int:
     if args.algo == "dagger":
         from planners.rl.dagger import dagger
 
-        if args.rounds < 0 or args.episodes_per_round < 1 or args.workers < 1 or not args.gain_weight >= 0:
-            return _usage_error("dagger needs --rounds >= 0, --episodes-per-round >= 1, --workers >= 1 and "
-                                f"--gain-weight >= 0 (got {args.gain_weight})")
+        if args.rounds < 0 or args.episodes_per_round < 1 or args.workers < 1 or not args.gain_weight >= 0 \
+                or not 0 <= args.rollout_noise < float("inf"):
+            return _usage_error("dagger needs --rounds >= 0, --episodes-per-round >= 1, --workers >= 1, "
+                                f"--gain-weight >= 0 (got {args.gain_weight}) and a finite --rollout-noise >= 0 "
+                                f"(got {args.rollout_noise})")
         res = dagger(args.env, args.out, rounds=args.rounds, episodes_per_round=args.episodes_per_round, seed=args.seed,
                      env_kwargs=env_kwargs, initial_episodes=args.initial_episodes, beta=args.beta, epochs=args.epochs,
-                     workers=args.workers, backend=args.backend, gain_weight=args.gain_weight)
+                     workers=args.workers, backend=args.backend, gain_weight=args.gain_weight,
+                     rollout_noise=args.rollout_noise)
         print(f"dagger: {res['labels']} labels, expert {res['expert_cpu_s']:.1f} CPU-s")
     elif args.algo == "bc":
         if not args.demos:
@@ -493,6 +496,8 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--workers", type=int, default=1, help="dagger: labelling worker processes")
     tr.add_argument("--gain-weight", type=float, default=0.0,
                     help="dagger: weight of the planner's feedback gains as extra supervision (Sobolev; 0: off)")
+    tr.add_argument("--rollout-noise", type=float, default=0.0,
+                    help="dagger: process noise σ of the labelled rollouts (noise injection, DART; 0: off)")
     tr.add_argument("--backend", default="local", choices=["local", "ray"], help="dagger: where labelling runs")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("evaluate", help="evaluate a run directory on fixed and randomized starts")

@@ -351,3 +351,46 @@ def test_a_label_after_a_learner_step_is_warm_started_and_matches_a_cold_solve()
     cold, cold_plan = expert_label(env, env.state, env.k, env.x_target)
     assert warm.J == pytest.approx(cold.J, rel=1e-3)
     assert warm_plan.iterations < cold_plan.iterations
+
+
+def test_rollout_noise_labels_the_states_a_noisy_plant_visits(tmp_path):
+    """rollout_noise σ (DART-style noise injection): the labelled rollouts run with process noise, so the
+    recorded next state is not the model's step from the recorded state and action (it is without noise),
+    every label is still the planner's action from its state, and the run is evaluated on the nominal plant."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    kw = {"w_t_over_w_e": 1.0, "horizon": 15}
+    runs = {}
+    for sigma in (0.0, 0.05):
+        out = tmp_path / f"noise{sigma}"
+        dagger("BODDP-Car-v0", out, rounds=0, initial_episodes=2, seed=0, env_kwargs=kw, epochs=2, eval_episodes=1,
+               rollout_noise=sigma)
+        runs[sigma] = (np.load(out / "dataset.npz"), json.loads((out / "config.json").read_text()))
+    env = gym.make("BODDP-Car-v0", **kw).unwrapped
+    residual = {}
+    for sigma, (data, config) in runs.items():
+        assert "noise" not in config["eval_env_kwargs"]
+        same_episode = np.nonzero(data["episode"][1:] == data["episode"][:-1])[0]
+        res = []
+        for i in same_episode:
+            a = data["executed_actions"][i]
+            x_next = env.flow.rollout(data["states"][i], a[None, :-1], a[-1:])[-1]
+            res.append(np.linalg.norm(data["states"][i + 1] - x_next))
+        residual[sigma] = float(np.median(res))
+    assert residual[0.0] < 1e-9 < 1e-4 < residual[0.05]
+    assert runs[0.05][1]["rollout_noise"] == 0.05 and "rollout_noise" not in runs[0.0][1]
+    data = runs[0.05][0]
+    for i in (3, 17):   # labels at noisy states: the planner's action from there
+        cold, _ = expert_label(env, data["states"][i], int(data["steps"][i]), data["targets"][i])
+        assert data["expert_J"][i] == pytest.approx(cold.J, rel=1e-3)
+    with pytest.raises(ValueError, match="rollout_noise"):
+        dagger("BODDP-Car-v0", tmp_path / "bad", rounds=0, env_kwargs=kw, rollout_noise=-0.1)
+
+
+def test_dagger_cli_rejects_a_bad_rollout_noise(tmp_path, capsys):
+    from planners.cli import main
+
+    assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), "--rollout-noise", "-1"]) == 2
+    assert "--rollout-noise" in capsys.readouterr().err

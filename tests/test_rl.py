@@ -144,6 +144,10 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     before = {(r["plant"], r["contender"]): r["return_mean"] for r in rows}
     assert all(r["return_mean"] == pytest.approx(before[r["plant"], r["contender"]], rel=1e-9) for r in again)
     assert "not in the table: bc." in (tmp_path / "again" / "rl_robustness.md").read_text()
+    direct = rl_robustness.main(["--quick", "--out", str(tmp_path / "direct"), "--runs", str(tmp_path),
+                                 "--dagger-runs", str(tmp_path / "study" / "car-1")])   # a study's own directory
+    assert [r["return_mean"] for r in direct if r["contender"] == "dagger"] == \
+        [r["return_mean"] for r in again if r["contender"] == "dagger"]
     with pytest.raises(SystemExit):
         rl_robustness.main(["--quick", "--dagger-runs", str(tmp_path)])
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 
@@ -140,7 +141,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
            eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
-           gain_weight: float = 0.0) -> dict:
+           gain_weight: float = 0.0, rollout_noise: float = 0.0) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
@@ -151,6 +152,13 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     gain_weight > 0 adds the planner's feedback gains as supervision (Sobolev training, Czarnecki et al.
     2017): every label also carries K = ∂[u, τ]/∂x of its plan's first step, and the fit matches the
     policy's derivative along a random state direction per sample to K's (planners.rl.train.fit_policy).
+
+    rollout_noise σ > 0 runs the labelled rollouts (expert and learner alike) on the plant with process
+    noise x += σ·sqrt(τ)·ε (the env's `noise`), so that the aggregate covers the states a noisy plant
+    visits, each still labelled with the planner's action from that state (noise injection, DART: Laskey
+    et al., CoRL 2017); evaluation stays on the nominal plant. A policy trained on noise-free closed loops
+    only sees the planner's own tube (measured: the quadcopter's DAgger succeeds at 10 % under σ = 0.01,
+    the planner's MPC at 80 %, docs/rl.md).
 
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
@@ -168,6 +176,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         raise ValueError(f"rounds must be >= 0 and episodes_per_round >= 1, got {rounds}, {episodes_per_round}")
     if not 0.0 <= beta <= 1.0:
         raise ValueError(f"beta must be in [0, 1], got {beta}")
+    if not (math.isfinite(rollout_noise) and rollout_noise >= 0.0):
+        raise ValueError(f"rollout_noise must be a finite number >= 0, got {rollout_noise}")
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
@@ -184,6 +194,10 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
               "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
+    label_env_kwargs = dict(env_kwargs_eval)
+    if rollout_noise:
+        config["rollout_noise"] = float(rollout_noise)
+        label_env_kwargs["noise"] = float(rollout_noise)
     state_jacobian = None
     if gain_weight:
         config["gain_weight"] = float(gain_weight)
@@ -208,7 +222,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     for r in range(first, rounds + 1):
         n_episodes = (initial_episodes or episodes_per_round) if r == 0 else episodes_per_round
         chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
-        jobs = [{"env_id": env_id, "env_kwargs": env_kwargs_eval, "run_dir": str(out) if r > 0 else None,
+        jobs = [{"env_id": env_id, "env_kwargs": label_env_kwargs, "run_dir": str(out) if r > 0 else None,
                  "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c)} for c in chunks if len(c)]
         t0 = time.perf_counter()
         episodes = _run_jobs(jobs, backend, workers)
