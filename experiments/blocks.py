@@ -37,6 +37,26 @@ def _json(path: Path):
     return json.loads(path.read_text())
 
 
+def dagger_noise_car(results: Path) -> str:
+    """DAgger from noise-free rollouts against DAgger with noise injection (rollout σ = 0.03), one training
+    seed each, on the off-nominal plants of experiments/rl_robustness.py, beside BO-DDP's feedback and MPC."""
+    base = results / "rl_robustness" / "dagger_noise"
+    plain, noisy = (_json(base / d / "rl_robustness.json") for d in ("car-1", "car-1-noise0.03"))
+
+    def cell(rows, plant, contender):
+        r = next(x for x in rows if x["plant"] == plant and x["contender"].startswith(contender))
+        return f"{-r['return_mean']:.4g} / {100 * r['success_rate']:.0f} %"
+
+    lines = ["| plant | BO-DDP feedback | BO-DDP MPC | DAgger, noise-free rollouts | DAgger, rollouts at σ = 0.03 |",
+             "|---|---|---|---|---|"]
+    for plant in dict.fromkeys(x["plant"] for x in plain):
+        lines.append(f"| {plant} | {cell(plain, plant, 'bo-ddp-feedback')} | {cell(plain, plant, 'bo-ddp-mpc')} | "
+                     f"{cell(plain, plant, 'dagger')} | {cell(noisy, plant, 'dagger')} |")
+    episodes = plain[0]["episodes"]
+    return (f"Car, w_t/w_e = 1: J (mean over {episodes} episodes) / success (terminal error < 0.1); one DAgger "
+            "training seed per column (results/dagger_noise, 8 rounds each).\n\n" + "\n".join(lines) + "\n")
+
+
 def _sig(x: float, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
@@ -220,6 +240,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "rlrobust": lambda r: _md(r / "rl_robustness" / "rl_robustness.md"),
     "rlrobust-trained-car": lambda r: _md(r / "rl_robustness" / "trained" / "car-1" / "rl_robustness.md"),
     "rlrobust-trained-quad": lambda r: _md(r / "rl_robustness" / "trained" / "quadcopter-199" / "rl_robustness.md"),
+    "dagger-noise-car": dagger_noise_car,
     "reproduce": lambda r: "Table II (car), as the paper lays it out, with the NLP optimum as a third row:\n\n"
                            + _md(r / "paper" / "table2.md", drop_title=True)
                            + "\nTable III (quadcopter):\n\n" + _md(r / "paper" / "table3.md", drop_title=True)
