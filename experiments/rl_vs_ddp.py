@@ -238,8 +238,19 @@ def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
         return list(pool.map(run_one, jobs))
 
 
+def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """A learner's evaluation curve (env steps, cost J = −mean return from the paper's start) from its
+    evaluations.npz (SB3's EvalCallback layout), or None for a run without one (the planner, BC)."""
+    f = Path(run_dir) / "evaluations.npz"
+    if not f.exists():
+        return None
+    d = np.load(f)
+    return np.asarray(d["timesteps"], dtype=np.float64), -np.asarray(d["results"]).mean(axis=1)
+
+
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     from planners.plotting import pyplot, save_figure
+    from planners.rl.stats import iqm
 
     plt = pyplot()
 
@@ -247,25 +258,18 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4), squeeze=False)
     for ax, (system, ratio) in zip(axes[0], keys):
         for contender in RL + ("bc-sac",):
-            curves = []
-            for j in jobs:
-                if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender):
-                    f = Path(j["dir"]) / "evaluations.npz"
-                    if f.exists():
-                        d = np.load(f)
-                        curves.append((d["timesteps"], d["results"].mean(axis=1)))
+            curves = [c for j in jobs if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender)
+                      for c in [_curve(j["dir"])] if c is not None]
             if not curves:
                 continue
             n = min(len(c[0]) for c in curves)
             t = curves[0][0][:n]
-            Jc = -np.array([c[1][:n] for c in curves])  # cost J = −return, per seed
+            Jc = np.array([c[1][:n] for c in curves])  # cost J per seed
             ax.plot(t, np.median(Jc, 0), label=f"{contender} (median of {len(curves)} seeds)")
             ax.fill_between(t, Jc.min(0), Jc.max(0), alpha=0.15)
         for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):
             hit = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
             if hit:
-                from planners.rl.stats import iqm
-
                 J = iqm([-r["fixed_start"]["return_mean"] for r in hit])    # the table's statistic
                 label = "BO-DDP J" if name.startswith("bo") else f"BC J (IQM of {len(hit)} seeds)"
                 ax.axhline(J, color=style[0], ls=style[1:], label=f"{label} = {J:.4g}")
@@ -284,11 +288,10 @@ def flat_at_end(run_dir: Path) -> bool | None:
     in the last 20 % of training (too short a curve to tell)."""
     from planners.rl.stats import plateau
 
-    f = run_dir / "evaluations.npz"
-    if not f.exists():
+    curve = _curve(run_dir)
+    if curve is None:
         return None
-    d = np.load(f)
-    t, J = np.asarray(d["timesteps"], dtype=np.float64), -np.asarray(d["results"]).mean(axis=1)
+    t, J = curve
     if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
         return None
     return plateau(t, J)["flat"]
