@@ -1,6 +1,7 @@
 """Receding-horizon BO-DDP: re-plan time and closed-loop J of the full-solve MPC against real-time iterations (issue 16).
 
     python benchmarks/mpc.py [--seeds 20] [--contenders full rti-1 rti-3 rti-20@0.8x] [--out results/mpc]
+                             [--cases quadcopter-inf ...] [--noises 0 0.01] [--no-profile]
 
 Cases: the car at w_t/w_e ∈ {1, ∞}, the quadcopter at {199, ∞}, process noise σ ∈ {0, 0.01}; the paper's
 start, one episode at σ = 0 (it is deterministic) and --seeds episodes at σ = 0.01 (noise seeds 0 …,
@@ -43,6 +44,7 @@ if str(ROOT) not in sys.path:
 
 CASES = [("BODDP-Car-v0", 1.0), ("BODDP-Car-v0", math.inf), ("BODDP-Quadcopter-v0", 199.0),
          ("BODDP-Quadcopter-v0", math.inf)]
+CASE_NAMES = {"car-1": CASES[0], "car-inf": CASES[1], "quadcopter-199": CASES[2], "quadcopter-inf": CASES[3]}
 NOISES = [0.0, 0.01]
 CONTENDERS = ["full", "rti-1", "rti-3", "rti-20@0.8x"]
 TARGET_P90_MS = {"BODDP-Car-v0": 1.0, "BODDP-Quadcopter-v0": 5.0}   # issue 16
@@ -183,7 +185,7 @@ def write(result: dict, out: Path) -> None:
     cont = result["contenders"]
     lines = [f"Measured {result['date']} (`python benchmarks/mpc.py`), one thread; re-plan times in ms over all re-plans "
              f"of a case (the cold plan at step 0 excluded); J the closed-loop cost (−return), mean over "
-             f"{result['seeds']} noise seeds at σ = 0.01 (one episode at σ = 0); gap: mean J against full's, paired "
+             f"{result['seeds']} noise seeds at each σ > 0 (one episode at σ = 0); gap: mean J against full's, paired "
              f"bootstrap 95 % interval. Targets (issue 16): p90 ≤ {TARGET_P90_MS['BODDP-Car-v0']:g} ms (car), "
              f"≤ {TARGET_P90_MS['BODDP-Quadcopter-v0']:g} ms (quadcopter), gap ≤ {100 * TARGET_J_GAP:g} %.", "",
              "| case | σ | " + " | ".join(f"{c} J | {c} median / p90 / max ms" + ("" if c == "full" else f" | {c} gap")
@@ -226,21 +228,27 @@ def main(argv=None) -> dict:
                         "w_t/w_e = ∞ is heavy-tailed: 10 seeds left ±15-20 % intervals)")
     parser.add_argument("--contenders", nargs="+", default=CONTENDERS, help="'full' first, then rti-K entries")
     parser.add_argument("--quick", action="store_true", help="the car at w_t/w_e = 1 only (what the tests run)")
+    parser.add_argument("--cases", nargs="+", choices=list(CASE_NAMES), default=None,
+                        help="a subset of the cases by name (default: all four)")
+    parser.add_argument("--noises", nargs="+", type=float, default=NOISES, help="process noise levels σ ≥ 0")
+    parser.add_argument("--no-profile", action="store_true", help="skip the rti-1 time profile")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "mpc")
     args = parser.parse_args(argv)
     if args.contenders[0] != "full":
         parser.error("the first contender must be 'full' (the reference of the gaps)")
-    cases = CASES[:1] if args.quick else CASES
+    if any(not math.isfinite(v) or v < 0 for v in args.noises):
+        parser.error(f"--noises must be finite and >= 0, got {args.noises}")
+    cases = CASES[:1] if args.quick else CASES if args.cases is None else [CASE_NAMES[c] for c in args.cases]
     rows = []
     t0 = time.perf_counter()
     for env_id, ratio in cases:
-        for noise in NOISES:
+        for noise in args.noises:
             row = run_case(env_id, ratio, noise, args.seeds, args.contenders)
             rows.append(row)
             print(f"{env_id} {ratio:g} σ={noise:g}: " + "  ".join(
                 f"{c} J {r['J_mean']:.6g} ({100 * r['gap']:+.2f} %) p90 {r['replan_ms']['p90']:.2f} ms"
                 for c, r in row["contenders"].items()), flush=True)
-    profile = [profile_case(env_id, ratio, 0.01) for env_id, ratio in cases]
+    profile = [] if args.no_profile else [profile_case(env_id, ratio, 0.01) for env_id, ratio in cases]
     result = {"date": time.strftime("%Y-%m-%d"), "machine": platform.processor() or platform.machine(),
               "seeds": args.seeds, "contenders": args.contenders, "cases": rows, "profile": profile,
               "wall_s": time.perf_counter() - t0}

@@ -21,7 +21,9 @@ convergence the re-plan takes one (or a few) BO-DDP iterations from it:
    SolverOptions.tol_fun·|J| (the shifted plan was already optimal), ends a line search once the step's
    expected reduction falls below that tolerance (at w_t/w_e = ∞ a plan at its optimum otherwise tried all
    11 step sizes at every re-plan) and never runs the work a re-plan does
-   not read (the KKT residual, the final-gain pass, multi-starts, interior-point stages);
+   not read (the KKT residual, the final-gain pass, multi-starts, interior-point stages), nor the
+   derivatives again after a rejected step (the nominal did not move; 16 % of the derivative evaluations of
+   an rti-3 episode of the quadcopter at w_t/w_e = ∞ under noise σ = 0.01 were such repeats);
 4. optionally it works to a deadline (time_budget_s) instead of a fixed count: more iterations where they
    are cheap (a short remaining horizon), as many as fit where they are not. At w_t/w_e = ∞ under noise
    one iteration per re-plan leaves the quadcopter's closed-loop J ~30 % above the full-solve MPC's
@@ -157,16 +159,19 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     dmu, mu_ok = 1.0, math.nan
     converged, reason, done = False, "iteration limit (real-time iteration)", 0
     longest = 0.0   # the longest iteration so far [s]: what the next one is expected to take at most
+    stale = True    # whether the nominal changed since its derivatives were taken
     for done in range(1, iterations + 1):
         began = time.perf_counter()
         if done > 1 and time_budget_s is not None and began - start + longest > time_budget_s:
             done -= 1
             reason = f"time budget {1e3 * time_budget_s:g} ms (real-time iteration)"
             break
-        _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
-        lz, lzz = problem.stage_derivatives(U, T, X)
-        Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
-        tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, False)
+        if stale:   # after a rejected step the nominal is unchanged: its derivatives are still valid
+            _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
+            lz, lzz = problem.stage_derivatives(U, T, X)
+            Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
+            tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, False)
+            stale = False
         while True:  # Tassa's schedule: μ grows by a factor that itself grows while the pass keeps failing
             bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
             if bp.ok or mu > opt.mu_max:
@@ -196,6 +201,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
                 break
         if accepted:
             X, U, T, J = Xn, Un, Tn, Jn
+            stale = True
             mu, dmu = lower_mu(mu, dmu, opt)
         else:
             mu, dmu = raise_mu(mu, dmu, opt)

@@ -56,6 +56,25 @@ def test_iterations_from_a_disturbed_state_reach_the_full_solve(car_plan):
     assert costs[0] > reference.cost * (1 + 1e-6)  # one iteration from the open-loop shift is not the optimum
 
 
+def test_a_rejected_step_does_not_evaluate_the_derivatives_again(car_plan, monkeypatch):
+    """Issue 16: a re-plan never re-evaluates the flow's derivatives at a nominal it already has them for."""
+    problem, plan = car_plan
+    x = plan.X[80] + np.array([0.15, -0.12, 0.09, 0.06])   # far enough off that the line search fails often
+    p = _replan_problem(problem, x, 80)
+    calls = []
+    original = p.flow.derivatives
+
+    def recording(X, U, T):
+        calls.append(np.concatenate([np.ravel(X), np.ravel(U), np.ravel(T)]))
+        return original(X, U, T)
+
+    monkeypatch.setattr(p.flow, "derivatives", recording)
+    r = real_time_iteration(p, plan, 80, 300)
+    assert r.converged
+    assert len(calls) < r.iterations   # some steps were rejected (μ raised, same nominal) ...
+    assert all(not np.array_equal(a, b) for a, b in zip(calls, calls[1:]))   # ... and paid no new derivatives
+
+
 def test_the_feedback_warm_start_corrects_a_disturbance_to_first_order(car_plan):
     problem, plan = car_plan
     x = plan.X[10] + np.array([0.02, -0.02, 0.01, 0.01])
@@ -226,6 +245,18 @@ def test_the_mpc_benchmark_writes_times_gaps_and_a_profile(tmp_path):
     table = (tmp_path / "mpc.md").read_text()
     assert "| car 1 | 0.01 |" in table and "Where an rti-1 re-plan's time goes" in table
     assert result["cases"][0]["contenders"]["rti-1"]["J_mean"] == pytest.approx(7.335, rel=1e-3)
+
+
+def test_the_mpc_benchmark_runs_a_chosen_case_at_chosen_noises_without_the_profile(tmp_path):
+    from benchmarks import mpc
+
+    mpc.main(["--cases", "car-inf", "--noises", "0", "--no-profile", "--contenders", "full", "rti-1",
+              "--out", str(tmp_path)])
+    saved = json.loads((tmp_path / "mpc.json").read_text())
+    assert [(c["ratio"], c["noise"]) for c in saved["cases"]] == [(math.inf, 0.0)] and saved["profile"] == []
+    assert "Where an rti-1" not in (tmp_path / "mpc.md").read_text()
+    with pytest.raises(SystemExit):
+        mpc.main(["--cases", "car-1", "--noises", "-0.1", "--out", str(tmp_path)])
 
 
 def test_the_paired_gap_interval_brackets_the_gap():
