@@ -206,12 +206,37 @@ def zoo_summary(results: Path) -> str:
     return text + "\n"
 
 
+def mpc_heavy_tail(results: Path) -> str:
+    """The quadcopter at w_t/w_e = ∞ under noise σ = 0.01 over 100 noise seeds (results/mpc/quadcopter_inf_100seeds)
+    beside the 20-seed figures of the main MPC table: closed-loop J and its gap to the full-solve MPC only (that
+    run's re-plan times were taken on a loaded machine and are not the table's)."""
+    big = json.loads((results / "mpc" / "quadcopter_inf_100seeds" / "mpc.json").read_text())
+    main = json.loads((results / "mpc" / "mpc.json").read_text())
+    case = big["cases"][0]
+    small = next((c for c in main["cases"] if c["env_id"] == case["env_id"] and c["ratio"] == case["ratio"]
+                  and c["noise"] == case["noise"]), None)
+    lines = [f"Quadcopter, w_t/w_e = ∞, σ = {case['noise']:g}: mean closed-loop J over {case['episodes']} noise seeds "
+             f"(the same draws for every contender) and its gap to the full-solve MPC, paired bootstrap 95 % interval; "
+             f"beside it the {small['episodes'] if small else '—'}-seed figure of the table above.", "",
+             f"| contender | J ({case['episodes']} seeds) | gap | gap, {small['episodes'] if small else '—'} seeds |",
+             "|---|---:|---:|---:|"]
+    for name, row in case["contenders"].items():
+        lo, hi = row["gap_ci"]
+        other = small["contenders"].get(name) if small else None
+        was = "—" if other is None else (f"{100 * other['gap']:+.2f} % [{100 * other['gap_ci'][0]:+.2f}, "
+                                         f"{100 * other['gap_ci'][1]:+.2f}]")
+        gap = "(reference)" if name == "full" else f"{100 * row['gap']:+.2f} % [{100 * lo:+.2f}, {100 * hi:+.2f}]"
+        lines.append(f"| {name} | {row['J_mean']:.4f} | {gap} | {'(reference)' if name == 'full' else was} |")
+    return "\n".join(lines) + "\n"
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "zoo": lambda r: _md(r / "zoo" / "zoo.md"),
     "zoo-summary": zoo_summary,
     "zoo-variants": lambda r: _md(r / "zoo" / "variants.md"),
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
+    "mpc-heavy-tail": mpc_heavy_tail,
     "rl-throughput": lambda r: _md(r / "rl_throughput" / "rl_throughput.md"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
