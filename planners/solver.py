@@ -66,6 +66,14 @@ class SolverOptions:
     tol_stall: float = 2e-6
     stall_window: int = 30
     tol_probe: float = 5e-6
+    # The same test on each start of a cold multi-start solve (T0 not given) uses a looser J tolerance: a start
+    # only has to show which basin it is in and end near that basin's minimum — the best start, if it stalled, is
+    # handed on to the interior-point stages (solve()), whose polish uses tol_stall. Measured on the 64 cases of
+    # benchmarks/zoo.py (docs/generality.md): 1e-4 cuts the median iterations at finite ratios from 637.5 to
+    # ~500 with the same 60 cases at the target and gaps to IPOPT ≤ 0.01 % wherever they were; 2e-6 (tol_stall)
+    # leaves the starts crawling at ~1e-6 per iteration for hundreds of iterations (the cart-pole's starts are
+    # within 1e-4 of their final J after ~200 iterations, within 1e-6 after ~350-600)
+    tol_stall_start: float = 1e-4
     reseed_zero_steps: bool = True     # set u of τ = 0 steps to the minimizer of the Hamiltonian (J unchanged)
     # Cold starts (T0 not given): the solve is repeated from uniform initial steps τ₀ = f·τ_max for each f here
     # besides the task's tau_init, and the best plan is kept (the lowest J among the converged ones, else the
@@ -107,7 +115,8 @@ class SolverOptions:
             raise ValueError(f"tau_starts must be a sequence of fractions of tau_max in (0, 1], got {self.tau_starts!r}")
         if not 0 <= self.saddle_offset < 1:
             raise ValueError(f"saddle_offset must be in [0, 1), got {self.saddle_offset!r}")
-        for name in ("tol_grad", "tol_fun", "tol_stall", "tol_probe", "mu_min", "z_min", "saddle_tol"):
+        for name in ("tol_grad", "tol_fun", "tol_stall", "tol_stall_start", "tol_probe", "mu_min", "z_min",
+                     "saddle_tol"):
             real(name, positive=False)
         real("mu_init", positive=False)  # 0: start unregularized (exact Newton steps; the LQ test)
         for name in ("reg_u", "reg_floor", "w_e1", "w_f1"):
@@ -177,7 +186,8 @@ class SolveResult:
     violation: float = math.nan        # obstacles (planners.constrained): max r² − ‖p − center‖² over the step
     #                                    states (≤ 0 outside every obstacle); NaN for a problem without them
     outer: list = dataclasses.field(default_factory=list)  # the augmented Lagrangian's outer iterations
-    stalled: bool = False              # stopped by the stall-and-probe test (SolverOptions.tol_stall): a first-order
+    stalled: bool = False              # stopped by the stall-and-probe test (SolverOptions.tol_stall, tol_stall_start), or
+    #                                    at μ = mu_max on the probe's word, where that test is on: a first-order
     #                                    point, but possibly a poorer local minimum (a cold multi-start solve then
     #                                    also runs the interior-point stages from its best start, SolverOptions.barrier)
     mu: float = math.nan               # the Levenberg-Marquardt μ of the last backward pass that succeeded (the
@@ -277,6 +287,10 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
             for tau0 in taus]
     pool = [i for i, r in enumerate(runs) if r.converged] or list(range(len(runs)))
     best = min(pool, key=lambda i: runs[i].cost)
+    if explore and runs[best].stalled and not runs[best].stages:
+        # the starts stop on the loose stall test (tol_stall_start): enough to tell the basins apart; the best
+        # one is then finished from where it stopped with the polish's tolerance (tol_stall)
+        runs[best] = _finish(problem, runs[best], options)
     if explore and runs[best].stalled and not runs[best].stages and _barrier_mode(options, problem) == "fallback":
         # the best start stopped on the stall test, at a first-order point that may be a poorer local minimum: the
         # zoo's cart-pole at w_t/w_e = 3 stalls at 35.247 from τ₀ = τ_max/2, the interior-point stages from the
@@ -295,6 +309,22 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
     result.solve_time_s = time.perf_counter() - start
     result.load_time_s = load
     return result
+
+
+def _finish(problem: Problem, start: SolveResult, options: SolverOptions) -> SolveResult:
+    """A start that stopped on the loose stall test, continued from its plan with the tight one (tol_stall);
+    the continuation replaces it when it converged and did not end higher (an unconverged continuation leaves
+    the stalled start, which solve() then hands on to the interior-point stages: the zoo's two-link arm at
+    w_t/w_e = 3, case B, ran out of iterations 0.07 % above the optimum the stages find). Iterations count both
+    parts, the history both when the continuation is kept."""
+    more = _ddp(problem, start.U, start.T, options, fixed_tau=False, stall=True, stall_tol=options.tol_stall)
+    if not more.converged or more.cost > start.cost:
+        start.iterations += more.iterations
+        return start
+    more.iterations += start.iterations
+    more.history = start.history + more.history
+    more.warm_start = start.warm_start
+    return more
 
 
 def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverOptions,
@@ -317,7 +347,8 @@ def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverO
         # fallback). A single start keeps running: a stall there can be a poorer local minimum (cartpole_problem(1)
         # from τ₀ = τ_max/2 stalls 0.4 % above IPOPT, the fallback after max_iter reaches it), and the interior-point
         # stages after every stall would triple the paper's iteration counts (car 0.33: 104 → 312, same J)
-        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start, stall=stall and not problem.warm_start)
+        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start, stall=stall and not problem.warm_start,
+                      stall_tol=options.tol_stall_start)
         if mode == "fallback" and not result.converged:
             result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
@@ -436,8 +467,11 @@ def _header() -> str:
 
 
 def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fixed_tau: bool,
-         stall: bool = False) -> SolveResult:
-    """BO-DDP iterations from (U, T); `stall` adds the stall-and-probe stopping test (SolverOptions.tol_stall)."""
+         stall: bool = False, stall_tol: float | None = None) -> SolveResult:
+    """BO-DDP iterations from (U, T); `stall` adds the stall-and-probe stopping test: J improved by less than
+    `stall_tol` (relative; default SolverOptions.tol_stall) over stall_window iterations and the descent probe
+    finds no better projected-gradient step."""
+    stall_tol = opt.tol_stall if stall_tol is None else stall_tol
     task, flow = problem.task, problem.flow
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
@@ -534,18 +568,18 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             # decrease is below round-off; tell that from a stall elsewhere with the descent probe
             gain = descent_probe(problem, U, T, X) if not problem.warm_start else math.inf
             if gain < opt.tol_probe:
-                converged = True
+                converged, stalled = True, stall   # the probe's word only, like the stall test's
                 reason = (f"no acceptable step at a first-order minimum: μ reached mu_max={opt.mu_max:g} and the best "
                           f"projected-gradient step gains {gain:.1e}")
             else:
                 reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break
         W = opt.stall_window
-        if stall and it > W and history[-W - 1].cost - J < opt.tol_stall * abs(J):
+        if stall and it > W and history[-W - 1].cost - J < stall_tol * abs(J):
             gain = descent_probe(problem, U, T, X)
             if gain < opt.tol_probe:
                 converged = True
-                reason = (f"stalled at a first-order minimum: J improved by < {opt.tol_stall:g} (relative) over {W} "
+                reason = (f"stalled at a first-order minimum: J improved by < {stall_tol:g} (relative) over {W} "
                           f"iterations and the best projected-gradient step gains {gain:.1e}")
                 stalled = True
                 break

@@ -13,6 +13,7 @@ from benchmarks.systems.pendulum import Pendulum
 from benchmarks.systems.unicycle import Unicycle
 from bo_ddp_gym import TaylorFlow, make_task
 from planners import Problem, SolverOptions, solve
+from planners.problem import car_problem
 
 
 @pytest.fixture(scope="module")
@@ -88,10 +89,10 @@ def test_multistart_starts_stop_at_a_stall_instead_of_running_to_max_iter(flows)
     """The double integrator at w_t/w_e = 0.33: from τ₀ = 0.3·τ_max the box-QP iterations have J to 7 digits
     after ~45 iterations, then alternate accepted and rejected steps with μ ~ 30-100 (above mu_converge_max)
     until max_iter. The starts of a cold solve stop on the stall-and-probe test there: the same optimum
-    (IPOPT's) in a fraction of the iterations. tol_stall = 0 turns the test off (the old behaviour)."""
+    (IPOPT's) in a fraction of the iterations. tol_stall_start = 0 turns the test off (the old behaviour)."""
     task = make_task(DoubleIntegrator(), w_t_over_w_e=0.33)
     problem = Problem(task, flows["double_integrator"])
-    plan, slow = solve(problem), solve(problem, tol_stall=0.0)
+    plan, slow = solve(problem), solve(problem, tol_stall_start=0.0)
     assert plan.converged and slow.converged
     assert any(s["iterations"] >= 1000 for s in slow.starts)          # a start ran to max_iter (and the fallback)
     assert plan.iterations < 0.5 * slow.iterations
@@ -101,6 +102,49 @@ def test_multistart_starts_stop_at_a_stall_instead_of_running_to_max_iter(flows)
 
     nlp = solve_nlp(task, U0=plan.U, T0=plan.T)
     assert plan.cost <= nlp.cost * (1 + 1e-6)
+
+
+def test_the_starts_stall_test_is_looser_than_the_polish_and_keeps_the_optimum():
+    """The zoo's cart-pole at w_t/w_e = 1, case B: with the polish's tolerance (tol_stall = 2e-6) the starts
+    crawl on for hundreds of iterations at ~1e-6 per iteration; tol_stall_start (1e-4) stops them about half
+    as soon at the same optimum. The polish after the interior-point stages keeps tol_stall: the paper car's
+    single-start solve at w_t/w_e = ∞ (stages, then the polish) does not depend on tol_stall_start."""
+    from benchmarks.zoo import make_case
+
+    task = make_case("cartpole", 1.0, "B")
+    problem = Problem(task, TaylorFlow(task.model, order=4))
+    plan, tight = solve(problem), solve(problem, tol_stall_start=2e-6)
+    assert plan.converged and tight.converged
+    assert plan.iterations < 0.7 * tight.iterations, (plan.starts, tight.starts)
+    assert plan.cost <= tight.cost * (1 + 1e-6)
+    # the best start, finished, ends where μ reached mu_max on the probe's word alone: that too is handed on to
+    # the interior-point stages, which find the better minimum (without them: 0.67 % higher)
+    box_qp = solve(problem, barrier="off")
+    assert "no acceptable step at a first-order minimum" in box_qp.reason
+    assert plan.cost < box_qp.cost * (1 - 1e-3)
+    car = car_problem(math.inf)
+    T0 = np.full(car.task.horizon, car.task.tau_init)
+    a, b = solve(car, T0=T0), solve(car, T0=T0, tol_stall_start=0.0)
+    assert a.stages and a.iterations == b.iterations and a.cost == b.cost
+
+
+def test_finishing_a_stalled_start_keeps_it_when_the_continuation_does_not_converge():
+    """solve()'s _finish: a start stopped on the loose stall test is continued with the tight one; the
+    continuation replaces it only when it converged (else the stalled start stays, for the interior-point
+    stages), and the iterations count both parts."""
+    from planners.solver import _finish, _solve_from
+
+    task = make_task(Pendulum(), w_t_over_w_e=3.0)
+    problem = Problem(task, TaylorFlow(task.model, order=4))
+    T0 = np.full(task.horizon, task.tau_init)
+    start = _solve_from(problem, np.zeros((task.horizon, task.m)), T0, SolverOptions(), stall=True)
+    assert start.stalled and "< 0.0001" in start.reason
+    J, its = start.cost, start.iterations
+    kept = _finish(problem, start, SolverOptions(max_iter=2))
+    assert kept is start and kept.cost == J and kept.stalled and kept.iterations == its + 2
+    start = _solve_from(problem, np.zeros((task.horizon, task.m)), T0, SolverOptions(), stall=True)
+    done = _finish(problem, start, SolverOptions())
+    assert done.converged and done.cost <= J and done.iterations > its and "< 0.0001" not in done.reason
 
 
 def test_a_stalled_best_start_also_runs_the_interior_point_stages():
