@@ -55,8 +55,11 @@ class SolverOptions:
     barrier: str = "auto"              # "auto", "on" or "off"
     barrier_schedule: tuple = (3e-2, 3e-3, 3e-4, 3e-5, 3e-6)
     barrier_max_iter: int = 100        # per barrier stage
-    barrier_polish_iter: int = 200     # cap on the box-QP BO-DDP iterations after the last stage (rule 11 applied;
-    #                                    within what the stages left of max_iter)
+    barrier_polish_iter: int = 1000    # cap on the box-QP BO-DDP iterations after the last stage (rule 11 applied;
+    #                                    within what the stages left of max_iter, so by default all of that: the
+    #                                    stages take ≤ 500). It was 200: the quadcopter at w_t/w_e = ∞ with
+    #                                    N = 800 / 1600 (benchmarks/horizon.py) needs ~300 / ~530 polish iterations
+    #                                    and ended unconverged at the cap; at N = 100 the polish stalls well before
     # The polish after the stages stops converged when J improved by less than tol_stall (relative) over the last
     # stall_window iterations and no projected-gradient step lowers J by more than tol_probe
     # (planners.optimality.descent_probe): at w_e = 0 μ stays ~1e3, so the tests above (μ < mu_converge_max) never

@@ -147,6 +147,21 @@ def test_finishing_a_stalled_start_keeps_it_when_the_continuation_does_not_conve
     assert done.converged and done.cost <= J and done.iterations > its and "< 0.0001" not in done.reason
 
 
+def test_the_polish_after_the_stages_gets_what_they_left_of_max_iter():
+    """barrier_polish_iter's default lets the polish use the rest of max_iter (the cap was 200: the quadcopter
+    at ∞ with N ≥ 800 ended unconverged there). The zoo's two-link arm at ∞ (case A, one start) still runs
+    out, but after all 500 iterations the stages left it, and lower."""
+    from benchmarks.zoo import make_case
+
+    task = make_case("two_link_arm", math.inf, "A")
+    problem = Problem(task, TaylorFlow(task.model, order=4))
+    plan, capped = solve(problem, tau_starts=()), solve(problem, tau_starts=(), barrier_polish_iter=200)
+    stages = sum(st["iterations"] for st in plan.stages)
+    assert plan.iterations - stages == SolverOptions().max_iter - stages > 200
+    assert f"polish iteration limit ({SolverOptions().max_iter - stages})" in plan.reason
+    assert capped.iterations - stages == 200 and plan.cost < capped.cost
+
+
 def test_a_stalled_best_start_also_runs_the_interior_point_stages():
     """A stall can be a poorer local minimum: the zoo's cart-pole at w_t/w_e = 3 (benchmarks/zoo.py case A)
     stalls at J 35.247 from τ₀ = τ_max/2, its best start; the interior-point stages from that start reach
