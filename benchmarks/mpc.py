@@ -42,9 +42,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-CASES = [("BODDP-Car-v0", 1.0), ("BODDP-Car-v0", math.inf), ("BODDP-Quadcopter-v0", 199.0),
-         ("BODDP-Quadcopter-v0", math.inf)]
-CASE_NAMES = {"car-1": CASES[0], "car-inf": CASES[1], "quadcopter-199": CASES[2], "quadcopter-inf": CASES[3]}
+CASE_NAMES = {"car-1": ("BODDP-Car-v0", 1.0), "car-inf": ("BODDP-Car-v0", math.inf),
+              "quadcopter-199": ("BODDP-Quadcopter-v0", 199.0), "quadcopter-inf": ("BODDP-Quadcopter-v0", math.inf)}
+CASES = list(CASE_NAMES.values())
 NOISES = [0.0, 0.01]
 CONTENDERS = ["full", "rti-1", "rti-3", "rti-20@0.8x"]
 TARGET_P90_MS = {"BODDP-Car-v0": 1.0, "BODDP-Quadcopter-v0": 5.0}   # issue 16

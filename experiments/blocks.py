@@ -210,16 +210,14 @@ def mpc_heavy_tail(results: Path) -> str:
     """The quadcopter at w_t/w_e = ∞ under noise σ = 0.01 over 100 noise seeds (results/mpc/quadcopter_inf_100seeds)
     beside the 20-seed figures of the main MPC table: closed-loop J and its gap to the full-solve MPC only (that
     run's re-plan times were taken on a loaded machine and are not the table's)."""
-    big = json.loads((results / "mpc" / "quadcopter_inf_100seeds" / "mpc.json").read_text())
-    main = json.loads((results / "mpc" / "mpc.json").read_text())
-    case = big["cases"][0]
-    small = next((c for c in main["cases"] if c["env_id"] == case["env_id"] and c["ratio"] == case["ratio"]
-                  and c["noise"] == case["noise"]), None)
+    case = _json(results / "mpc" / "quadcopter_inf_100seeds" / "mpc.json")["cases"][0]
+    small = next((c for c in _json(results / "mpc" / "mpc.json")["cases"] if c["env_id"] == case["env_id"]
+                  and c["ratio"] == case["ratio"] and c["noise"] == case["noise"]), None)
+    seeds = small["episodes"] if small else "—"
     lines = [f"Quadcopter, w_t/w_e = ∞, σ = {case['noise']:g}: mean closed-loop J over {case['episodes']} noise seeds "
              f"(the same draws for every contender) and its gap to the full-solve MPC, paired bootstrap 95 % interval; "
-             f"beside it the {small['episodes'] if small else '—'}-seed figure of the table above.", "",
-             f"| contender | J ({case['episodes']} seeds) | gap | gap, {small['episodes'] if small else '—'} seeds |",
-             "|---|---:|---:|---:|"]
+             f"beside it the {seeds}-seed figure of the table above.", "",
+             f"| contender | J ({case['episodes']} seeds) | gap | gap, {seeds} seeds |", "|---|---:|---:|---:|"]
     for name, row in case["contenders"].items():
         lo, hi = row["gap_ci"]
         other = small["contenders"].get(name) if small else None

@@ -159,19 +159,19 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
     dmu, mu_ok = 1.0, math.nan
     converged, reason, done = False, "iteration limit (real-time iteration)", 0
     longest = 0.0   # the longest iteration so far [s]: what the next one is expected to take at most
-    stale = True    # whether the nominal changed since its derivatives were taken
+    derivatives_stale = True   # whether the nominal moved since its derivatives were taken
     for done in range(1, iterations + 1):
         began = time.perf_counter()
         if done > 1 and time_budget_s is not None and began - start + longest > time_budget_s:
             done -= 1
             reason = f"time budget {1e3 * time_budget_s:g} ms (real-time iteration)"
             break
-        if stale:   # after a rejected step the nominal is unchanged: its derivatives are still valid
+        if derivatives_stale:   # after a rejected step the nominal is unchanged: its derivatives still hold
             _, Fz, Fzz = flow.derivatives(X[:-1], U, T)
             lz, lzz = problem.stage_derivatives(U, T, X)
             Vx_N, Vxx_N = problem.terminal_derivatives(X[-1])
             tau_lo, tau_hi, lower, upper = _step_bounds(task, U, T, False)
-            stale = False
+            derivatives_stale = False
         while True:  # Tassa's schedule: μ grows by a factor that itself grows while the pass keeps failing
             bp = run_backward(Fz, Fzz, lz, lzz, Vx_N, Vxx_N, lower, upper, mu, opt.second_order, reg, scaled)
             if bp.ok or mu > opt.mu_max:
@@ -201,7 +201,7 @@ def real_time_iteration(problem: Problem, previous: SolveResult, shift: int = 1,
                 break
         if accepted:
             X, U, T, J = Xn, Un, Tn, Jn
-            stale = True
+            derivatives_stale = True
             mu, dmu = lower_mu(mu, dmu, opt)
         else:
             mu, dmu = raise_mu(mu, dmu, opt)

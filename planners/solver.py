@@ -294,14 +294,15 @@ def solve(problem: Problem, U0=None, T0=None, options: SolverOptions | None = No
         # the starts stop on the loose stall test (tol_stall_start): enough to tell the basins apart; the best
         # one is then finished from where it stopped with the polish's tolerance (tol_stall)
         runs[best] = _finish(problem, runs[best], options)
-    if explore and runs[best].stalled and not runs[best].stages and _barrier_mode(options, problem) == "fallback":
-        # the best start stopped on the stall test, at a first-order point that may be a poorer local minimum: the
-        # zoo's cart-pole at w_t/w_e = 3 stalls at 35.247 from τ₀ = τ_max/2, the interior-point stages from the
-        # same start reach 35.201 (IPOPT 35.203); they are one more start, from the best one
-        warm = runs[best].warm_start
-        U_best = warm.U if warm is not None else U
-        runs[best] = _better_of(runs[best], _interior_point(problem, U_best, np.full(task.horizon, taus[best]), options))
-        runs[best].warm_start = warm
+        if runs[best].stalled and _barrier_mode(options, problem) == "fallback":
+            # still stalled, at a first-order point that may be a poorer local minimum: the zoo's cart-pole at
+            # w_t/w_e = 3 stalls at 35.247 from τ₀ = τ_max/2, the interior-point stages from the same start reach
+            # 35.201 (IPOPT 35.203); they are one more start, from the best one
+            warm = runs[best].warm_start
+            U_best = warm.U if warm is not None else U
+            runs[best] = _better_of(runs[best], _interior_point(problem, U_best, np.full(task.horizon, taus[best]),
+                                                                options))
+            runs[best].warm_start = warm
     result = runs[best]
     if len(runs) > 1:
         result.starts = [{"tau0": tau0, "J": r.cost, "iterations": r.iterations, "converged": r.converged}
@@ -320,7 +321,7 @@ def _finish(problem: Problem, start: SolveResult, options: SolverOptions) -> Sol
     the stalled start, which solve() then hands on to the interior-point stages: the zoo's two-link arm at
     w_t/w_e = 3, case B, ran out of iterations 0.07 % above the optimum the stages find). Iterations count both
     parts, the history both when the continuation is kept."""
-    more = _ddp(problem, start.U, start.T, options, fixed_tau=False, stall=True, stall_tol=options.tol_stall)
+    more = _ddp(problem, start.U, start.T, options, fixed_tau=False, stall=options.tol_stall)
     if not more.converged or more.cost > start.cost:
         start.iterations += more.iterations
         return start
@@ -350,8 +351,8 @@ def _solve_from(problem: Problem, U: np.ndarray, T: np.ndarray, options: SolverO
         # fallback). A single start keeps running: a stall there can be a poorer local minimum (cartpole_problem(1)
         # from τ₀ = τ_max/2 stalls 0.4 % above IPOPT, the fallback after max_iter reaches it), and the interior-point
         # stages after every stall would triple the paper's iteration counts (car 0.33: 104 → 312, same J)
-        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start, stall=stall and not problem.warm_start,
-                      stall_tol=options.tol_stall_start)
+        result = _ddp(problem, U, T, options, fixed_tau=problem.warm_start,
+                      stall=options.tol_stall_start if stall and not problem.warm_start else None)
         if mode == "fallback" and not result.converged:
             result = _better_of(result, _interior_point(problem, U, T, options))
     result.warm_start = warm
@@ -435,7 +436,8 @@ def _interior_point(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverO
         if not np.all(np.isfinite(problem.flow.rollout(task.x_start, U, T_rule))):
             T_rule = T   # zeroing the short steps sends this plan's rollout to NaN (measured on the acrobot): polish
             #              from the stage's plan; the polish's forward passes apply rule (11) step by step
-    result = _ddp(problem, U, T_rule, dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False, stall=True)
+    result = _ddp(problem, U, T_rule, dataclasses.replace(opt, max_iter=polish_cap), fixed_tau=False,
+                  stall=opt.tol_stall)
     if not result.converged and result.iterations == polish_cap:
         result.reason = f"polish iteration limit ({polish_cap}) after {len(stages)} interior-point stages"
     result.iterations += sum(st["iterations"] for st in stages)
@@ -470,11 +472,10 @@ def _header() -> str:
 
 
 def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fixed_tau: bool,
-         stall: bool = False, stall_tol: float | None = None) -> SolveResult:
-    """BO-DDP iterations from (U, T); `stall` adds the stall-and-probe stopping test: J improved by less than
-    `stall_tol` (relative; default SolverOptions.tol_stall) over stall_window iterations and the descent probe
-    finds no better projected-gradient step."""
-    stall_tol = opt.tol_stall if stall_tol is None else stall_tol
+         stall: float | None = None) -> SolveResult:
+    """BO-DDP iterations from (U, T); `stall` (a relative J tolerance; None: off) adds the stall-and-probe
+    stopping test: J improved by less than stall·|J| over stall_window iterations and the descent probe finds
+    no better projected-gradient step."""
     task, flow = problem.task, problem.flow
     n, m, N = task.n, task.m, task.horizon
     start = time.perf_counter()
@@ -571,18 +572,18 @@ def _ddp(problem: Problem, U: np.ndarray, T: np.ndarray, opt: SolverOptions, fix
             # decrease is below round-off; tell that from a stall elsewhere with the descent probe
             gain = descent_probe(problem, U, T, X) if not problem.warm_start else math.inf
             if gain < opt.tol_probe:
-                converged, stalled = True, stall   # the probe's word only, like the stall test's
+                converged, stalled = True, stall is not None   # the probe's word only, like the stall test's
                 reason = (f"no acceptable step at a first-order minimum: μ reached mu_max={opt.mu_max:g} and the best "
                           f"projected-gradient step gains {gain:.1e}")
             else:
                 reason = f"regularization exceeded mu_max={opt.mu_max:g} (no acceptable step)"
             break
         W = opt.stall_window
-        if stall and it > W and history[-W - 1].cost - J < stall_tol * abs(J):
+        if stall is not None and it > W and history[-W - 1].cost - J < stall * abs(J):
             gain = descent_probe(problem, U, T, X)
             if gain < opt.tol_probe:
                 converged = True
-                reason = (f"stalled at a first-order minimum: J improved by < {stall_tol:g} (relative) over {W} "
+                reason = (f"stalled at a first-order minimum: J improved by < {stall:g} (relative) over {W} "
                           f"iterations and the best projected-gradient step gains {gain:.1e}")
                 stalled = True
                 break
