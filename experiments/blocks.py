@@ -241,6 +241,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),
     "mpc-acceptance": lambda r: _md(r / "mpc" / "acceptance.md"),
     "discretization": lambda r: _md(r / "zoo" / "discretization.md"),
+    "zoo-fine": lambda r: _md(r / "zoo" / "zoo_fine.md"),
     "table2acc": lambda r: _md(r / "car" / "solve.md", drop_title=True),
     "table3": lambda r: _md(r / "quad" / "solve.md", drop_title=True),
     "table1": lambda r: _md(r / "paper" / "table1.md"),

@@ -82,8 +82,12 @@ class SolverOptions:
     # besides the task's tau_init, and the best plan is kept (the lowest J among the converged ones, else the
     # lowest J). The initial total time N·τ₀ decides which local minimum the iterations end in on problems
     # with several (a swing-up has one per number of pumps): on the pendulum of benchmarks/zoo.py the default
-    # τ₀ = τ_max/2 alone ends 5-44 % above the best of the three at 4 of 8 cases (docs/solver.md). () = one start.
-    tau_starts: tuple = (0.3, 0.8)
+    # τ₀ = τ_max/2 alone ends 5-44 % above the best of the three at 4 of 8 cases (docs/solver.md). The short start
+    # 0.1·τ_max (1 s of the zoo's 10 s budget) is the only one from which the two-link arm's minimum-time plan is
+    # found on the zoo's N = 100 grid (w_t/w_e = ∞: J 0.615 against 1.002 from the others; IPOPT 0.6147); with the
+    # starts' loose stall test it adds ~10 % to the zoo's median iterations at finite ratios (480.5 → 528) and
+    # raises no case's J. () = one start.
+    tau_starts: tuple = (0.1, 0.3, 0.8)
     # A default control guess (U0 not given) at which ∂J/∂u vanishes (max_t,j |∂J/∂u_tj|·width_j < saddle_tol·|J|:
     # a symmetric start, e.g. a unicycle at rest with its target beside it) is a saddle no gradient-based step
     # leaves; it is moved by saddle_offset of the box's half-width on every control first

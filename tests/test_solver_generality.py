@@ -85,6 +85,24 @@ def test_cold_solves_keep_the_best_of_the_tau_starts(flows):
     assert one.cost == pytest.approx(singles[0].cost, rel=1e-12) and one.starts == []
 
 
+def test_the_short_start_finds_the_two_link_arms_minimum_time_plan():
+    """The two-link arm of benchmarks/zoo.py at w_t/w_e = ∞: from τ₀ = 0.3, 0.5 or 0.8·τ_max (3-8 s of its 10 s
+    budget) every start crawls at μ ~ 1e4-1e6 and ends 60 % above IPOPT's optimum; from 0.1·τ_max (1 s) it
+    converges to that optimum. Checked against IPOPT on the same discretized problem."""
+    pytest.importorskip("casadi", reason="the `nlp` extra is not installed")
+    from benchmarks.zoo import make_case
+    from planners.nlp import solve_nlp
+
+    task = make_case("two_link_arm", math.inf, "A")
+    problem = Problem.from_task(task)
+    centre, half = 0.5 * (task.u_lower + task.u_upper), 0.5 * (task.u_upper - task.u_lower)
+    ipopt = solve_nlp(task, U0=np.tile(centre + 0.1 * half, (task.horizon, 1)))   # the zoo's best guess here
+    plan = solve(problem)
+    assert plan.converged, plan.reason
+    assert plan.cost <= ipopt.cost * 1.005
+    assert min(s["J"] for s in plan.starts if s["tau0"] > 0.2 * task.tau_max) > 1.3 * ipopt.cost
+
+
 def test_multistart_starts_stop_at_a_stall_instead_of_running_to_max_iter(flows):
     """The double integrator at w_t/w_e = 0.33: from τ₀ = 0.3·τ_max the box-QP iterations have J to 7 digits
     after ~45 iterations, then alternate accepted and rejected steps with μ ~ 30-100 (above mu_converge_max)

@@ -47,3 +47,33 @@ def test_horizon_scaling_benchmark_writes_its_table(tmp_path):
     assert task_J[100] <= task_J[50] * 1.001    # a finer grid over the same 10 s does not cost more
     text = (tmp_path / "horizon.md").read_text()
     assert "| 1 | " in text and "N = 100" in text and (tmp_path / "horizon.png").exists()
+
+
+def test_fine_discretization_benchmark_compares_physical_costs(tmp_path):
+    pytest.importorskip("casadi", reason="the `nlp` extra is not installed")
+    from benchmarks import zoo_fine
+
+    (row,) = zoo_fine.main(["--cases", "double_integrator:A", "--horizons", "40", "--out", str(tmp_path)])
+    assert row["tau_max"] == pytest.approx(0.25)
+    b, q = row["bo_ddp"], row["nlp"][row["nlp_best"]]
+    assert b["time"] == pytest.approx(2.0, abs=2e-3) and q["J"] == pytest.approx(b["J"], rel=1e-3)
+    # ẍ = u is integrated exactly by a 4th-order Taylor step: the physical J is the plan's J
+    assert b["J_physical"] == pytest.approx(b["J"], rel=1e-9) and b["integration_error"] < 1e-9
+    assert "| double_integrator | A | 40 |" in (tmp_path / "zoo_fine.md").read_text()
+
+
+def test_physical_cost_sees_the_taylor_truncation_of_long_steps():
+    import numpy as np
+
+    from benchmarks.zoo import make_case
+    from benchmarks.zoo_fine import physical_cost
+    from planners import Problem
+
+    problem = Problem.from_task(make_case("pendulum", 1.0, "A"))   # τ_max = 0.1 s: too long for a swing
+    task = problem.task
+    U = np.full((task.horizon, task.m), task.u_upper)
+    for T, close in ((np.full(task.horizon, 0.1), False), (np.full(task.horizon, 1e-3), True)):
+        X = problem.flow.rollout(task.x_start, U, T)
+        J, (J_phys, _) = task.total_cost(X, U, T), physical_cost(problem, U, T)
+        assert (abs(J_phys - J) < 1e-6 * J) == close
+
