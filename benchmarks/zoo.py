@@ -63,8 +63,8 @@ SYSTEMS = {
 TASK_FIELDS = {"acrobot": {"horizon": 400, "tau_max": 0.025}}
 
 
-def make_case(system: str, ratio: float, case: str):
-    """The task of one case (bo_ddp_gym.tasks.Task)."""
+def make_case(system: str, ratio: float, case: str, **overrides):
+    """The task of one case (bo_ddp_gym.tasks.Task); `overrides` replace its task fields (horizon, tau_max …)."""
     from bo_ddp_gym.models import make_model
     from bo_ddp_gym.tasks import make_task, quadcopter_task
 
@@ -74,6 +74,7 @@ def make_case(system: str, ratio: float, case: str):
     fields = dict(TASK_FIELDS.get(system, {}))
     if pair is not None:
         fields.update(x_start=pair[0], x_target=pair[1])
+    fields.update(overrides)
     if system == "quadcopter_drag":
         return quadcopter_task(ratio, model=model, **fields)
     return make_task(model, w_t_over_w_e=ratio, **fields)

@@ -36,36 +36,37 @@ CASES = ["planar_quadrotor:A", "planar_quadrotor:B", "two_link_arm:A", "two_link
 
 def fine_task(system: str, case: str, horizon: int):
     """The zoo's case at w_t/w_e = ∞ with the 10 s budget on `horizon` steps (τ₀, trust region follow τ_max)."""
-    from benchmarks.zoo import SYSTEMS
-    from bo_ddp_gym.models import make_model
-    from bo_ddp_gym.tasks import make_task
+    from benchmarks.zoo import make_case
 
-    spec, params, pairs = SYSTEMS[system]
-    fields = {} if pairs[case] is None else {"x_start": pairs[case][0], "x_target": pairs[case][1]}
-    return make_task(make_model(spec, **params), w_t_over_w_e=math.inf, horizon=horizon, tau_max=10.0 / horizon,
-                     **fields)
+    return make_case(system, math.inf, case, horizon=horizon, tau_max=10.0 / horizon)
 
 
-def physical_cost(problem, U: np.ndarray, T: np.ndarray, substeps: int = 16) -> tuple[float, float]:
-    """(J, ‖x̃_N − x_target‖) of eq. (9) with x̃ the rollout of U, T with every step split in `substeps`:
-    the cost the plan really has when its controls are played on the (near-)exact flow."""
+def physical_cost(problem, U: np.ndarray, T: np.ndarray, substeps: int = 16,
+                  fine: np.ndarray | None = None) -> tuple[float, float]:
+    """(J, ‖x̃_N − x_target‖) of eq. (9) with x̃ the rollout of U, T with every step split in `substeps`
+    (planners.optimality.substepped_rollout, or `fine` if given): the cost the plan really has on the
+    (near-)exact flow."""
+    from planners.optimality import substepped_rollout
+
     t = problem.task
-    U, T = np.asarray(U, dtype=np.float64), np.asarray(T, dtype=np.float64)
-    fine = problem.flow.rollout(t.x_start, np.repeat(U, substeps, axis=0), np.repeat(T / substeps, substeps))
-    X = fine[::substeps]   # the states at the plan's step boundaries; X[-1] = fine[-1]
+    X = substepped_rollout(problem, U, T, substeps) if fine is None else fine
     return float(t.total_cost(X, U, T)), float(np.linalg.norm(X[-1] - t.x_target))
 
 
 def _record(problem, U, T, J: float, **extra) -> dict:
-    from planners.optimality import integration_error
+    """J, the integration error (planners.optimality.integration_error) and the physical J of one plan, from one
+    sub-stepped rollout."""
+    from planners.optimality import substepped_rollout
 
-    phys, err = physical_cost(problem, U, T)
-    return dict(J=J, integration_error=integration_error(problem, U, T), J_physical=phys,
+    fine = substepped_rollout(problem, U, T)
+    phys, err = physical_cost(problem, U, T, fine=fine)
+    coarse_end = problem.flow.rollout(problem.task.x_start, U, T)[-1]
+    return dict(J=J, integration_error=float(np.linalg.norm(fine[-1] - coarse_end)), J_physical=phys,
                 terminal_error_physical=err, **extra)
 
 
 def run_case(system: str, case: str, horizon: int, wall: float) -> dict:
-    from benchmarks.zoo import GUESSES, _guess
+    from benchmarks.zoo import GUESSES, _guess, best_nlp
     from planners import Problem, solve
     from planners.nlp import solve_nlp
 
@@ -81,8 +82,7 @@ def run_case(system: str, case: str, horizon: int, wall: float) -> dict:
         r = solve_nlp(task, U0=U0, T0=T0, max_wall_time=wall)
         row["nlp"][name] = _record(problem, r.U, r.T, r.cost, status=r.status, time=r.time,
                                    terminal_error=r.terminal_error, nonzero_steps=int(np.sum(r.T > 1e-6)))
-    ok = {k: v for k, v in row["nlp"].items() if v["terminal_error"] < 0.05 and math.isfinite(v["J"])} or row["nlp"]
-    row["nlp_best"] = min(ok, key=lambda k: ok[k]["J"] if math.isfinite(ok[k]["J"]) else math.inf)
+    row["nlp_best"] = best_nlp(row["nlp"])[0]   # the zoo's rule: lowest J among those reaching the target
     return row
 
 

@@ -88,9 +88,13 @@ def integration_error(problem: Problem, U: np.ndarray, T: np.ndarray, X: np.ndar
     Taylor step (measured: the planar quadrotor's minimum-time NLP optimum ends 0.29 m from its target
     under the exact flow, 8e-5 under the Taylor step). A value large against the terminal error says
     the plan's J is not the physical one: lower τ_max (and raise N) or raise the flow's order."""
-    task = problem.task
-    X = problem.flow.rollout(task.x_start, U, T) if X is None else X
+    X = problem.flow.rollout(problem.task.x_start, U, T) if X is None else X
+    return float(np.linalg.norm(substepped_rollout(problem, U, T, substeps)[-1] - X[-1]))
+
+
+def substepped_rollout(problem: Problem, U: np.ndarray, T: np.ndarray, substeps: int = 16) -> np.ndarray:
+    """The states (N+1, n) at the plan's step boundaries when every step of (U, T) is split into `substeps`
+    equal sub-steps of the same flow: the (near-)exact trajectory of the plan's controls (integration_error)."""
     Uf = np.repeat(np.asarray(U, dtype=np.float64), substeps, axis=0)
     Tf = np.repeat(np.asarray(T, dtype=np.float64) / substeps, substeps)
-    fine = problem.flow.rollout(task.x_start, Uf, Tf)
-    return float(np.linalg.norm(fine[-1] - X[-1]))
+    return problem.flow.rollout(problem.task.x_start, Uf, Tf)[::substeps]

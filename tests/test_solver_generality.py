@@ -90,13 +90,12 @@ def test_the_short_start_finds_the_two_link_arms_minimum_time_plan():
     budget) every start crawls at μ ~ 1e4-1e6 and ends 60 % above IPOPT's optimum; from 0.1·τ_max (1 s) it
     converges to that optimum. Checked against IPOPT on the same discretized problem."""
     pytest.importorskip("casadi", reason="the `nlp` extra is not installed")
-    from benchmarks.zoo import make_case
+    from benchmarks.zoo import _guess, make_case
     from planners.nlp import solve_nlp
 
     task = make_case("two_link_arm", math.inf, "A")
     problem = Problem.from_task(task)
-    centre, half = 0.5 * (task.u_lower + task.u_upper), 0.5 * (task.u_upper - task.u_lower)
-    ipopt = solve_nlp(task, U0=np.tile(centre + 0.1 * half, (task.horizon, 1)))   # the zoo's best guess here
+    ipopt = solve_nlp(task, U0=_guess(task, "offset", None)[0])   # the zoo's best guess here
     plan = solve(problem)
     assert plan.converged, plan.reason
     assert plan.cost <= ipopt.cost * 1.005
