@@ -175,6 +175,10 @@ def main(argv=None) -> dict:
                    workers=args.workers, backend=args.backend, **settings)
             (run_dir / "final_eval.json").unlink(missing_ok=True)   # evaluate the final policy again
         runs[seed] = evaluate_seed(run_dir)
+        if not args.summarize:   # kept in git for the off-nominal study of a later session (weights are not)
+            from experiments.rl_robustness import ensure_off_nominal
+
+            ensure_off_nominal(run_dir, args.system, quick=args.quick)
         print(f"seed {seed}: J {runs[seed]['J_fixed']:.5g}", flush=True)
     ref = reference(env_id, ratio, out) if not args.quick else _quick_reference(env_id, env_kwargs, out)
     summary = summarize(runs, ref, runs_dir=out)

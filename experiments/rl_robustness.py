@@ -11,7 +11,9 @@ python experiments/rl_robustness.py [--quick] [--system car] [--ratio 1] [--seed
 python experiments/rl_robustness.py --runs results/compare [--dagger-runs results/dagger] --system car --ratio 1
 
 --runs DIR evaluates the learners the comparison sweep trained (DIR/<system>/<ratio>/<learner>/seed_*, the
-finished runs only: eval.json and the weights present) instead of training short ones; --dagger-runs DIR
+finished runs only: eval.json, and the weights present or every evaluation already in the run's
+off_nominal.json, which the sweep writes when a run finishes since weights are not kept in git) instead
+of training short ones; --dagger-runs DIR
 takes DAgger's from the DAgger study (DIR/<system>-<ratio>/seed_*, or DIR/seed_* when DIR is one study's
 directory such as results/dagger/quadcopter-199-noise0.01; those with final_eval.json) where the sweep has
 none. A learner without a finished run is left out and named in the table's note. Each row
@@ -37,6 +39,7 @@ from experiments import robustness, rl_vs_ddp  # noqa: E402
 PLANNERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc")
 LEARNERS = ("bc", "ppo", "dagger")
 EVAL_SEED = 70_000  # disjoint from the training and the sweep's evaluation seeds
+EPISODES, QUICK_EPISODES = 10, 2   # evaluation episodes per policy and plant
 
 
 def plants(quick: bool, system: str | None = None) -> list[tuple[str, dict]]:
@@ -57,23 +60,88 @@ def train_jobs(args) -> list[dict]:
 
 
 def trained_runs(args) -> dict[str, list[str]]:
-    """learner → the finished run directories of --runs (and --dagger-runs) for the cell (module docstring)."""
+    """learner → the finished run directories of --runs (and --dagger-runs) for the cell (module docstring)
+    that can be evaluated on every plant: their weights are here, or their OFF_NOMINAL file holds every
+    evaluation asked for. Finished runs that can be neither are counted in args.unevaluable."""
     ratio = rl_vs_ddp._ratio_name(args.ratio)
-    found = {}
+    todo, seeds = plants(args.quick, args.system), _eval_seeds(args.episodes)
+    found, args.unevaluable = {}, {}
     for name in LEARNERS:
         cell = args.runs / args.system / ratio / name
-        dirs = sorted(d for d in cell.glob("seed_*") if (d / "eval.json").exists() and _weights(d))
-        if not dirs and name == "dagger" and args.dagger_runs is not None:
+        finished = sorted(d for d in cell.glob("seed_*") if (d / "eval.json").exists())
+        if not finished and name == "dagger" and args.dagger_runs is not None:
             # a DAgger study's directory itself (e.g. results/dagger/quadcopter-199-noise0.01), or the directory
             # holding the studies, whose <system>-<ratio> is taken
             study = args.dagger_runs if any(args.dagger_runs.glob("seed_*")) else args.dagger_runs / f"{args.system}-{ratio}"
-            dirs = sorted(d for d in study.glob("seed_*") if (d / "final_eval.json").exists() and _weights(d))
+            finished = sorted(d for d in study.glob("seed_*") if (d / "final_eval.json").exists())
+        dirs = [d for d in finished if evaluable(d, todo, seeds, args.tol)]
         found[name] = [str(d) for d in dirs]
+        if len(dirs) < len(finished):
+            args.unevaluable[name] = len(finished) - len(dirs)
     return found
 
 
 def _weights(run_dir: Path) -> bool:
     return (run_dir / "model.zip").exists() or (run_dir / "policy.pt").exists()
+
+
+def _eval_seeds(episodes: int) -> list[int]:
+    return list(range(EVAL_SEED, EVAL_SEED + episodes))
+
+
+# A learner's evaluations on the off-nominal plants, kept beside its eval.json in the run directory: the
+# weights are not kept in git, so a run trained in an earlier session can only join the study through
+# this file (the sweep writes it when a learner run finishes; `ensure_off_nominal`).
+OFF_NOMINAL = "off_nominal.json"
+
+
+def _key(plant_kw: dict, seeds: list[int], tol: float) -> str:
+    return json.dumps({"plant": plant_kw, "seed": seeds[0], "episodes": len(seeds), "tol": tol}, sort_keys=True)
+
+
+def _cached(run_dir: str | Path) -> dict:
+    path = Path(run_dir) / OFF_NOMINAL
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def evaluable(run_dir: str | Path, todo: list[tuple[str, dict]], seeds: list[int], tol: float) -> bool:
+    """Whether `learner_on_plant` can answer for every plant of `todo`: weights, or every evaluation cached."""
+    cache = _cached(run_dir)
+    return _weights(Path(run_dir)) or all(_key(kw, seeds, tol) in cache for _, kw in todo)
+
+
+def learner_on_plant(run_dir: str | Path, plant_kw: dict, seeds: list[int], tol: float) -> dict:
+    """planners.rl.evaluate.evaluate_run of one finished learner on one plant (episodes on env seeds `seeds`,
+    fixed start), read from the run's OFF_NOMINAL file when it holds this evaluation, else evaluated from the
+    weights and added to the file. Raises FileNotFoundError when it can be neither."""
+    from planners.rl.evaluate import evaluate_run
+
+    cache, key = _cached(run_dir), _key(plant_kw, seeds, tol)
+    if key in cache:
+        return cache[key]
+    if not _weights(Path(run_dir)):
+        raise FileNotFoundError(f"{run_dir}: no weights and no cached evaluation on plant {plant_kw} "
+                                f"(seeds {seeds[0]}.., {len(seeds)} episodes, tol {tol})")
+    res = evaluate_run(run_dir, episodes=len(seeds), seed=seeds[0], tol=tol, env_overrides=plant_kw)
+    cache[key] = res
+    tmp = Path(run_dir) / (OFF_NOMINAL + ".tmp")
+    tmp.write_text(json.dumps(cache, indent=1))
+    tmp.replace(Path(run_dir) / OFF_NOMINAL)
+    return res
+
+
+def ensure_off_nominal(run_dir: str | Path, system: str, quick: bool = False, episodes: int | None = None,
+                       tol: float = 0.1) -> bool:
+    """Evaluate a finished learner on every plant of this study (the defaults of `main`: 10 episodes, 2 with
+    quick) into its OFF_NOMINAL file, so that the study can be redone once the weights are gone. Returns
+    whether the file now holds them all (False: no weights, and not all cached)."""
+    episodes = (QUICK_EPISODES if quick else EPISODES) if episodes is None else episodes
+    todo, seeds = plants(quick, system), _eval_seeds(episodes)
+    if not evaluable(run_dir, todo, seeds, tol):
+        return False
+    for _, kw in todo:
+        learner_on_plant(run_dir, kw, seeds, tol)
+    return True
 
 
 def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int], tol: float, mpc_iter: int) -> dict:
@@ -96,10 +164,7 @@ def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int],
 
 def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:
     """Each training seed on every evaluation seed; success and errors pooled, return std over seeds."""
-    from planners.rl.evaluate import evaluate_run
-
-    per_seed = [evaluate_run(d, episodes=len(seeds), seed=seeds[0], tol=tol, env_overrides=overrides)
-                for d in run_dirs]
+    per_seed = [learner_on_plant(d, overrides, seeds, tol) for d in run_dirs]
     R = np.concatenate([r["returns"] for r in per_seed])
     return {"return_mean": float(R.mean()), "return_std": float(R.std()),
             "return_std_over_training_seeds": float(np.std([r["return_mean"] for r in per_seed])),
@@ -129,7 +194,7 @@ def run(args) -> list[dict]:
     learners = tuple(name for name in LEARNERS if runs[name])
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
-    seeds = list(range(EVAL_SEED, EVAL_SEED + args.episodes))
+    seeds = _eval_seeds(args.episodes)
     rows, todo = [], plants(args.quick, args.system)
     total, done = len(todo) * (len(PLANNERS) + len(learners)), 0
     for plant_name, plant_kw in todo:
@@ -161,6 +226,10 @@ def write(rows: list[dict], args) -> None:
     missing = [name for name in LEARNERS if name not in {r["contender"] for r in rows}]
     if missing:
         lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(missing) + "."]
+    skipped = getattr(args, "unevaluable", {})
+    if skipped:
+        lines += ["", "Finished runs left out (trained in an earlier session: weights gone and no cached "
+                  f"off-nominal evaluation, {OFF_NOMINAL}): " + ", ".join(f"{n} {k}" for n, k in skipped.items()) + "."]
     (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
     from planners.plotting import pyplot, save_figure
 
@@ -192,7 +261,7 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--system", choices=list(rl_vs_ddp.SYSTEMS), default="car")
     parser.add_argument("--ratio", type=float, default=1.0)
     parser.add_argument("--seeds", type=int, default=5, help="training seeds per learner")
-    parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes (seeds) per policy and plant")
+    parser.add_argument("--episodes", type=int, default=EPISODES, help="evaluation episodes (seeds) per policy and plant")
     parser.add_argument("--ppo-steps", type=int, default=100_000)
     parser.add_argument("--mpc-iter", type=int, default=10)
     parser.add_argument("--tol", type=float, default=0.1)
@@ -209,7 +278,7 @@ def main(argv=None) -> list[dict]:
     if math.isnan(args.ratio) or args.ratio < 0:
         parser.error(f"--ratio must be >= 0, got {args.ratio}")
     if args.quick:
-        args.seeds, args.episodes = 1, 2
+        args.seeds, args.episodes = 1, QUICK_EPISODES
     rows = run(args)
     write(rows, args)
     return rows

@@ -95,6 +95,8 @@ def run_one(job: dict) -> dict:
     if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
+            if not job["contender"].startswith("bo-ddp"):   # a run finished before the file existed
+                _off_nominal(job, out)
             return done
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = {"w_t_over_w_e": ratio, **job.get("env_kwargs", {})}
@@ -139,10 +141,19 @@ def run_one(job: dict) -> dict:
                                  init_from=out / "bc", demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
+        _off_nominal(job, out)
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": budget, "train": train,
               "fixed_start": fixed, "random_start": rand}
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     return record
+
+
+def _off_nominal(job: dict, out: Path) -> bool:
+    """The learner on every off-nominal plant of experiments/rl_robustness.py, kept in out/off_nominal.json:
+    the weights stay out of git, so this is what lets that study include the run in a later session."""
+    from experiments import rl_robustness
+
+    return rl_robustness.ensure_off_nominal(out, job["system"], quick=bool(job.get("quick")))
 
 
 def _demos(env_id, env_kwargs, episodes, seed, path):

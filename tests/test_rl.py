@@ -150,6 +150,25 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
         [r["return_mean"] for r in again if r["contender"] == "dagger"]
     with pytest.raises(SystemExit):
         rl_robustness.main(["--quick", "--dagger-runs", str(tmp_path)])
+    # weights are not kept in git: the sweep left every plant's evaluation in the run's off_nominal.json,
+    # from which the study is redone without them; a finished run with neither is left out and counted
+    ppo_run = cell / "ppo" / "seed_0"
+    cached = json.loads((ppo_run / rl_robustness.OFF_NOMINAL).read_text())
+    assert len(cached) == len(plants)
+    for name in ("model.zip", "vecnormalize.pkl", "policy.pt"):
+        (ppo_run / name).unlink(missing_ok=True)
+    assert not rl_robustness._weights(ppo_run)
+    (study / rl_robustness.OFF_NOMINAL).unlink()
+    for name in ("model.zip", "vecnormalize.pkl", "policy.pt"):
+        (study / name).unlink(missing_ok=True)
+    later = rl_robustness.main(["--quick", "--out", str(tmp_path / "later"), "--runs", str(tmp_path),
+                                "--dagger-runs", str(tmp_path / "study")])
+    assert {r["contender"] for r in later} == set(rl_robustness.PLANNERS) | {"ppo"}
+    assert [r["return_mean"] for r in later if r["contender"] == "ppo"] == \
+        [r["return_mean"] for r in again if r["contender"] == "ppo"]
+    assert "Finished runs left out" in (tmp_path / "later" / "rl_robustness.md").read_text()
+    with pytest.raises(FileNotFoundError, match="no weights and no cached evaluation"):
+        rl_robustness.learner_on_plant(study, {"noise": 0.5}, [1, 2], 0.1)
 
 
 def test_rl_zoo3_conf_files_are_generated_from_the_project_hyperparameters():
