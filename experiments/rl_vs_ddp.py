@@ -96,8 +96,12 @@ def run_one(job: dict) -> dict:
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
             if not job["contender"].startswith("bo-ddp"):   # a run finished before the file existed
-                _off_nominal(job, out)
+                _off_nominal(job, Path(done["train"].get("adopted_from") or out))
             return done
+    if job["contender"] == "dagger":   # the DAgger study's seed, where it has finished one and the sweep has not
+        adopted = _from_dagger_study(job)
+        if adopted is not None:
+            return adopted
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = {"w_t_over_w_e": ratio, **job.get("env_kwargs", {})}
     name = job["contender"]
@@ -122,12 +126,10 @@ def run_one(job: dict) -> dict:
         if name in RL:
             train = train_rl(name, env_id, out, b[name], seed=seed, env_kwargs=env_kwargs, resume=True)
         elif name == "dagger":   # the settings of experiments/dagger_study.py; resumable by round
-            from experiments.dagger_study import ROUNDS, SETTINGS
             from planners.rl.dagger import dagger
 
-            settings = dict(SETTINGS, rounds=ROUNDS[job["system"]]) if not job.get("quick") else {
-                "rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32]}
-            train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval, **settings)
+            train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval,
+                           **_dagger_settings(job))
         else:
             demos = out / "demos.npz"
             _demos(env_id, env_kwargs, b["bc_demos"], seed, demos)
@@ -145,6 +147,69 @@ def run_one(job: dict) -> dict:
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": budget, "train": train,
               "fixed_start": fixed, "random_start": rand}
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
+    return record
+
+
+def _dagger_settings(job: dict) -> dict:
+    """The DAgger settings of a sweep job: experiments/dagger_study.py's for the cell (tiny ones with quick)."""
+    from experiments.dagger_study import ROUNDS, SETTINGS
+
+    if job.get("quick"):
+        return {"rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32]}
+    return dict(SETTINGS, rounds=ROUNDS[job["system"]])
+
+
+def _summary_of(J: list[float], errors: list[float], inference_ms: float, tol: float = 0.1) -> dict:
+    """planners.rl.evaluate.summarize's record from per-episode costs and terminal errors (energy and time
+    unknown: NaN)."""
+    from planners.rl.stats import iqm
+
+    R, E = -np.asarray(J, dtype=float), np.asarray(errors, dtype=float)
+    return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
+            "J_median": float(np.median(-R)), "J_iqm": iqm(-R), "energy_mean": math.nan, "time_mean": math.nan,
+            "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()), "terminal_errors": E.tolist(),
+            "success_rate": float(np.mean(E < tol)), "inference_ms_per_step": float(inference_ms), "episodes": len(R)}
+
+
+def _from_dagger_study(job: dict) -> dict | None:
+    """A headline cell's DAgger run that the sweep has not finished itself is the DAgger study's seed
+    (experiments/dagger_study.py, directory job["dagger_study"]/<system>-<ratio>/seed_<s>) when that seed has
+    finished with the settings this sweep would use: the same algorithm, labels and evaluation starts (the study's fixed start and 50 random
+    starts are this sweep's EVAL_SEED_FIXED and EVAL_SEED_RANDOM + i), so training it again would only
+    duplicate ~0.2 (car) to ~2 (quadcopter) CPU-hours per seed. Its eval.json here is written from the
+    study's final_eval.json and result.json (train.adopted_from names the study's directory, which holds
+    rounds.json and the off-nominal file); None when there is no such seed (the sweep trains its own)."""
+    from experiments import dagger_study
+
+    study = job.get("dagger_study")
+    if study is None:
+        return None
+    src = Path(study) / f"{job['system']}-{_ratio_name(job['ratio'])}" / f"seed_{job['seed']}"
+    paths = {k: src / f"{k}.json" for k in ("config", "result", "final_eval")}
+    if not all(p.exists() for p in paths.values()):
+        return None
+    config, ev = json.loads(paths["config"].read_text()), json.loads(paths["final_eval"].read_text())
+    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    same = all(config.get(k) == v for k, v in _dagger_settings(job).items()) and config.get("seed") == job["seed"] \
+        and all(config["env_kwargs"].get(k) == v for k, v in env_kwargs.items()) \
+        and not any(k in config for k in ("gain_weight", "rollout_noise")) \
+        and (dagger_study.EVAL_FIXED, dagger_study.EVAL_RANDOM) == (EVAL_SEED_FIXED, EVAL_SEED_RANDOM) \
+        and len(ev.get("J_random", [])) == job["budgets"]["eval"]
+    if not same:
+        return None
+    ms = ev["inference_ms_per_step"]
+    train = json.loads(paths["result"].read_text()) | {"adopted_from": str(src)}
+    rounds = json.loads((src / "rounds.json").read_text())
+    # CPU time: the wall time with the labelling's wall time replaced by its CPU time (the study may label
+    # with several worker processes)
+    train["train_cpu_s"] = train["train_wall_s"] - sum(r["label_wall_s"] for r in rounds) + train["expert_cpu_s"]
+    record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": None, "train": train,
+              "fixed_start": _summary_of([ev["J_fixed"]], [ev["terminal_error_fixed"]], ms),
+              "random_start": _summary_of(ev["J_random"], ev["terminal_error_random"], ms)}
+    out = Path(job["dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
+    _off_nominal(job, src)
     return record
 
 
@@ -193,7 +258,8 @@ def jobs_for(args) -> list[dict]:
                     env_kwargs = {"horizon": 30} if args.quick else {}
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
                                  "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
-                                 "quick": args.quick})
+                                 "quick": args.quick, "dagger_study": str(getattr(args, "dagger_study", ""))
+                                 or None})
     return jobs
 
 
@@ -259,6 +325,19 @@ def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return np.asarray(d["timesteps"], dtype=np.float64), -np.asarray(d["results"]).mean(axis=1)
 
 
+def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """A DAgger run's curve (aggregated labels, J from the paper's start after each round) from its
+    rounds.json, or that of the DAgger-study seed it was adopted from; None for other runs."""
+    run_dir = Path(run_dir)
+    ev = run_dir / "eval.json"
+    src = json.loads(ev.read_text())["train"].get("adopted_from") if ev.exists() else None
+    f = Path(src or run_dir) / "rounds.json"
+    if not f.exists():
+        return None
+    rounds = json.loads(f.read_text())
+    return np.array([r["labels"] for r in rounds], dtype=float), np.array([r["J_fixed"] for r in rounds])
+
+
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     from planners.plotting import pyplot, save_figure
     from planners.rl.stats import iqm
@@ -295,11 +374,12 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
 
 def flat_at_end(run_dir: Path) -> bool | None:
     """Issue 18.3's plateau criterion (planners.rl.stats.plateau) on a learner's evaluation curve of J from
-    the paper's start; None for runs without a curve (the planner, BC) or with fewer than two evaluations
+    the paper's start (over env steps; DAgger's over aggregated labels, round by round); None for runs
+    without a curve (the planner, BC) or with fewer than two evaluations
     in the last 20 % of training (too short a curve to tell)."""
     from planners.rl.stats import plateau
 
-    curve = _curve(run_dir)
+    curve = _curve(run_dir) or _dagger_curve(run_dir)
     if curve is None:
         return None
     t, J = curve
@@ -436,6 +516,9 @@ def main(argv=None) -> list[dict]:
                         help="only tabulate the runs that have finished (the rest are listed as missing)")
     parser.add_argument("--out", type=Path, default=Path("results/compare"),
                         help="the sweep's directory (results/rl holds the first, short-budget comparison)")
+    parser.add_argument("--dagger-study", type=Path, default=Path("results/dagger"),
+                        help="experiments/dagger_study.py's directory: its finished seeds are the sweep's DAgger "
+                             "runs of their cells (not trained again)")
     args = parser.parse_args(argv)
     if args.quick:
         args.seeds = 1
@@ -463,7 +546,8 @@ def main(argv=None) -> list[dict]:
     (args.out / "comparison.md").write_text(md)
     learning_curves(records, jobs, args.out)
     profiles(rows, records, args.out)
-    spent = sum(r["train"].get("train_wall_s", 0.0) + r["train"].get("planning_s", 0.0) for r in records) / 3600
+    spent = sum(r["train"].get("train_cpu_s", r["train"].get("train_wall_s", 0.0)) + r["train"].get("planning_s", 0.0)
+                for r in records) / 3600
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
                                             "(single-thread runs; evaluation not counted).\n")
     print(md)

@@ -83,6 +83,45 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert "Estimated total" in plan
 
 
+def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path):
+    import shutil
+
+    from experiments import rl_vs_ddp
+
+    base = ["--quick", "--systems", "car", "--contenders", "dagger", "--workers", "1"]
+    rl_vs_ddp.main(base + ["--out", str(tmp_path / "own"), "--dagger-study", str(tmp_path / "none")])
+    own = tmp_path / "own" / "car" / "1" / "dagger" / "seed_0"
+    assert (own / "model.zip").exists() and "adopted_from" not in json.loads((own / "eval.json").read_text())["train"]
+    # a DAgger-study seed of the same settings, with evaluations of its own (distinct numbers on purpose)
+    study = tmp_path / "study" / "car-1" / "seed_0"
+    shutil.copytree(own, study)
+    ev = {"J_fixed": 11.0, "terminal_error_fixed": 0.05, "J_random": [12.0, 13.0, 14.0],
+          "terminal_error_random": [0.05, 0.2, 0.01], "inference_ms_per_step": 0.3}
+    (study / "final_eval.json").write_text(json.dumps(ev))
+    rows = rl_vs_ddp.main(base + ["--out", str(tmp_path / "swept"), "--dagger-study", str(tmp_path / "study")])
+    run = tmp_path / "swept" / "car" / "1" / "dagger" / "seed_0"
+    assert sorted(p.name for p in run.iterdir()) == ["eval.json"]          # nothing trained
+    rec = json.loads((run / "eval.json").read_text())
+    assert rec["train"]["adopted_from"] == str(study) and rec["train"]["train_cpu_s"] > 0
+    assert rec["fixed_start"]["return_mean"] == -11.0 and rec["random_start"]["returns"] == [-12.0, -13.0, -14.0]
+    assert rec["random_start"]["success_rate"] == pytest.approx(2 / 3)
+    (row,) = [r for r in rows if r["contender"] == "dagger"]
+    assert row["J_fixed_iqm"] == 11.0
+    labels, J = rl_vs_ddp._dagger_curve(run)   # the plateau criterion reads the study's rounds
+    rounds = json.loads((study / "rounds.json").read_text())
+    assert labels.tolist() == [r["labels"] for r in rounds] and J.tolist() == [r["J_fixed"] for r in rounds]
+    # a run the sweep has finished itself stays its own
+    before = (own / "eval.json").read_text()
+    rl_vs_ddp.main(base + ["--out", str(tmp_path / "own"), "--dagger-study", str(tmp_path / "study")])
+    assert (own / "eval.json").read_text() == before
+    # another configuration (more fitting epochs) is not the sweep's run: trained here instead
+    config = json.loads((study / "config.json").read_text())
+    (study / "config.json").write_text(json.dumps(config | {"epochs": config["epochs"] + 1}))
+    rl_vs_ddp.main(base + ["--out", str(tmp_path / "other"), "--dagger-study", str(tmp_path / "study")])
+    other = tmp_path / "other" / "car" / "1" / "dagger" / "seed_0"
+    assert (other / "model.zip").exists() and "adopted_from" not in json.loads((other / "eval.json").read_text())["train"]
+
+
 def test_the_sweep_reports_whether_each_learning_curve_is_flat_at_its_end(tmp_path):
     """flat_at_end reads a run's evaluations.npz (SB3's EvalCallback layout: returns, so J = −mean) and applies
     the plateau criterion; runs without a curve, or with one evaluation in the last 20 %, are not judged."""
@@ -99,6 +138,13 @@ def test_the_sweep_reports_whether_each_learning_curve_is_flat_at_its_end(tmp_pa
     assert rl_vs_ddp.flat_at_end(run("improving", steps, [30, 12, 11, 10.9, 10.5, 10.0])) is False   # 9 % in the tail
     assert rl_vs_ddp.flat_at_end(run("short", [1e6, 5e6], [30, 10])) is None
     assert rl_vs_ddp.flat_at_end(tmp_path / "no_curve") is None
+    # DAgger's curve: J after each round over the aggregated labels (rounds.json)
+    for name, J in (("dagger_flat", [30, 12, 11, 10.1, 10.05, 10.0]), ("dagger_improving", [30, 12, 11, 10.9, 10.5, 10.0])):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "rounds.json").write_text(json.dumps([{"labels": 1000 * (i + 1), "J_fixed": j}
+                                                                 for i, j in enumerate(J)]))
+    assert rl_vs_ddp.flat_at_end(tmp_path / "dagger_flat") is True
+    assert rl_vs_ddp.flat_at_end(tmp_path / "dagger_improving") is False
 
 
 def test_bad_algo_and_missing_hyperparameters():
