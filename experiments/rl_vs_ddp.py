@@ -45,7 +45,9 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 45.0, "sbx-s
                  "sbx-tqc": 51.0},
          "quadcopter": {"ppo": 700.0, "sac": 39.0, "td3": 55.0, "bc-sac": 39.0, "sbx-sac": 57.0, "sbx-td3": 74.0,
                         "sbx-tqc": 45.0}}
-DAGGER_CPU_H = {"car": 0.2, "quadcopter": 0.8}   # the quadcopter's with the closed-loop warm-started labels, 16 rounds
+# DAgger's CPU-hours per run: the mean of the headline cells' finished runs (train_cpu_s; car 1: 10 runs,
+# 0.12-0.34; quadcopter 199: 4 runs of 16 rounds with the closed-loop warm-started labels, 1.3-2.4)
+DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9}
 
 
 def _ratio_name(r: float) -> str:
