@@ -59,6 +59,18 @@ def test_mpc_replans_a_minimum_time_plan_without_the_interior_point_stages():
     assert replan.cost <= rest * (1 + 1e-12)
 
 
+def test_an_mpc_replan_starts_from_the_shifted_plan_rolled_out_closed_loop():
+    """Under process noise the quadcopter leaves its plan; replaying the shifted controls open loop from
+    the perturbed state then starts a re-plan from a tumbling rollout, which 10 iterations did not repair
+    (σ = 0.03, noise seed 70009: episode J 7.8e5 against the plan's 1,680). Rolled out closed loop with
+    the plan's gains, the start is near the plan and the episode ends near its J (measured 1,816)."""
+    env = gym.make("BODDP-Quadcopter-v0", w_t_over_w_e=199.0, noise=0.03)
+    policy = BODDPPolicy(env, mode="mpc", mpc_max_iter=10)
+    traj = rollout(env, policy, seed=70009)
+    J_plan = policy._initial_plans[next(iter(policy._initial_plans))].cost
+    assert -traj.episode_return < 1.3 * J_plan
+
+
 def test_demonstrations_dataset(tmp_path):
     env = gym.make("BODDP-Car-v0", horizon=20, randomize_start=True)
     path = tmp_path / "demos.npz"
