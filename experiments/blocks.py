@@ -156,24 +156,31 @@ def headline_speed(results: Path) -> str:
 
 
 def headline_rl(results: Path) -> str:
-    """The DAgger study's headline and the best PPO configuration of the defaults study."""
-    s = _json(results / "dagger" / "car-1" / "study.json")
-    r = s["score"]["random"]
-    d = _json(results / "rl_defaults" / "defaults.json")
-    by_config: dict = {}
-    for run in d["runs"]:
-        by_config.setdefault(run["config"], []).append(run)
-    best = min(by_config, key=lambda c: float(np.median([x["J_fixed"] for x in by_config[c]])))
-    runs = by_config[best]
-    J = float(np.median([x["J_fixed"] for x in runs]))
-    lines = ["| car, w_t/w_e = 1 | J from the paper's start | J*/J over 50 random starts (IQM [95 % CI]) | success |",
-             "|---|---|---|---|",
-             f"| BO-DDP (the planner) | {s['J_star_fixed']:.4f} | 1 | {100 * s['planner_success_random']:.0f} % |",
-             f"| DAgger, BO-DDP labels ({len(s['seeds'])} seeds) | {s['J_fixed_iqm']:.4f} (IQM, "
-             f"{100 * s['gap_fixed_iqm']:+.2f} %) | {r['iqm']:.3f} [{r['iqm_low']:.3f}, {r['iqm_high']:.3f}] | "
-             f"{100 * s['success_random']:.0f} % |",
-             f"| PPO, best defaults so far ({len(runs)} seeds, {runs[0]['steps']:,} steps: {best}) | {J:.4g} (median) | – | "
-             f"{100 * float(np.mean([x['success_random'] for x in runs])):.0f} % |"]
+    """The sweep's two headline cells (results/compare/comparison.json): per contender the seeds, J from
+    the paper's start (IQM over seeds, gap to the plan), the normalized score over the common random starts
+    and success, with what training each learner had and whether its curves are flat at the end."""
+    rows = _json(results / "compare" / "comparison.json")
+    names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger (BO-DDP labels)",
+             "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC",
+             "bc": "BC (BO-DDP demonstrations)"}
+    lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
+             "starts (IQM [95 % CI]) | success [95 %] | training | flat at the end |",
+             "|---|---|---:|---|---|---|---|---|"]
+    for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
+        for name, label in names.items():
+            hit = [r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
+            if not hit:
+                continue
+            r = hit[0]
+            sc, (lo, hi), fl = r["score_random"], r["success_random_wilson95"], r.get("flat_at_end")
+            g = r["gap_to_bo_ddp"]
+            gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
+            training = (f"{r['env_steps']:,} env steps" if r["env_steps"] else
+                        "BO-DDP labels" if name == "dagger" else "-" if name.startswith("bo-ddp") else "demonstrations")
+            lines.append(f"| {system}, w_t/w_e = {_fmt_ratio(ratio)} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
+                         f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
+                         f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
+                         f"{f'{fl[0]} of {fl[1]}' if fl else '-'} |")
     return "\n".join(lines) + "\n"
 
 

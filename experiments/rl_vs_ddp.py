@@ -530,14 +530,19 @@ def main(argv=None) -> list[dict]:
         return []
     t0 = time.perf_counter()
     print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)
-    missing = [j for j in jobs if not _done(j)] if args.summarize else []
-    if args.summarize:
-        jobs = [j for j in jobs if _done(j)]
-        if not jobs:
-            raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
-        records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
-    else:
-        records = run_all(jobs, args.backend, args.workers)
+    if not args.summarize:
+        run_all(jobs, args.backend, args.workers)
+    # the tables are always of the whole sweep in --out (every system, ratio and default contender, and
+    # whatever this invocation ran besides), so that a partial invocation does not overwrite them with a part
+    whole = jobs_for(argparse.Namespace(**{**vars(args), "systems": list(SYSTEMS), "ratios": None,
+                                           "contenders": None, "seeds": 1 if args.quick else None}))
+    known = {j["dir"] for j in whole}
+    whole += [j for j in jobs if j["dir"] not in known]
+    missing = [j for j in whole if not _done(j)]
+    jobs = [j for j in whole if _done(j)]
+    if not jobs:
+        raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
+    records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
     for j, r in zip(jobs, records):
         r["flat_at_end"] = flat_at_end(Path(j["dir"]))
     rows, md = table(records, reps=200 if args.quick else 2000)

@@ -72,7 +72,11 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").unlink()
     partial = rl_vs_ddp.main(args + ["--summarize"])
     assert {r["contender"] for r in partial} == set(rl_vs_ddp.DEFAULT_CONTENDERS) - {"ppo"}
-    assert "Not finished yet, so not in the table (1 runs" in (tmp_path / "comparison.md").read_text()
+    # the table is of the whole sweep in --out (the quadcopter's quick runs were never run here: missing)
+    n_quad = sum(j["system"] == "quadcopter" for j in rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["quadcopter"], contenders=None, seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=None)))
+    assert f"Not finished yet, so not in the table ({1 + n_quad} runs" in (tmp_path / "comparison.md").read_text()
     assert "car 1 ppo (seeds 0)" in (tmp_path / "comparison.md").read_text()
     assert not (tmp_path / "car" / "1" / "ppo" / "seed_0" / "eval.json").exists()  # nothing was trained
     plan = rl_vs_ddp.plan(rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
