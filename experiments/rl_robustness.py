@@ -229,10 +229,10 @@ def write(rows: list[dict], args) -> None:
         lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
                      f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
-    missing = [name for name in LEARNERS if name not in {r["contender"] for r in rows}]
+    skipped = getattr(args, "unevaluable", {})
+    missing = [name for name in LEARNERS if name not in {r["contender"] for r in rows} and name not in skipped]
     if missing:
         lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(missing) + "."]
-    skipped = getattr(args, "unevaluable", {})
     if skipped:
         lines += ["", "Finished runs left out (trained in an earlier session: weights gone and no cached "
                   f"off-nominal evaluation, {OFF_NOMINAL}): " + ", ".join(f"{n} {k}" for n, k in skipped.items()) + "."]
