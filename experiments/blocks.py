@@ -300,6 +300,7 @@ FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png"
            "docs/img/compare_profiles.png": "results/compare/profiles.png",
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png",
+           "docs/robustness.png": "results/robustness/robustness.png",
            "docs/img/rl_robustness_trained_car-1.png": "results/rl_robustness/trained/car-1/rl_robustness.png",
            "docs/img/rl_robustness_trained_quadcopter-199.png":
                "results/rl_robustness/trained/quadcopter-199/rl_robustness.png"}

@@ -102,7 +102,7 @@ def write(rows: list[dict], args) -> None:
             vals = [next(r for r in sub if r["plant"] == p and r["mode"] == mode) for p in plant_names]
             ax.bar(np.arange(len(plant_names)) + (i - 1) * width, [v["terminal_error_mean"] for v in vals], width,
                    yerr=[v["terminal_error_std"] for v in vals], label=mode, capsize=3)
-        ax.set_xticks(np.arange(len(plant_names)), plant_names)
+        ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8, rotation=25, ha="right")
         ax.set_yscale("log")
         ax.set_ylabel("terminal error |x_N − x_target|")
         ax.set_title(f"{system}: {sub[0]['episodes']} seeds")
