@@ -264,6 +264,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "compare": lambda r: _md(r / "compare" / "comparison.md"),
     "dagger-car": lambda r: _md(r / "dagger" / "car-1" / "study.md"),
     "dagger-quad": lambda r: _md(r / "dagger" / "quadcopter-199" / "study.md"),
+    "efficiency-car": lambda r: _md(r / "sample_efficiency" / "car-1" / "efficiency.md"),
+    "efficiency-quad": lambda r: _md(r / "sample_efficiency" / "quadcopter-199" / "efficiency.md"),
     "rl": lambda r: _md(r / "rl" / "comparison.md"),
     "rl-best": lambda r: best_learners(r, "car", "rl"),
     "rlquad": lambda r: _md(r / "rl_quadcopter" / "comparison.md"),
@@ -301,6 +303,8 @@ FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png"
            "docs/img/rl_quadcopter_learning_curves.png": "results/rl_quadcopter/learning_curves.png",
            "docs/img/rl_robustness_rl_robustness.png": "results/rl_robustness/rl_robustness.png",
            "docs/robustness.png": "results/robustness/robustness.png",
+           "docs/img/efficiency_car-1.png": "results/sample_efficiency/car-1/efficiency.png",
+           "docs/img/efficiency_quadcopter-199.png": "results/sample_efficiency/quadcopter-199/efficiency.png",
            "docs/img/rl_robustness_trained_car-1.png": "results/rl_robustness/trained/car-1/rl_robustness.png",
            "docs/img/rl_robustness_trained_quadcopter-199.png":
                "results/rl_robustness/trained/quadcopter-199/rl_robustness.png"}

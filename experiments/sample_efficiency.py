@@ -50,11 +50,13 @@ def read_run(run: Path) -> dict:
             "J": J, "cpu_s": cpu, "cpu_total_s": float(wall) if wall else math.nan, "finished": bool(result)}
 
 
-def read_learner(path: Path) -> list[dict]:
-    """The runs of a learner directory (its seed_* subdirectories, or the directory itself)."""
+def read_learner(path: Path, finished_only: bool = False) -> list[dict]:
+    """The runs of a learner directory (its seed_* subdirectories, or the directory itself); with
+    finished_only those that have finished (result.json) only."""
     seeds = sorted(p for p in path.glob("seed_*") if p.is_dir())
     runs = [read_run(p) for p in (seeds or [path])
-            if (p / "rounds.json").exists() or (p / "evaluations.npz").exists()]
+            if ((p / "rounds.json").exists() or (p / "evaluations.npz").exists())
+            and (not finished_only or (p / "result.json").exists())]
     if not runs:
         raise ValueError(f"no run with an evaluation curve under {path}")
     return runs
@@ -146,13 +148,14 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--reference", type=float, required=True, help="BO-DDP's J from the paper's start (J*)")
     parser.add_argument("--mpc", type=float, default=None, help="BO-DDP MPC's J from the paper's start (a reference line)")
     parser.add_argument("--out", type=Path, default=Path("results/sample_efficiency"))
+    parser.add_argument("--finished-only", action="store_true", help="leave out runs still training (no result.json)")
     args = parser.parse_args(argv)
     if not (math.isfinite(args.reference) and args.reference > 0):
         parser.error(f"--reference must be a finite J > 0, got {args.reference}")
     learners = {}
     for path in args.learners:
         try:
-            runs = read_learner(path)
+            runs = read_learner(path, args.finished_only)
         except ValueError as err:
             parser.error(str(err))
         algo = runs[0]["algo"]

@@ -358,6 +358,16 @@ def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(
     assert (tmp_path / "efficiency.png").exists() and "| ppo |" in (tmp_path / "efficiency.md").read_text()
     with pytest.raises(SystemExit):
         sample_efficiency.main([str(tmp_path / "missing"), "--reference", "7.3"])
+    # a run still training (no result.json yet) is left out with --finished-only
+    import shutil
+
+    study = tmp_path / "study"
+    shutil.copytree(root / "dagger" / "car-1", study)
+    (study / "seed_0" / "result.json").unlink()
+    part = sample_efficiency.main([str(study), "--reference", "7.33517", "--out", str(tmp_path / "p"), "--finished-only"])
+    assert part[0]["runs"] == part[0]["finished"] == len(finals) - 1
+    every = sample_efficiency.main([str(study), "--reference", "7.33517", "--out", str(tmp_path / "e")])
+    assert every[0]["runs"] == len(finals) and every[0]["finished"] == len(finals) - 1
 
 
 def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
