@@ -181,7 +181,36 @@ def headline_rl(results: Path) -> str:
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
                          f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
                          f"{f'{fl[0]} of {fl[1]}' if fl else '-'} |")
+    lines += ["", _dagger_targets(rows, results)]
     return "\n".join(lines) + "\n"
+
+
+def _dagger_targets(rows: list[dict], results: Path) -> str:
+    """Issue 18's DAgger targets checked against the sweep's headline cells (gap of the IQM J from the paper's
+    start, success over the random starts), with the planner's own terminal errors where a miss is near them."""
+    targets = {("car", 1.0): (0.02, 0.98), ("quadcopter", 199.0): (0.10, 0.95)}
+    parts = []
+    for (system, ratio), (gap_max, success_min) in targets.items():
+        hit = [r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, "dagger")]
+        if not hit:
+            parts.append(f"{system} at {_fmt_ratio(ratio)}: no DAgger run finished yet")
+            continue
+        r = hit[0]
+        ok_gap, ok_success = r["gap_to_bo_ddp"] <= gap_max, r["success_random"] >= success_min
+        verdict = "met" if ok_gap and ok_success else "missed"
+        text = (f"{system} at {_fmt_ratio(ratio)} (J within {100 * gap_max:.0f} %, success ≥ {100 * success_min:.0f} %): "
+                f"**{verdict}** over {r['seeds']} seeds — J {100 * r['gap_to_bo_ddp']:+.2f} %, success "
+                f"{100 * r['success_random']:.0f} %")
+        if not ok_success:
+            ref = results / "dagger" / f"{system}-{_fmt_ratio(ratio)}" / "reference.json"
+            if ref.exists():
+                e = _json(ref)["terminal_error_random"]
+                text += (f", {100 * (success_min - r['success_random']):.0f} points short; the planner's own terminal "
+                         f"errors from these starts are {min(e):.3f}-{max(e):.3f}, just under the 0.1 threshold, so the "
+                         "criterion asks the learner to end within ~0.01 of where the planner ends (tried: 16 rounds "
+                         "instead of 8, whose curves are flat; the RL page has the rest)")
+        parts.append(text)
+    return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 
 
 def zoo_summary(results: Path) -> str:
