@@ -168,10 +168,9 @@ def headline_rl(results: Path) -> str:
              "|---|---|---:|---|---|---|---|---|"]
     for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
         for name, label in names.items():
-            hit = [r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
-            if not hit:
+            r = _cell_row(rows, system, ratio, name)
+            if r is None:
                 continue
-            r = hit[0]
             sc, (lo, hi), fl = r["score_random"], r["success_random_wilson95"], r.get("flat_at_end")
             g = r["gap_to_bo_ddp"]
             gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
@@ -185,17 +184,21 @@ def headline_rl(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _cell_row(rows: list[dict], system: str, ratio: float, contender: str) -> dict | None:
+    """The sweep table's row of one contender in one cell, or None."""
+    return next((r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, contender)), None)
+
+
 def _dagger_targets(rows: list[dict], results: Path) -> str:
     """Issue 18's DAgger targets checked against the sweep's headline cells (gap of the IQM J from the paper's
     start, success over the random starts), with the planner's own terminal errors where a miss is near them."""
     targets = {("car", 1.0): (0.02, 0.98), ("quadcopter", 199.0): (0.10, 0.95)}
     parts = []
     for (system, ratio), (gap_max, success_min) in targets.items():
-        hit = [r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, "dagger")]
-        if not hit:
+        r = _cell_row(rows, system, ratio, "dagger")
+        if r is None:
             parts.append(f"{system} at {_fmt_ratio(ratio)}: no DAgger run finished yet")
             continue
-        r = hit[0]
         ok_gap, ok_success = r["gap_to_bo_ddp"] <= gap_max, r["success_random"] >= success_min
         verdict = "met" if ok_gap and ok_success else "missed"
         text = (f"{system} at {_fmt_ratio(ratio)} (J within {100 * gap_max:.0f} %, success ≥ {100 * success_min:.0f} %): "

@@ -68,7 +68,7 @@ def trained_runs(args) -> dict[str, list[str]]:
     found, args.unevaluable = {}, {}
     for name in LEARNERS:
         cell = args.runs / args.system / ratio / name
-        finished = [_source(d) for d in sorted(cell.glob("seed_*")) if (d / "eval.json").exists()]
+        finished = [rl_vs_ddp.run_source(d) for d in sorted(cell.glob("seed_*")) if (d / "eval.json").exists()]
         if not finished and name == "dagger" and args.dagger_runs is not None:
             # a DAgger study's directory itself (e.g. results/dagger/quadcopter-199-noise0.01), or the directory
             # holding the studies, whose <system>-<ratio> is taken
@@ -79,12 +79,6 @@ def trained_runs(args) -> dict[str, list[str]]:
         if len(dirs) < len(finished):
             args.unevaluable[name] = len(finished) - len(dirs)
     return found
-
-
-def _source(run_dir: Path) -> Path:
-    """Where a sweep run's policy lives: its own directory, or the DAgger-study seed the sweep adopted."""
-    src = json.loads((run_dir / "eval.json").read_text())["train"].get("adopted_from")
-    return Path(src) if src else run_dir
 
 
 def _weights(run_dir: Path) -> bool:

@@ -98,7 +98,7 @@ def run_one(job: dict) -> dict:
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
             if not job["contender"].startswith("bo-ddp"):   # a run finished before the file existed
-                _off_nominal(job, Path(done["train"].get("adopted_from") or out))
+                _off_nominal(job, run_source(out))
             return done
     if job["contender"] == "dagger":   # the DAgger study's seed, where it has finished one and the sweep has not
         adopted = _from_dagger_study(job)
@@ -161,18 +161,6 @@ def _dagger_settings(job: dict) -> dict:
     return dict(SETTINGS, rounds=ROUNDS[job["system"]])
 
 
-def _summary_of(J: list[float], errors: list[float], inference_ms: float, tol: float = 0.1) -> dict:
-    """planners.rl.evaluate.summarize's record from per-episode costs and terminal errors (energy and time
-    unknown: NaN)."""
-    from planners.rl.stats import iqm
-
-    R, E = -np.asarray(J, dtype=float), np.asarray(errors, dtype=float)
-    return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
-            "J_median": float(np.median(-R)), "J_iqm": iqm(-R), "energy_mean": math.nan, "time_mean": math.nan,
-            "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()), "terminal_errors": E.tolist(),
-            "success_rate": float(np.mean(E < tol)), "inference_ms_per_step": float(inference_ms), "episodes": len(R)}
-
-
 def _from_dagger_study(job: dict) -> dict | None:
     """A headline cell's DAgger run that the sweep has not finished itself is the DAgger study's seed
     (experiments/dagger_study.py, directory job["dagger_study"]/<system>-<ratio>/seed_<s>) when that seed has
@@ -182,6 +170,7 @@ def _from_dagger_study(job: dict) -> dict | None:
     study's final_eval.json and result.json (train.adopted_from names the study's directory, which holds
     rounds.json and the off-nominal file); None when there is no such seed (the sweep trains its own)."""
     from experiments import dagger_study
+    from planners.rl.evaluate import summary_of
 
     study = job.get("dagger_study")
     if study is None:
@@ -206,8 +195,8 @@ def _from_dagger_study(job: dict) -> dict | None:
     # with several worker processes)
     train["train_cpu_s"] = train["train_wall_s"] - sum(r["label_wall_s"] for r in rounds) + train["expert_cpu_s"]
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": None, "train": train,
-              "fixed_start": _summary_of([ev["J_fixed"]], [ev["terminal_error_fixed"]], ms),
-              "random_start": _summary_of(ev["J_random"], ev["terminal_error_random"], ms)}
+              "fixed_start": summary_of([-ev["J_fixed"]], [ev["terminal_error_fixed"]], ms),
+              "random_start": summary_of([-J for J in ev["J_random"]], ev["terminal_error_random"], ms)}
     out = Path(job["dir"])
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
@@ -242,6 +231,7 @@ def jobs_for(args) -> list[dict]:
     learners only when --contenders names them (issue 18.3: "only if the budget allows")."""
     jobs = []
     named = args.contenders is not None
+    study = getattr(args, "dagger_study", None)
     for system in args.systems:
         env_id, ratios = SYSTEMS[system]
         if args.quick:
@@ -260,8 +250,7 @@ def jobs_for(args) -> list[dict]:
                     env_kwargs = {"horizon": 30} if args.quick else {}
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
                                  "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
-                                 "quick": args.quick, "dagger_study": str(getattr(args, "dagger_study", ""))
-                                 or None})
+                                 "quick": args.quick, "dagger_study": None if study is None else str(study)})
     return jobs
 
 
@@ -327,13 +316,19 @@ def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return np.asarray(d["timesteps"], dtype=np.float64), -np.asarray(d["results"]).mean(axis=1)
 
 
-def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """A DAgger run's curve (aggregated labels, J from the paper's start after each round) from its
-    rounds.json, or that of the DAgger-study seed it was adopted from; None for other runs."""
+def run_source(run_dir: str | Path) -> Path:
+    """Where a sweep run's policy and training record live: its own directory, or the DAgger-study seed it
+    was adopted from (eval.json's train.adopted_from; `_from_dagger_study`)."""
     run_dir = Path(run_dir)
     ev = run_dir / "eval.json"
     src = json.loads(ev.read_text())["train"].get("adopted_from") if ev.exists() else None
-    f = Path(src or run_dir) / "rounds.json"
+    return Path(src) if src else run_dir
+
+
+def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """A DAgger run's curve (aggregated labels, J from the paper's start after each round) from its
+    rounds.json, or that of the DAgger-study seed it was adopted from; None for other runs."""
+    f = run_source(run_dir) / "rounds.json"
     if not f.exists():
         return None
     rounds = json.loads(f.read_text())

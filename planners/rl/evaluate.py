@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -60,14 +61,23 @@ def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, ra
 def summarize(trajs: list, tol: float = 0.1) -> dict:
     """Mean/std of return, J's median and interquartile mean (J = −return), energy, time, terminal error,
     success rate (terminal error < tol) and inference time per step over the episodes."""
+    steps = sum(t.length for t in trajs)
+    return summary_of([t.episode_return for t in trajs], [t.terminal_error for t in trajs],
+                      1000 * sum(t.inference_time_s for t in trajs) / steps, tol,
+                      energies=[t.energy for t in trajs], times=[t.time for t in trajs])
+
+
+def summary_of(returns, terminal_errors, inference_ms_per_step: float, tol: float = 0.1, energies=None,
+               times=None) -> dict:
+    """`summarize`'s record from per-episode returns and terminal errors (energy and time NaN when not
+    given): for evaluations that were stored without their trajectories."""
     from planners.rl.stats import iqm
 
-    R = np.array([t.episode_return for t in trajs])
-    E = np.array([t.terminal_error for t in trajs])
-    steps = sum(t.length for t in trajs)
+    R, E = np.asarray(returns, dtype=float), np.asarray(terminal_errors, dtype=float)
     return {"return_mean": float(R.mean()), "return_std": float(R.std()), "returns": R.tolist(),
             "J_median": float(np.median(-R)), "J_iqm": iqm(-R),
-            "energy_mean": float(np.mean([t.energy for t in trajs])), "time_mean": float(np.mean([t.time for t in trajs])),
+            "energy_mean": float(np.mean(energies)) if energies is not None else math.nan,
+            "time_mean": float(np.mean(times)) if times is not None else math.nan,
             "terminal_error_mean": float(E.mean()), "terminal_error_std": float(E.std()), "terminal_errors": E.tolist(),
-            "success_rate": float(np.mean(E < tol)),
-            "inference_ms_per_step": 1000 * sum(t.inference_time_s for t in trajs) / steps, "episodes": len(trajs)}
+            "success_rate": float(np.mean(E < tol)), "inference_ms_per_step": float(inference_ms_per_step),
+            "episodes": len(R)}
