@@ -130,6 +130,19 @@ def write(study, out: Path) -> None:
     save_figure(fig, out / "search.png")
 
 
+def close_stale_trials(study) -> list[int]:
+    """Mark the trials a killed search left RUNNING as FAIL and return their numbers. A restarted search is
+    the study's only process (one search per storage), so a RUNNING trial at its start belongs to a process
+    that no longer exists; left RUNNING it would stay in the record as if under way. A FAIL trial counts
+    neither towards --trials nor as a result; its parameters are sampled afresh by a later trial."""
+    import optuna
+
+    stale = [t.number for t in study.trials if t.state == optuna.trial.TrialState.RUNNING]
+    for number in stale:
+        study.tell(number, state=optuna.trial.TrialState.FAIL)
+    return stale
+
+
 def main(argv=None):
     import optuna
 
@@ -154,11 +167,15 @@ def main(argv=None):
     study = optuna.create_study(study_name=out.name, storage=storage, load_if_exists=True, direction="minimize",
                                 sampler=optuna.samplers.TPESampler(seed=0),
                                 pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=1))
-    remaining = args.trials - len([t for t in study.trials if t.state.is_finished()])
-    if remaining > 0:
+    stale = close_stale_trials(study)
+    if stale:
+        print(f"trials {stale} were left running by a killed search: marked FAIL (not counted, not re-run)")
+    remaining = args.trials - len([t for t in study.trials if t.state in (optuna.trial.TrialState.COMPLETE,
+                                                                          optuna.trial.TrialState.PRUNED)])
+    if remaining > 0:   # the record is rewritten after every trial, so a long search shows its progress
         study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick,
                                              args.random_starts),
-                       n_trials=remaining)
+                       n_trials=remaining, callbacks=[lambda s, t: write(s, out)])
     write(study, out)
     print(f"best J {math.exp(study.best_value):.5g} with {json.dumps(study.best_params)}")
     return study

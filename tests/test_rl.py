@@ -260,6 +260,14 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
         assert t["J_random_mean"] != pytest.approx(t["J_fixed"], rel=1e-6)
     assert (tmp_path / "search.csv").read_text().count("\n") == 3 and (tmp_path / "search.png").exists()
     assert len(tune.main(args).trials) == 2  # restarted: the finished trials are not run again
+    import optuna
+
+    killed = optuna.load_study(study_name=tmp_path.name, storage=f"sqlite:///{tmp_path / 'study.db'}")
+    killed.ask()   # a trial a killed search left RUNNING
+    args[args.index("--trials") + 1] = "3"
+    states = [t.state.name for t in tune.main(args).trials]
+    assert states[2] == "FAIL" and len(states) == 4 and states[3] in ("COMPLETE", "PRUNED")
+    assert [t["state"] for t in json.loads((tmp_path / "search.json").read_text())["trials"]] == states
 
 
 def test_an_algorithm_entry_can_override_the_env_section():
