@@ -77,14 +77,22 @@ def seeds_for(system: str, ratio: float, contender: str, seeds: int | None) -> i
     return 10 if (system, ratio) in HEADLINE and contender in ("ppo", "bc", "dagger") else 5
 
 
-def cpu_hours(job: dict) -> float:
-    """The estimated single-thread CPU-hours of a job (RATES, DAGGER_CPU_H; evaluation ~1 min)."""
+def cpu_hours(job: dict, left: bool = False) -> float:
+    """The estimated single-thread CPU-hours of a job (RATES, DAGGER_CPU_H; evaluation ~1 min), a pending
+    raise of its budget (raise_target) included; `left`: of a finished run, only that raise's."""
     name, system, b = job["contender"], job["system"], job["budgets"]
     if name.startswith("bo-ddp") or name == "bc":
         return 0.02 if name != "bo-ddp-mpc" else 0.05
     if name == "dagger":
         return DAGGER_CPU_H[system]
-    return b[name] / RATES[system][name] / 3600 + 0.02
+    base = b[name] / RATES[system][name] / 3600 + 0.02
+    ev = Path(job["dir"]) / "eval.json"
+    done = json.loads(ev.read_text()) if ev.exists() else {}
+    target = raise_target(job, done) if done.get("budget") == b[name] else None
+    if target is None or done.get("raise_blocked", {}).get("to") == target:
+        return base
+    extra = (target - int(done["train"]["timesteps"])) / RATES[system][name] / 3600 + 0.02   # a pending raise
+    return extra if left else base + extra
 
 
 def run_one(job: dict) -> dict:
@@ -97,6 +105,9 @@ def run_one(job: dict) -> dict:
     if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
+            target = raise_target(job, done)
+            if target is not None:
+                return _raise(job, done, target)
             if not job["contender"].startswith("bo-ddp"):   # a run finished before the file existed
                 _off_nominal(job, run_source(out))
             return done
@@ -148,6 +159,52 @@ def run_one(job: dict) -> dict:
         _off_nominal(job, out)
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": budget, "train": train,
               "fixed_start": fixed, "random_start": rand}
+    (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
+    return record
+
+
+def raise_target(job: dict, done: dict) -> int | None:
+    """Issue 18.3: a learner whose curve is not flat at the end must have its budget raised. With the sweep's
+    --raise-budget F, a PPO/SAC/TD3/BC-SAC run finished at its cell's budget B whose curve fails the plateau
+    criterion (flat_at_end) is continued to F·B env steps; None when there is nothing to raise: F unset or
+    ≤ 1, not such a learner, flat or too short a curve to tell, or already trained to F·B (a run still not
+    flat there is reported so; a larger F raises it again). DAgger (more rounds) and BC have no such budget."""
+    F = job.get("raise_budget")
+    name = job["contender"]
+    if not F or F <= 1 or not (name in RL or name == "bc-sac"):
+        return None
+    target = int(round(F * job["budgets"][name]))
+    if int(done["train"].get("timesteps", 0)) >= target or flat_at_end(Path(job["dir"])) is not False:
+        return None
+    return target
+
+
+def _raise(job: dict, done: dict, target: int) -> dict:
+    """Continue a finished learner that is not flat at the end to `target` env steps from the state saved at
+    its end (out/resume), on its evaluation grid (every B/10 steps), then evaluate it again (the off-nominal
+    cache is of the old weights, so it is rebuilt). The learning-rate schedule sees the longer run (SB3's
+    progress runs over all `target` steps): a linear schedule that had decayed to 0 at B resumes at
+    (1 − B/target) of its initial rate. Without the resume state (it is not in git) the run cannot be
+    continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it."""
+    from planners.rl.evaluate import evaluate_run
+    from planners.rl.train import train as train_rl
+
+    out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
+    if not (out / "resume" / "state.json").exists():
+        done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
+        (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
+        return done
+    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    train = train_rl("sac" if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
+                     env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000))
+    train["raised_from"] = int(done["train"].get("timesteps", budget))
+    (out / "off_nominal.json").unlink(missing_ok=True)
+    n_eval = job["budgets"]["eval"]
+    done.pop("raise_blocked", None)
+    record = {**done, "train": train, "raise": {"to": target, "from": train["raised_from"]},
+              "fixed_start": evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED),
+              "random_start": evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)}
+    _off_nominal(job, out)
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     return record
 
@@ -250,14 +307,28 @@ def jobs_for(args) -> list[dict]:
                     env_kwargs = {"horizon": 30} if args.quick else {}
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
                                  "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
-                                 "quick": args.quick, "dagger_study": None if study is None else str(study)})
+                                 "quick": args.quick, "dagger_study": None if study is None else str(study),
+                                 "raise_budget": getattr(args, "raise_budget", None)})
     return jobs
 
 
-def _done(job: dict) -> bool:
-    """Whether the job's run has been evaluated at the job's budget."""
+def _evaluated(job: dict) -> dict | None:
+    """The job's eval.json when its run has been evaluated at the job's budget, else None."""
     path = Path(job["dir"]) / "eval.json"
-    return path.exists() and json.loads(path.read_text()).get("budget") == job["budgets"].get(job["contender"])
+    if not path.exists():
+        return None
+    done = json.loads(path.read_text())
+    return done if done.get("budget") == job["budgets"].get(job["contender"]) else None
+
+
+def _done(job: dict) -> bool:
+    """Whether the job's run has been evaluated at the job's budget and, with --raise-budget, raised where
+    its curve asks for it and it can be (a blocked raise counts as done)."""
+    done = _evaluated(job)
+    if done is None:
+        return False
+    target = raise_target(job, done)
+    return target is None or done.get("raise_blocked", {}).get("to") == target
 
 
 def plan(jobs: list[dict]) -> str:
@@ -273,7 +344,7 @@ def plan(jobs: list[dict]) -> str:
     for (system, ratio, contender), r in rows.items():
         lines.append(f"| {system} | {ratio} | {contender} | {r['runs']} | {r['done']} | {r['budget']} | {r['cpu_h']:.1f} |")
     total = sum(r["cpu_h"] for r in rows.values())
-    left = sum(cpu_hours(j) for j in jobs if not _done(j))
+    left = sum(cpu_hours(j, left=True) for j in jobs if not _done(j))
     lines += ["", f"Estimated total: {total:.1f} CPU-hours ({left:.1f} still to run; the machine has 2 cores)."]
     return "\n".join(lines) + "\n"
 
@@ -285,7 +356,7 @@ def missing_runs(jobs: list[dict]) -> str:
         cells.setdefault((j["system"], _ratio_name(j["ratio"]), j["contender"]), []).append(j["seed"])
     parts = [f"{system} {ratio} {contender} (seeds {', '.join(map(str, seeds))})"
              for (system, ratio, contender), seeds in cells.items()]
-    return (f"Not finished yet, so not in the table ({len(jobs)} runs, ~{sum(map(cpu_hours, jobs)):.0f} CPU-hours "
+    return (f"Not finished yet, so not in the table ({len(jobs)} runs, ~{sum(cpu_hours(j, left=True) for j in jobs):.0f} CPU-hours "
             "estimated): " + "; ".join(parts) + ".\n")
 
 
@@ -431,6 +502,10 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
                "inference_ms_per_step": stat("fixed_start", "inference_ms_per_step")[0]}
         flats = [x.get("flat_at_end") for x in rs if x.get("flat_at_end") is not None]
         row["flat_at_end"] = [sum(flats), len(flats)] if flats else None
+        steps = [int(x["train"].get("timesteps", 0)) for x in rs]
+        row["env_steps_range"] = [min(steps), max(steps)]
+        row["raised"] = sum("from" in x.get("raise", {}) for x in rs)          # budgets raised (raise_target)
+        row["raise_blocked"] = sum("raise_blocked" in x for x in rs)            # to be raised, state gone
         errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
         successes, n = int(np.sum(errors < 0.1)), int(errors.size)
         row["success_random_wilson95"] = list(wilson_interval(successes, n))
@@ -456,10 +531,14 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         poi = f"{pi['p']:.2f} [{pi['low']:.2f}, {pi['high']:.2f}]" if pi else "-"
         fl = r.get("flat_at_end")
         flat = f"{fl[0]} of {fl[1]}" if fl else "-"
+        flat += f", {r['raised']} raised" if r.get("raised") else ""
+        flat += f", {r['raise_blocked']} not raisable (state gone)" if r.get("raise_blocked") else ""
+        lo_s, hi_s = r.get("env_steps_range", [r["env_steps"]] * 2)
+        steps = f"{lo_s}" if lo_s == hi_s else f"{lo_s}-{hi_s}"
         lines.append(f"| {r['system']} | {_ratio_name(r['ratio'])} | {r['contender']} | {r['seeds']} | "
                      f"{r['J_fixed_iqm']:.4g} ({r['J_fixed_range'][0]:.3g}-{r['J_fixed_range'][1]:.3g}) | {gap} | "
                      f"{score} | {100 * r['success_random']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] of "
-                     f"{r['seeds'] * r['random_starts']} | {poi} | {r['env_steps']} | {flat} | {r['train_wall_s']:.0f} | "
+                     f"{r['seeds'] * r['random_starts']} | {poi} | {steps} | {flat} | {r['train_wall_s']:.0f} | "
                      f"{r['inference_ms_per_step']:.2f} |")
     return rows, "\n".join(lines) + "\n"
 
@@ -508,6 +587,9 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--ppo-steps", type=int, default=None, help="default: 5M in the headline cells, 1M elsewhere")
     parser.add_argument("--off-policy-steps", type=int, default=None, help="SAC, TD3, BC-seeded SAC (default 200k)")
+    parser.add_argument("--raise-budget", type=float, default=None, metavar="F",
+                        help="continue every finished PPO/SAC/TD3/BC-SAC run whose learning curve is not flat at "
+                             "the end (issue 18.3's plateau criterion) to F times its budget, from its saved state")
     parser.add_argument("--plan", action="store_true", help="only print the runs and their estimated CPU-hours")
     parser.add_argument("--summarize", action="store_true",
                         help="only tabulate the runs that have finished (the rest are listed as missing)")
@@ -533,8 +615,9 @@ def main(argv=None) -> list[dict]:
                                            "contenders": None, "seeds": 1 if args.quick else None}))
     known = {j["dir"] for j in whole}
     whole += [j for j in jobs if j["dir"] not in known]
-    missing = [j for j in whole if not _done(j)]
-    jobs = [j for j in whole if _done(j)]
+    missing = [j for j in whole if _evaluated(j) is None]
+    pending = [j for j in whole if _evaluated(j) is not None and not _done(j)]   # raises still to run
+    jobs = [j for j in whole if _evaluated(j) is not None]
     if not jobs:
         raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
     records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
@@ -543,6 +626,11 @@ def main(argv=None) -> list[dict]:
     rows, md = table(records, reps=200 if args.quick else 2000)
     if missing:
         md += "\n" + missing_runs(missing)
+    if pending:
+        md += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
+               f"(--raise-budget; tabulated at their budget until then): "
+               + ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in pending)
+               + ".\n")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)

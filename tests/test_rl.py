@@ -87,6 +87,60 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert "Estimated total" in plan
 
 
+def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
+    from experiments import rl_vs_ddp
+
+    args = ["--quick", "--systems", "car", "--contenders", "ppo", "--out", str(tmp_path), "--workers", "1"]
+    rl_vs_ddp.main(args)
+    run = tmp_path / "car" / "1" / "ppo" / "seed_0"
+    steps = json.loads((run / "eval.json").read_text())["train"]["timesteps"]
+    jobs = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["ppo"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=None, raise_budget=2.0))
+
+    t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
+
+    def plant(J, t=t):   # a learning curve over the run's steps, J from the paper's start
+        np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array(J)[:, None], 5, 1),
+                 ep_lengths=np.ones((6, 5)))   # (the sweep's evaluations: 5 episodes each)
+
+    plant([30, 12, 11, 10.01, 10.0, 10.0])   # flat at the end: nothing to raise
+    assert rl_vs_ddp._done(jobs[0]) and rl_vs_ddp.cpu_hours(jobs[0], left=True) == rl_vs_ddp.cpu_hours(jobs[0])
+    plant([30, 12, 11, 10.9, 10.5, 10.0])    # still improving (9 % in the last 20 %): its budget is raised
+    assert not rl_vs_ddp._done(jobs[0]) and "still to run" in rl_vs_ddp.plan(jobs)
+    partial = rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2"])   # tabulated at its budget until then
+    assert [r["env_steps"] for r in partial if r["contender"] == "ppo"] == [steps]
+    assert "still to be continued to 2× their budget" in (tmp_path / "comparison.md").read_text()
+    stale = json.loads((run / "off_nominal.json").read_text())   # the old weights' cache must not survive
+    for v in stale.values():
+        v["return_mean"] = 123.0
+    (run / "off_nominal.json").write_text(json.dumps(stale))
+    rows = rl_vs_ddp.main(args + ["--raise-budget", "2"])
+    record = json.loads((run / "eval.json").read_text())
+    target = 2 * rl_vs_ddp.budgets(True)["ppo"]
+    assert record["raise"] == {"to": target, "from": steps} and record["train"]["timesteps"] >= target
+    assert json.loads((run / "result.json").read_text())["resumed_from"] == steps
+    curve = np.load(run / "evaluations.npz")["timesteps"]
+    assert curve[:6].tolist() == t.tolist() and curve[-1] > steps   # the planted curve, continued
+    rebuilt = json.loads((run / "off_nominal.json").read_text())   # for the continued weights
+    assert rebuilt.keys() == stale.keys() and all(v["return_mean"] != 123.0 for v in rebuilt.values())
+    ppo = next(r for r in rows if r["contender"] == "ppo")
+    assert ppo["raised"] == 1 and ppo["env_steps_range"][1] >= target and "1 raised" in (tmp_path / "comparison.md").read_text()
+    stamp = (run / "eval.json").stat().st_mtime
+    rl_vs_ddp.main(args + ["--raise-budget", "2"])   # trained to 2x: not raised again, flat or not
+    assert (run / "eval.json").stat().st_mtime == stamp
+    # without its saved state a run cannot be continued: recorded, counted, and not attempted again
+    import shutil
+
+    shutil.rmtree(run / "resume")
+    plant([30, 12, 11, 10.9, 10.5, 10.0], (t * record["train"]["timesteps"] / steps).astype(int))   # not flat
+    rows = rl_vs_ddp.main(args + ["--raise-budget", "4"])
+    record = json.loads((run / "eval.json").read_text())
+    assert record["raise_blocked"]["to"] == 4 * rl_vs_ddp.budgets(True)["ppo"] and record["raise"]["to"] == target
+    assert "1 raised, 1 not raisable" in (tmp_path / "comparison.md").read_text()
+    assert rl_vs_ddp._done({**jobs[0], "raise_budget": 4.0})   # nothing left to run for it
+
+
 def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path):
     import shutil
 
