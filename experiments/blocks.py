@@ -205,7 +205,7 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                 f"**{verdict}** over {r['seeds']} seeds — J {100 * r['gap_to_bo_ddp']:+.2f} %, success "
                 f"{100 * r['success_random']:.0f} %")
         if not ok_success:
-            ref = results / "dagger" / f"{system}-{_fmt_ratio(ratio)}" / "reference.json"
+            ref = results / "dagger" / f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}" / "reference.json"
             if ref.exists():
                 e = _json(ref)["terminal_error_random"]
                 text += (f", {100 * (success_min - r['success_random']):.0f} points short; the planner's own terminal "
@@ -214,6 +214,29 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                          "instead of 8, whose curves are flat; the RL page has the rest)")
         parts.append(text)
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
+
+
+def tuning_summary(results: Path) -> str:
+    """One row per hyperparameter search (results/tuning/<algo>-<system>-<ratio>/search.json and its trials'
+    config.json): trials by state, env steps per trial, the best trial's objective and J from the paper's
+    start against the planner's J* there (the sweep's plan row), and its settings."""
+    lines = ["| search | trials: completed / pruned / failed | env steps per trial | best trial | its mean J over the "
+             "tuning starts | its J from the paper's start (BO-DDP J*) | best settings |",
+             "|---|---|---:|---:|---:|---|---|"]
+    rows = _json(results / "compare" / "comparison.json")
+    for search in sorted((results / "tuning").glob("*/search.json")):
+        record, name = _json(search), search.parent.name
+        algo, system, ratio = name.split("-")
+        states = [t["state"] for t in record["trials"]]
+        best = record["best"]
+        config = _json(search.parent / "trials" / f"trial_{best['number']}" / "config.json")
+        plan = _cell_row(rows, system, float(ratio), "bo-ddp-open_loop")
+        J_star = f" ({plan['J_fixed_iqm']:.5g})" if plan else ""
+        settings = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in best["params"].items())
+        lines.append(f"| {algo.upper()}, {system} at w_t/w_e = {ratio} | {states.count('COMPLETE')} / "
+                     f"{states.count('PRUNED')} / {states.count('FAIL')} | {config['timesteps']:,} | {best['number']} | "
+                     f"{best['J']:.4g} | {best['J_fixed']:.4g}{J_star} | {settings} |")
+    return "\n".join(lines) + "\n"
 
 
 def zoo_summary(results: Path) -> str:
@@ -318,6 +341,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-optimality": headline_optimality,
     "headline-speed": headline_speed,
     "headline-rl": headline_rl,
+    "tuning": tuning_summary,
 }
 
 # figures the docs show, copied from the result files that experiments write (docs/ must be self-contained

@@ -8,17 +8,28 @@
 # - normalize: VecNormalize on observations and rewards (rewards span 1e-3 … 1e4 here).
 # - randomize_start: train on the randomized start distribution, evaluate on disjoint seeds.
 ppo:
-  n_envs: 4
+  # Tuned 2026-12-18 (experiments/tune.py, results/tuning/ppo-quadcopter-199: Optuna TPE + median pruning, 40
+  # trials x 300k env steps, training seed 0, w_t/w_e = 199; objective: mean J over the paper's start and 10
+  # random tuning starts, seeds 30000+, disjoint from the comparison's; 5 completed, 35 pruned, 1 lost to a
+  # killed process). Best: trial 3, mean J 1.55e5 — ~90x the planner's J* = 1680 at that budget: PPO does
+  # not reach the target in 300k steps with any setting tried. Like the car's search,
+  # it chose no shaping; the untuned entry before (shaping on, 4 x 512, 64x64, lr 3e-4) is close to
+  # trial 0 (J 3.6e7). Taken as found (constant learning rate 4.5e-4 over the comparison's 5M steps: the
+  # car's lesson was that a rate tuned at 300k can collapse over 5M; the 5M runs' curves show whether
+  # this one does).
+  env_kwargs: {reward_shaping: null}
+  n_envs: 8
   policy: MlpPolicy
-  n_steps: 512
+  n_steps: 2048
   batch_size: 256
   gae_lambda: 0.95
   gamma: 1.0
   n_epochs: 10
-  ent_coef: 0.0
-  learning_rate: 3.0e-4
+  ent_coef: 0.005205878993977009
+  learning_rate: 0.00045004551479319233
   clip_range: 0.2
-  policy_kwargs: {net_arch: [64, 64]}
+  normalize: {clip_reward: 10.0}
+  policy_kwargs: {net_arch: {pi: [64, 64], vf: [128, 128]}}
 sac: &sac
   n_envs: 1
   policy: MlpPolicy

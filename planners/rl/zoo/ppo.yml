@@ -21,20 +21,21 @@ BODDP-Car-v0:
     randomize_start: true
 BODDP-Quadcopter-v0:
   n_timesteps: 1000000.0
-  n_envs: 4
+  n_envs: 8
   policy: MlpPolicy
-  n_steps: 512
+  n_steps: 2048
   batch_size: 256
   gae_lambda: 0.95
   gamma: 1.0
   n_epochs: 10
-  ent_coef: 0.0
-  learning_rate: 0.0003
+  ent_coef: 0.005205878993977009
+  learning_rate: 0.00045004551479319233
   clip_range: 0.2
-  policy_kwargs: '{''net_arch'': [64, 64]}'
-  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0}'
+  policy_kwargs: '{''net_arch'': {''pi'': [64, 64], ''vf'': [128, 128]}}'
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
+    10.0}'
   env_wrapper:
   - bo_ddp_gym.wrappers.NormalizedAction
   env_kwargs:
-    reward_shaping: potential
+    reward_shaping: null
     randomize_start: true
