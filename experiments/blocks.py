@@ -239,6 +239,29 @@ def tuning_summary(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plan_summary(results: Path) -> str:
+    """Where the comparison's estimated CPU-hours go (results/compare/plan.md): the total against issue 18's
+    ~25 CPU-hours, the headline cells' PPO, the quadcopter's DAgger and the off-policy learners."""
+    rows, total = [], None
+    for line in (results / "compare" / "plan.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 7 and cells[0] in ("car", "quadcopter"):
+            rows.append({"system": cells[0], "ratio": cells[1], "contender": cells[2], "cpu_h": float(cells[6])})
+        m = re.match(r"Estimated total: ([\d.]+) CPU-hours \(([\d.]+) still to run", line)
+        if m:
+            total, left = float(m.group(1)), float(m.group(2))
+
+    def part(keep) -> float:
+        return sum(r["cpu_h"] for r in rows if keep(r))
+
+    ppo = part(lambda r: r["contender"] == "ppo" and (r["system"], r["ratio"]) in (("car", "1"), ("quadcopter", "199")))
+    dagger = part(lambda r: r["contender"] == "dagger" and r["system"] == "quadcopter")
+    off = part(lambda r: r["contender"] in ("sbx-sac", "sbx-td3", "sac", "td3", "sbx-tqc", "bc-sac"))
+    return (f"The plan comes to {total:.0f} CPU-hours ({left:.0f} still to run), {total / 25:.1f} times the issue's "
+            f"~25: PPO at 5M steps × 10 seeds in the two headline cells is {ppo:.0f} of them, DAgger on the "
+            f"quadcopter (its three cells) {dagger:.0f}, SAC, TD3 and BC-seeded SAC in the headline cells {off:.0f}.\n")
+
+
 def zoo_summary(results: Path) -> str:
     """The zoo's outcome in one paragraph: targets met, the misses by name and gap, the flagged plans."""
     from benchmarks.zoo import targets_met
@@ -342,6 +365,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-speed": headline_speed,
     "headline-rl": headline_rl,
     "tuning": tuning_summary,
+    "compare-plan-summary": plan_summary,
 }
 
 # figures the docs show, copied from the result files that experiments write (docs/ must be self-contained

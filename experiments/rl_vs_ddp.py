@@ -38,7 +38,8 @@ HEADLINE = {("car", 1.0), ("quadcopter", 199.0)}   # issue 18's headline cells
 TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
 # Single-thread throughput measured on this project's 2-core machine (env steps per second of training,
 # evaluation included; CPU-hours per DAgger run from the committed runs' expert and fitting time), used by
-# --plan to state what a sweep costs before it runs
+# --plan to state what a sweep costs before it runs, where the sweep has no finished run of that learner and
+# system to measure (`rate`: their median then)
 # (car: results/rl_throughput, one pinned core; the quadcopter's off-policy rates scaled by the car's SB3
 # quadcopter/car ratio, 0.875)
 RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 45.0, "sbx-sac": 65.0, "sbx-td3": 84.0,
@@ -77,21 +78,39 @@ def seeds_for(system: str, ratio: float, contender: str, seeds: int | None) -> i
     return 10 if (system, ratio) in HEADLINE and contender in ("ppo", "bc", "dagger") else 5
 
 
+def measured_rate(out: Path, system: str, contender: str) -> float | None:
+    """The median training throughput (env steps per second, evaluation callbacks included) of the sweep's
+    finished runs of `contender` on `system` (any ratio) from their result.json, or None when none has
+    finished or none recorded its whole training time (train_wall_known)."""
+    rates = []
+    for f in Path(out).glob(f"{system}/*/{contender}/seed_*/result.json"):
+        r = json.loads(f.read_text())
+        if r.get("train_wall_known", True) and r.get("train_wall_s", 0) > 0 and r.get("timesteps"):
+            rates.append(r["timesteps"] / r["train_wall_s"])
+    return float(np.median(rates)) if rates else None
+
+
+def rate(job: dict) -> float:
+    """The throughput a job is priced at: measured_rate over its sweep's finished runs, else RATES."""
+    out = Path(job["dir"]).parents[3]
+    return measured_rate(out, job["system"], job["contender"]) or RATES[job["system"]][job["contender"]]
+
+
 def cpu_hours(job: dict, left: bool = False) -> float:
-    """The estimated single-thread CPU-hours of a job (RATES, DAGGER_CPU_H; evaluation ~1 min), a pending
+    """The estimated single-thread CPU-hours of a job (`rate`, DAGGER_CPU_H; evaluation ~1 min), a pending
     raise of its budget (raise_target) included; `left`: of a finished run, only that raise's."""
     name, system, b = job["contender"], job["system"], job["budgets"]
     if name.startswith("bo-ddp") or name == "bc":
         return 0.02 if name != "bo-ddp-mpc" else 0.05
     if name == "dagger":
         return DAGGER_CPU_H[system]
-    base = b[name] / RATES[system][name] / 3600 + 0.02
+    base = b[name] / rate(job) / 3600 + 0.02
     ev = Path(job["dir"]) / "eval.json"
     done = json.loads(ev.read_text()) if ev.exists() else {}
     target = raise_target(job, done) if done.get("budget") == b[name] else None
     if target is None or done.get("raise_blocked", {}).get("to") == target:
         return base
-    extra = (target - int(done["train"]["timesteps"])) / RATES[system][name] / 3600 + 0.02   # a pending raise
+    extra = (target - int(done["train"]["timesteps"])) / rate(job) / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
 

@@ -87,6 +87,22 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert "Estimated total" in plan
 
 
+def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
+    from experiments import rl_vs_ddp
+
+    jobs = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["ppo"], seeds=None, quick=False, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=[0.0]))
+    assert rl_vs_ddp.cpu_hours(jobs[0]) == pytest.approx(1e6 / rl_vs_ddp.RATES["car"]["ppo"] / 3600 + 0.02)
+    for seed, (steps, wall, known) in enumerate([(5e6, 2500.0, True), (1e6, 1000.0, True), (1e6, 10.0, False)]):
+        d = tmp_path / "car" / "1" / "ppo" / f"seed_{seed}"   # finished runs of another ratio
+        d.mkdir(parents=True)
+        (d / "result.json").write_text(json.dumps({"timesteps": steps, "train_wall_s": wall, "train_wall_known": known}))
+    # the median of 2000 and 1000 steps/s; a run whose training time is incomplete is not a measurement
+    assert rl_vs_ddp.cpu_hours(jobs[0]) == pytest.approx(1e6 / 1500.0 / 3600 + 0.02)
+    assert rl_vs_ddp.measured_rate(tmp_path, "quadcopter", "ppo") is None
+
+
 def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     from experiments import rl_vs_ddp
 
