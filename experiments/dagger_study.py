@@ -83,7 +83,9 @@ def summarize(runs: dict, ref: dict, tol: float = 0.1, runs_dir: Path | None = N
     for s in seeds if runs_dir is not None else []:
         rounds = json.loads((runs_dir / f"seed_{s}" / "rounds.json").read_text())
         flat.append(plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"])
-    return {"seeds": seeds, "flat_seeds": flat, "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),
+    per_seed = [float(np.mean(np.array(runs[s]["terminal_error_random"]) < tol)) for s in seeds]
+    return {"seeds": seeds, "flat_seeds": flat, "success_per_seed": per_seed,
+            "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),
             "gap_fixed_iqm": iqm(J_fixed) / ref["J_fixed"] - 1, "score": est,
             "success_random": successes / n, "success_random_wilson95": [lo, hi],
             "planner_success_random": float(np.mean(np.array(ref["terminal_error_random"]) < tol))}
@@ -111,19 +113,33 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
     (out / "study.md").write_text("\n".join(lines) + "\n")
     (out / "study.json").write_text(json.dumps(summary, indent=1))
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for seed in s["seeds"]:
+    # J per round (what the plateau criterion reads) and success per round: the success over a round's few
+    # evaluation starts can still rise where J is flat, which the J panels alone would hide
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for i, seed in enumerate(s["seeds"]):
         rounds = json.loads((runs_dir / f"seed_{seed}" / "rounds.json").read_text())
-        J = [rec["J_fixed"] for rec in rounds]
-        axes[0].plot([rec["labels"] for rec in rounds], J, "o-", ms=3, alpha=0.7)
-        axes[1].plot([rec["expert_cpu_s"] for rec in rounds], J, "o-", ms=3, alpha=0.7)
-    for ax, label in zip(axes, ("planner labels (aggregate size)", "expert CPU-seconds")):
+        J, labels = [rec["J_fixed"] for rec in rounds], [rec["labels"] for rec in rounds]
+        color = f"C{i % 10}"
+        axes[0].plot(labels, J, "o-", ms=3, alpha=0.7, color=color)
+        axes[1].plot([rec["expert_cpu_s"] for rec in rounds], J, "o-", ms=3, alpha=0.7, color=color)
+        axes[2].plot(labels, [100 * rec["success_random"] for rec in rounds], "o-", ms=3, alpha=0.7, color=color)
+        axes[2].plot(labels[-1], 100 * s["success_per_seed"][i], "*", ms=11, color=color)
+    for ax, label in zip(axes[:2], ("planner labels (aggregate size)", "expert CPU-seconds")):
         ax.axhline(s["J_star_fixed"], color="k", ls="--", lw=1, label="BO-DDP J*")
         ax.set_yscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel("J from the paper's start")
         ax.legend(fontsize=8)
-    fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}: each line one training seed")
+    axes[2].axhline(100 * s["planner_success_random"], color="k", ls="--", lw=1, label="BO-DDP")
+    axes[2].plot([], [], "k*", ms=9, label=f"final policy, {N_RANDOM} evaluation starts")
+    axes[2].set_xlabel("planner labels (aggregate size)")
+    axes[2].set_ylabel("success (terminal error < 0.1) [%]")
+    axes[2].set_title("lines: each round's own few random starts", fontsize=9)
+    axes[2].set_ylim(-5, 105)
+    axes[2].legend(fontsize=8, loc="lower right")
+    for ax in axes:
+        ax.locator_params(axis="x", nbins=6)   # label counts of five digits would run together
+    fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}: each colour one training seed")
     save_figure(fig, out / "rounds.png")
 
 
