@@ -156,6 +156,7 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert 0 <= r["iqm_low"] <= r["iqm"] <= r["iqm_high"] <= 1
     lo, hi = summary["success_random_wilson95"]
     assert 0 <= lo <= summary["success_random"] <= hi <= 1
+    assert np.mean(summary["success_per_seed"]) == pytest.approx(summary["success_random"])   # same starts per seed
     again = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])  # restart: nothing re-trained
     assert again["J_fixed"] == summary["J_fixed"]
     more = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "2", "--seeds", "1"])
