@@ -67,10 +67,11 @@ def write(rows: list[dict], root: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for r in rows:
         ax.plot(r["steps"], r["J"], "o-", ms=3, label=f"{r['cell']} {r['variant']} {r['seed']}")
-    for cell in sorted({r["cell"] for r in rows}):   # BO-DDP's J from the same start: the reference line
+    # BO-DDP's J from the same start: one reference line per cell, told apart by its dash pattern
+    for cell, ls in zip(sorted({r["cell"] for r in rows}), ("--", ":", "-.", (0, (5, 1, 1, 1)))):
         J_star = reference(cell)
         if J_star is not None:
-            ax.axhline(J_star, color="k", ls="--", lw=1, label=f"BO-DDP, {cell}: J = {J_star:.4g}")
+            ax.axhline(J_star, color="k", ls=ls, lw=1, label=f"BO-DDP, {cell}: J = {J_star:.4g}")
     ax.set_yscale("log")
     ax.set_xlabel("env steps")
     ax.set_ylabel("J = −return, paper's start")

@@ -14,9 +14,10 @@ ppo:
   # killed process). Best: trial 3, mean J 1.55e5 — ~90x the planner's J* = 1680 at that budget: PPO does
   # not reach the target in 300k steps with any setting tried. Like the car's search,
   # it chose no shaping; the untuned entry before (shaping on, 4 x 512, 64x64, lr 3e-4) is close to
-  # trial 0 (J 3.6e7). Taken as found (constant learning rate 4.5e-4 over the comparison's 5M steps: the
-  # car's lesson was that a rate tuned at 300k can collapse over 5M; the 5M runs' curves show whether
-  # this one does).
+  # trial 0 (J 3.6e7). Checked at 5M steps (results/rl_long/quadcopter-199/ppo-tuned-const-lr, seed 0): the
+  # search's constant rate 4.5e-4 drifts upward after 1M steps (J 7.0e4 at 1M, 2.1e5 at 3.5M), as the car's
+  # tuned rate did; so, as for the car, the comparison decays it linearly to 0 over its 5M steps
+  # (lin_4.5e-4); the rest is the search's best.
   env_kwargs: {reward_shaping: null}
   n_envs: 8
   policy: MlpPolicy
@@ -26,7 +27,7 @@ ppo:
   gamma: 1.0
   n_epochs: 10
   ent_coef: 0.005205878993977009
-  learning_rate: 0.00045004551479319233
+  learning_rate: lin_4.5e-4   # the search's best at 300k steps: 0.00045004551479319233, constant (see above)
   clip_range: 0.2
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [128, 128]}}

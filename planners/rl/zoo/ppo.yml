@@ -29,7 +29,7 @@ BODDP-Quadcopter-v0:
   gamma: 1.0
   n_epochs: 10
   ent_coef: 0.005205878993977009
-  learning_rate: 0.00045004551479319233
+  learning_rate: lin_4.5e-4
   clip_range: 0.2
   policy_kwargs: '{''net_arch'': {''pi'': [64, 64], ''vf'': [128, 128]}}'
   normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
