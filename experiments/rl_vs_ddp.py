@@ -90,6 +90,19 @@ def measured_rate(out: Path, system: str, contender: str) -> float | None:
     return float(np.median(rates)) if rates else None
 
 
+def measured_dagger_cpu_h(out: Path, system: str, ratio: float) -> float | None:
+    """The median CPU-hours of the sweep's finished DAgger runs of one cell (eval.json's train_cpu_s where
+    the labels ran in several processes, else the training wall time), or None when none has finished:
+    a DAgger run's cost depends on the cell (car: ~0.2 CPU-hours at w_t/w_e = 1, ~1.5 at ∞)."""
+    hours = []
+    for f in Path(out).glob(f"{system}/{_ratio_name(ratio)}/dagger/seed_*/eval.json"):
+        train = json.loads(f.read_text())["train"]
+        s = train.get("train_cpu_s", train.get("train_wall_s"))
+        if s:
+            hours.append(s / 3600)
+    return float(np.median(hours)) if hours else None
+
+
 def rate(job: dict) -> float:
     """The throughput a job is priced at: measured_rate over its sweep's finished runs, else RATES."""
     out = Path(job["dir"]).parents[3]
@@ -102,8 +115,8 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     name, system, b = job["contender"], job["system"], job["budgets"]
     if name.startswith("bo-ddp") or name == "bc":
         return 0.02 if name != "bo-ddp-mpc" else 0.05
-    if name == "dagger":
-        return DAGGER_CPU_H[system]
+    if name == "dagger":   # measured in the cell where it can be (the labels' cost differs by cell)
+        return measured_dagger_cpu_h(Path(job["dir"]).parents[3], system, job["ratio"]) or DAGGER_CPU_H[system]
     base = b[name] / rate(job) / 3600 + 0.02
     ev = Path(job["dir"]) / "eval.json"
     done = json.loads(ev.read_text()) if ev.exists() else {}

@@ -1,6 +1,7 @@
 """RL plumbing: training, behaviour cloning, evaluation and the comparison sweep run end to end (--quick).
 Nothing here asserts RL performance."""
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +102,15 @@ def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
     # the median of 2000 and 1000 steps/s; a run whose training time is incomplete is not a measurement
     assert rl_vs_ddp.cpu_hours(jobs[0]) == pytest.approx(1e6 / 1500.0 / 3600 + 0.02)
     assert rl_vs_ddp.measured_rate(tmp_path, "quadcopter", "ppo") is None
+    dagger = [j for j in rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["dagger"], seeds=None, quick=False, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=[1.0, math.inf]))]
+    assert rl_vs_ddp.cpu_hours(dagger[-1]) == rl_vs_ddp.DAGGER_CPU_H["car"]
+    d = tmp_path / "car" / "inf" / "dagger" / "seed_0"
+    d.mkdir(parents=True)
+    (d / "eval.json").write_text(json.dumps({"train": {"train_wall_s": 5400.0}}))
+    assert rl_vs_ddp.cpu_hours(dagger[-1]) == pytest.approx(1.5)                      # that cell's measurement
+    assert rl_vs_ddp.cpu_hours(dagger[0]) == rl_vs_ddp.DAGGER_CPU_H["car"]            # not another cell's
 
 
 def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
