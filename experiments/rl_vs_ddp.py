@@ -206,7 +206,8 @@ def raise_target(job: dict, done: dict) -> int | None:
     if not F or F <= 1 or not (name in RL or name == "bc-sac"):
         return None
     target = int(round(F * job["budgets"][name]))
-    if int(done["train"].get("timesteps", 0)) >= target or flat_at_end(Path(job["dir"])) is not False:
+    steps = int(done["train"].get("timesteps", 0))
+    if steps >= target or flat_at_end(Path(job["dir"]), up_to=steps) is not False:
         return None
     return target
 
@@ -472,17 +473,20 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     save_figure(fig, out / "learning_curves.png")
 
 
-def flat_at_end(run_dir: Path) -> bool | None:
+def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:
     """Issue 18.3's plateau criterion (planners.rl.stats.plateau) on a learner's evaluation curve of J from
     the paper's start (over env steps; DAgger's over aggregated labels, round by round); None for runs
     without a curve (the planner, BC) or with fewer than two evaluations
-    in the last 20 % of training (too short a curve to tell)."""
+    in the last 20 % of training (too short a curve to tell). `up_to`: the env steps of the evaluated
+    record (a raise under way has evaluations past them, which do not belong to that record)."""
     from planners.rl.stats import plateau
 
     curve = _curve(run_dir) or _dagger_curve(run_dir)
     if curve is None:
         return None
     t, J = curve
+    if up_to and _curve(run_dir) is not None:
+        t, J = t[t <= up_to], J[t <= up_to]
     if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
         return None
     return plateau(t, J)["flat"]
@@ -654,7 +658,7 @@ def main(argv=None) -> list[dict]:
         raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
     records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
     for j, r in zip(jobs, records):
-        r["flat_at_end"] = flat_at_end(Path(j["dir"]))
+        r["flat_at_end"] = flat_at_end(Path(j["dir"]), up_to=r["train"].get("timesteps"))
     rows, md = table(records, reps=200 if args.quick else 2000)
     if missing:
         md += "\n" + missing_runs(missing)

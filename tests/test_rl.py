@@ -133,6 +133,12 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     plant([30, 12, 11, 10.01, 10.0, 10.0])   # flat at the end: nothing to raise
     assert rl_vs_ddp._done(jobs[0]) and rl_vs_ddp.cpu_hours(jobs[0], left=True) == rl_vs_ddp.cpu_hours(jobs[0])
     plant([30, 12, 11, 10.9, 10.5, 10.0])    # still improving (9 % in the last 20 %): its budget is raised
+    flat_later = np.concatenate([t, [int(1.3 * steps), int(1.5 * steps)]]), [30, 12, 11, 10.9, 10.5, 10.0, 10.0, 10.0]
+    np.savez(run / "evaluations.npz", timesteps=flat_later[0], results=-np.repeat(np.array(flat_later[1])[:, None], 5, 1),
+             ep_lengths=np.ones((8, 5)))   # a raise under way: its evaluations past the record do not count
+    assert rl_vs_ddp.flat_at_end(run) is True and rl_vs_ddp.flat_at_end(run, up_to=steps) is False
+    assert not rl_vs_ddp._done(jobs[0])
+    plant([30, 12, 11, 10.9, 10.5, 10.0])
     assert not rl_vs_ddp._done(jobs[0]) and "still to run" in rl_vs_ddp.plan(jobs)
     partial = rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2"])   # tabulated at its budget until then
     assert [r["env_steps"] for r in partial if r["contender"] == "ppo"] == [steps]
