@@ -446,8 +446,13 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     plt = pyplot()
 
     keys = sorted({(r["system"], r["ratio"]) for r in records}, key=lambda k: (k[0], k[1]))
-    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4), squeeze=False)
-    for ax, (system, ratio) in zip(axes[0], keys):
+    systems = sorted({k[0] for k in keys})   # one row per system, its ratios left to right
+    cols = max(sum(k[0] == s for k in keys) for s in systems)
+    fig, grid = plt.subplots(len(systems), cols, figsize=(5.5 * cols, 4 * len(systems)), squeeze=False)
+    place = {k: grid[systems.index(k[0])][[q for q in keys if q[0] == k[0]].index(k)] for k in keys}
+    for ax in grid.flat:
+        ax.set_visible(any(ax is a for a in place.values()))
+    for (system, ratio), ax in place.items():
         for contender in RL + ("bc-sac",):
             curves = [c for j in jobs if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender)
                       for c in [_curve(j["dir"])] if c is not None]
