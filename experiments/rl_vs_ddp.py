@@ -117,13 +117,13 @@ def cpu_hours(job: dict, left: bool = False) -> float:
         return 0.02 if name != "bo-ddp-mpc" else 0.05
     if name == "dagger":   # measured in the cell where it can be (the labels' cost differs by cell)
         return measured_dagger_cpu_h(Path(job["dir"]).parents[3], system, job["ratio"]) or DAGGER_CPU_H[system]
-    base = b[name] / rate(job) / 3600 + 0.02
-    ev = Path(job["dir"]) / "eval.json"
-    done = json.loads(ev.read_text()) if ev.exists() else {}
-    target = raise_target(job, done) if done.get("budget") == b[name] else None
-    if target is None or done.get("raise_blocked", {}).get("to") == target:
+    steps_per_s = rate(job)
+    base = b[name] / steps_per_s / 3600 + 0.02
+    done = _evaluated(job)
+    target = pending_raise(job, done) if done is not None else None
+    if target is None:
         return base
-    extra = (target - int(done["train"]["timesteps"])) / rate(job) / 3600 + 0.02   # a pending raise
+    extra = (target - int(done["train"]["timesteps"])) / steps_per_s / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
 
@@ -210,6 +210,12 @@ def raise_target(job: dict, done: dict) -> int | None:
     if steps >= target or flat_at_end(Path(job["dir"]), up_to=steps) is not False:
         return None
     return target
+
+
+def pending_raise(job: dict, done: dict) -> int | None:
+    """raise_target, unless that raise was already found impossible (raise_blocked): a raise still to run."""
+    target = raise_target(job, done)
+    return None if target is None or done.get("raise_blocked", {}).get("to") == target else target
 
 
 def _raise(job: dict, done: dict, target: int) -> dict:
@@ -358,10 +364,7 @@ def _done(job: dict) -> bool:
     """Whether the job's run has been evaluated at the job's budget and, with --raise-budget, raised where
     its curve asks for it and it can be (a blocked raise counts as done)."""
     done = _evaluated(job)
-    if done is None:
-        return False
-    target = raise_target(job, done)
-    return target is None or done.get("raise_blocked", {}).get("to") == target
+    return done is not None and pending_raise(job, done) is None
 
 
 def plan(jobs: list[dict]) -> str:
@@ -486,11 +489,12 @@ def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:
     record (a raise under way has evaluations past them, which do not belong to that record)."""
     from planners.rl.stats import plateau
 
-    curve = _curve(run_dir) or _dagger_curve(run_dir)
+    sb3 = _curve(run_dir)
+    curve = sb3 or _dagger_curve(run_dir)
     if curve is None:
         return None
     t, J = curve
-    if up_to and _curve(run_dir) is not None:
+    if up_to and sb3 is not None:
         t, J = t[t <= up_to], J[t <= up_to]
     if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
         return None
@@ -656,12 +660,13 @@ def main(argv=None) -> list[dict]:
                                            "contenders": None, "seeds": 1 if args.quick else None}))
     known = {j["dir"] for j in whole}
     whole += [j for j in jobs if j["dir"] not in known]
-    missing = [j for j in whole if _evaluated(j) is None]
-    pending = [j for j in whole if _evaluated(j) is not None and not _done(j)]   # raises still to run
-    jobs = [j for j in whole if _evaluated(j) is not None]
+    evaluated = [(j, _evaluated(j)) for j in whole]
+    missing = [j for j, r in evaluated if r is None]
+    pending = [j for j, r in evaluated if r is not None and pending_raise(j, r) is not None]   # raises to run
+    jobs = [j for j, r in evaluated if r is not None]
     if not jobs:
         raise SystemExit("no run of this sweep has finished yet: nothing to summarize")
-    records = [json.loads((Path(j["dir"]) / "eval.json").read_text()) for j in jobs]
+    records = [r for _, r in evaluated if r is not None]
     for j, r in zip(jobs, records):
         r["flat_at_end"] = flat_at_end(Path(j["dir"]), up_to=r["train"].get("timesteps"))
     rows, md = table(records, reps=200 if args.quick else 2000)
