@@ -11,6 +11,8 @@ seeds 60000+, experiments/rl_vs_ddp.py), so that the search does not fit the one
 of magnitude, hence the log. The study is restartable through its storage (a finished trial is never re-run).
 Writes search.json and search.csv (every trial: parameters, J, state) and search.png (J per trial, best so
 far); the best parameters are printed in the YAML format of planners/rl/hyperparams/*.yml.
+Off-policy learners (SAC, TD3, their sbx twins) search learning rate, batch, warm-up, target update τ, width,
+shaping and reward clip (and SAC's entropy-weight start) at the YAML's one gradient step per env step.
 """
 from __future__ import annotations
 
@@ -55,6 +57,9 @@ def sample(trial, algo: str, quick: bool = False) -> tuple[dict, dict]:
                "learning_starts": trial.suggest_categorical("learning_starts", [100, 1000, 5000]),
                "tau": trial.suggest_categorical("tau", [0.005, 0.02]),
                "policy_kwargs": {"net_arch": [width, width]}}
+        if algo in ("sac", "sbx-sac", "sbx-tqc"):   # the entropy weight's start: SB3's 1.0 ("auto") dwarfs
+            # normalized per-step rewards of ~1e-2 here (issue 18), so smaller starts are searched too
+            hp["ent_coef"] = trial.suggest_categorical("ent_coef", ["auto", "auto_0.1", "auto_0.01"])
     return hp, env
 
 

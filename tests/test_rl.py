@@ -356,6 +356,22 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     assert [t["state"] for t in json.loads((tmp_path / "search.json").read_text())["trials"]] == states
 
 
+def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
+    """SAC-type learners also search the entropy weight's start (SB3's 1.0 against normalized per-step
+    rewards of ~1e-2 is what stalled them, issue 18); TD3 has none, PPO keeps its own space."""
+    optuna = pytest.importorskip("optuna", reason="optuna is not installed")
+    from experiments import tune
+
+    base = {"reward_shaping": "none", "clip_reward": 10.0, "width": 64, "learning_rate": 3e-4, "batch_size": 256,
+            "learning_starts": 1000, "tau": 0.005}
+    hp, env = tune.sample(optuna.trial.FixedTrial({**base, "ent_coef": "auto_0.01"}), "sbx-sac")
+    assert hp["ent_coef"] == "auto_0.01" and env["reward_shaping"] is None and hp["policy_kwargs"]["net_arch"] == [64, 64]
+    hp, _ = tune.sample(optuna.trial.FixedTrial(base), "sbx-td3")
+    assert "ent_coef" not in hp and hp["learning_rate"] == 3e-4
+    with pytest.raises(ValueError):   # FixedTrial refuses a parameter it was not given: SAC asks for ent_coef
+        tune.sample(optuna.trial.FixedTrial(base), "sac")
+
+
 def test_an_algorithm_entry_can_override_the_env_section():
     from planners.rl.setup import load_hyperparams
 
