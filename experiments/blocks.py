@@ -228,9 +228,13 @@ def tuning_summary(results: Path) -> str:
     rows = _json(results / "compare" / "comparison.json")
     for search in sorted((results / "tuning").glob("*/search.json")):
         record, name = _json(search), search.parent.name
-        algo, system, ratio = name.split("-")
+        algo, system, ratio = name.rsplit("-", 2)   # algo may hold a dash: sbx-sac-car-1
         states = [t["state"] for t in record["trials"]]
         best = record["best"]
+        if best is None:   # no trial completed yet
+            lines.append(f"| {algo.upper()}, {system} at w_t/w_e = {ratio} | 0 / {states.count('PRUNED')} / "
+                         f"{states.count('FAIL')} | | | | | |")
+            continue
         config = _json(search.parent / "trials" / f"trial_{best['number']}" / "config.json")
         plan = _cell_row(rows, system, float(ratio), "bo-ddp-open_loop")
         J_star = f" ({plan['J_fixed_iqm']:.5g})" if plan else ""

@@ -112,8 +112,8 @@ def write(study, out: Path) -> None:
              "J": math.exp(t.value) if t.value is not None and t.state == complete else None,
              "J_last_report": math.exp(t.intermediate_values[max(t.intermediate_values)]) if t.intermediate_values else None,
              **t.user_attrs, "params": t.params} for t in study.trials]
-    (out / "search.json").write_text(json.dumps({"best": rows[study.best_trial.number] if study.best_trial else None,
-                                                 "trials": rows}, indent=1, default=str))
+    best = min((r for r in rows if r["J"] is not None), key=lambda r: r["J"], default=None)  # None: none completed
+    (out / "search.json").write_text(json.dumps({"best": best, "trials": rows}, indent=1, default=str))
     keys = sorted({k for r in rows for k in r["params"]})
     lines = [",".join(["number", "state", "J"] + keys)]
     lines += [",".join([str(r["number"]), r["state"], "" if r["J"] is None else f"{r['J']:.6g}"]

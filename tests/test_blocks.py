@@ -35,3 +35,28 @@ def test_an_unknown_block_is_an_error():
     with pytest.raises(KeyError, match="unknown generated block 'nope'"):
         render("<!-- nope:start -->\nx\n<!-- nope:end -->\n")
     assert set(BLOCKS) >= {"reproduce", "rl", "rlquad", "rlrobust", "robustness"}
+
+
+def test_the_tuning_table_names_searches_of_dashed_algorithms_and_unfinished_ones(tmp_path):
+    """results/tuning/<algo>-<system>-<ratio>: an sbx learner's search (sbx-sac-car-1) gets its row, and a
+    search with no completed trial yet is listed with its pruned/failed counts instead of crashing the page."""
+    import json
+    import shutil
+
+    from experiments.blocks import tuning_summary
+
+    results = tmp_path / "results"
+    (results / "compare").mkdir(parents=True)
+    shutil.copy(ROOT / "results" / "compare" / "comparison.json", results / "compare")
+    src = ROOT / "results" / "tuning" / "ppo-car-1"
+    best = json.loads((src / "search.json").read_text())["best"]["number"]
+    done = results / "tuning" / "sbx-sac-car-1"
+    (done / "trials" / f"trial_{best}").mkdir(parents=True)
+    shutil.copy(src / "search.json", done)
+    shutil.copy(src / "trials" / f"trial_{best}" / "config.json", done / "trials" / f"trial_{best}")
+    (results / "tuning" / "sbx-td3-car-1").mkdir()
+    (results / "tuning" / "sbx-td3-car-1" / "search.json").write_text(
+        json.dumps({"best": None, "trials": [{"state": "PRUNED"}, {"state": "FAIL"}]}))
+    table = tuning_summary(results)
+    assert "| SBX-SAC, car at w_t/w_e = 1 | 19 / 21 / 0 | 300,000 | 10 | 13.78 | 11.73 (7.3352) |" in table
+    assert "| SBX-TD3, car at w_t/w_e = 1 | 0 / 1 / 1 |" in table
