@@ -14,8 +14,6 @@ import json
 import math
 import re
 import sys
-
-import numpy as np
 from pathlib import Path
 from typing import Callable
 
