@@ -314,13 +314,14 @@ def _train(args) -> int:
     if args.timesteps < 1:
         return _usage_error(f"--timesteps must be >= 1, got {args.timesteps}")
     if args.algo == "dagger":
-        from planners.rl.dagger import dagger
+        from planners.rl.dagger import check_settings, dagger
 
-        if args.rounds < 0 or args.episodes_per_round < 1 or args.workers < 1 or not args.gain_weight >= 0 \
-                or not 0 <= args.rollout_noise < float("inf"):
-            return _usage_error("dagger needs --rounds >= 0, --episodes-per-round >= 1, --workers >= 1, "
-                                f"--gain-weight >= 0 (got {args.gain_weight}) and a finite --rollout-noise >= 0 "
-                                f"(got {args.rollout_noise})")
+        try:
+            check_settings(args.rounds, args.episodes_per_round, args.beta, args.rollout_noise, args.workers,
+                           args.gain_weight)
+        except ValueError as e:   # named as the option: rollout_noise → --rollout-noise
+            name = str(e).split(" must")[0]
+            return _usage_error(f"--{name.replace('_', '-')}{str(e)[len(name):]}")
         res = dagger(args.env, args.out, rounds=args.rounds, episodes_per_round=args.episodes_per_round, seed=args.seed,
                      env_kwargs=env_kwargs, initial_episodes=args.initial_episodes, beta=args.beta, epochs=args.epochs,
                      workers=args.workers, backend=args.backend, gain_weight=args.gain_weight,

@@ -390,8 +390,12 @@ def test_rollout_noise_labels_the_states_a_noisy_plant_visits(tmp_path):
         dagger("BODDP-Car-v0", tmp_path / "bad", rounds=0, env_kwargs=kw, rollout_noise=-0.1)
 
 
-def test_dagger_cli_rejects_a_bad_rollout_noise(tmp_path, capsys):
+def test_dagger_cli_rejects_bad_settings_naming_the_option(tmp_path, capsys):
     from planners.cli import main
 
     assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), "--rollout-noise", "-1"]) == 2
     assert "--rollout-noise" in capsys.readouterr().err
+    for option, value in (("--beta", "1.5"), ("--workers", "0"), ("--gain-weight", "nan"), ("--rounds", "-1"),
+                          ("--episodes-per-round", "0")):   # one check (dagger.check_settings), named as the option
+        assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), option, value]) == 2
+        assert f"{option} must" in capsys.readouterr().err and not (tmp_path / "d").exists()

@@ -137,6 +137,24 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
     return [ep for batch in results for ep in batch]
 
 
+def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_noise: float = 0.0,
+                   workers: int = 1, gain_weight: float = 0.0) -> None:
+    """Raise ValueError naming the first bad DAgger setting (`dagger` and `bo-ddp train dagger` both check
+    with it, the CLI before any work)."""
+    if rounds < 0:
+        raise ValueError(f"rounds must be >= 0, got {rounds}")
+    if episodes_per_round < 1:
+        raise ValueError(f"episodes_per_round must be >= 1, got {episodes_per_round}")
+    if not 0.0 <= beta <= 1.0:
+        raise ValueError(f"beta must be in [0, 1], got {beta}")
+    if not (math.isfinite(rollout_noise) and rollout_noise >= 0.0):
+        raise ValueError(f"rollout_noise must be a finite number >= 0, got {rollout_noise}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if not (math.isfinite(gain_weight) and gain_weight >= 0.0):
+        raise ValueError(f"gain_weight must be a finite number >= 0, got {gain_weight}")
+
+
 def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
@@ -172,12 +190,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     from planners.rl.setup import load_hyperparams, make_vec_env
     from planners.rl.train import _build_model, fit_policy
 
-    if rounds < 0 or episodes_per_round < 1:
-        raise ValueError(f"rounds must be >= 0 and episodes_per_round >= 1, got {rounds}, {episodes_per_round}")
-    if not 0.0 <= beta <= 1.0:
-        raise ValueError(f"beta must be in [0, 1], got {beta}")
-    if not (math.isfinite(rollout_noise) and rollout_noise >= 0.0):
-        raise ValueError(f"rollout_noise must be a finite number >= 0, got {rollout_noise}")
+    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight)
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
