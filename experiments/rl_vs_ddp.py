@@ -134,6 +134,11 @@ def run_one(job: dict) -> dict:
     out = Path(job["dir"])
     env_id, ratio, seed, b = job["env_id"], job["ratio"], job["seed"], job["budgets"]
     budget = b.get(job["contender"])
+    stale = stale_settings(job)
+    if stale:   # neither retrained in place nor continued: its directory holds the old settings' run
+        print(f"{out}: trained with other settings than the YAML's now ({stale}); not counted and not touched "
+              "(move the directory aside to train it again)", flush=True)
+        return {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "stale": stale}
     if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
@@ -351,10 +356,34 @@ def jobs_for(args) -> list[dict]:
     return jobs
 
 
+def stale_settings(job: dict) -> str | None:
+    """Why a learner's run was trained with other settings than the job would train it with now (the YAML's
+    entry for its algorithm, planners/rl/hyperparams, e.g. after a search replaced it), or None: such a run
+    must not be pooled with runs of the new settings, nor continued with them (its resume state is of the old
+    ones), so the sweep neither counts nor touches it. PPO/SAC/TD3 (SB3 and sbx) and BC-seeded SAC."""
+    name = job["contender"]
+    cfg = Path(job["dir"]) / "config.json"
+    if not (name in RL or name == "bc-sac") or not cfg.exists():
+        return None
+    from planners.rl.setup import load_hyperparams
+
+    record = json.loads(cfg.read_text())
+    hp, env = load_hyperparams(job["env_id"], "sac" if name == "bc-sac" else name)
+    got = dict(record.get("hyperparams", {}))
+    if "use_sde" in got.get("policy_kwargs", {}) and "use_sde" not in hp.get("policy_kwargs", {}):
+        # sbx added it to the policy_kwargs of the records made before 2026-12-18 (train() shared the dict)
+        got["policy_kwargs"] = {k: v for k, v in got["policy_kwargs"].items() if k != "use_sde"}
+    why = [f"{k} {got.get(k)!r} (now {hp.get(k)!r})" for k in sorted(set(hp) | set(got)) if hp.get(k) != got.get(k)]
+    why += [f"{k} {record.get('env_kwargs', {}).get(k)!r} (now {v!r})" for k, v in env.items()
+            if record.get("env_kwargs", {}).get(k) != v]
+    return ", ".join(why) or None
+
+
 def _evaluated(job: dict) -> dict | None:
-    """The job's eval.json when its run has been evaluated at the job's budget, else None."""
+    """The job's eval.json when its run has been evaluated at the job's budget with the settings it would be
+    trained with now (stale_settings), else None."""
     path = Path(job["dir"]) / "eval.json"
-    if not path.exists():
+    if not path.exists() or stale_settings(job):
         return None
     done = json.loads(path.read_text())
     return done if done.get("budget") == job["budgets"].get(job["contender"]) else None
@@ -457,15 +486,18 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         ax.set_visible(any(ax is a for a in place.values()))
     for (system, ratio), ax in place.items():
         for contender in RL + ("bc-sac",):
+            # the finished runs only (those the tables count), each seed's curve in full: a raised run's
+            # extension shows (a band over the common prefix alone hid it); the median where all have points
             curves = [c for j in jobs if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender)
-                      for c in [_curve(j["dir"])] if c is not None]
+                      and (Path(j["dir"]) / "eval.json").exists() for c in [_curve(j["dir"])] if c is not None]
             if not curves:
                 continue
             n = min(len(c[0]) for c in curves)
-            t = curves[0][0][:n]
-            Jc = np.array([c[1][:n] for c in curves])  # cost J per seed
-            ax.plot(t, np.median(Jc, 0), label=f"{contender} (median of {len(curves)} seeds)")
-            ax.fill_between(t, Jc.min(0), Jc.max(0), alpha=0.15)
+            Jc = np.array([c[1][:n] for c in curves])  # cost J per seed over the common prefix
+            line, = ax.plot(curves[0][0][:n], np.median(Jc, 0), lw=2,
+                            label=f"{contender} (median of {len(curves)} seeds; thin: each seed)")
+            for t, J in curves:
+                ax.plot(t, J, color=line.get_color(), lw=0.7, alpha=0.45)
         for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):
             hit = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
             if hit:
@@ -475,7 +507,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         ax.set_yscale("log")
         ax.set_xlabel("environment steps")
         ax.set_ylabel("cost J = −return, fixed start")
-        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)} (band: min-max over seeds)", fontsize=10)
+        ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     save_figure(fig, out / "learning_curves.png")
@@ -672,6 +704,12 @@ def main(argv=None) -> list[dict]:
     rows, md = table(records, reps=200 if args.quick else 2000)
     if missing:
         md += "\n" + missing_runs(missing)
+    stale = [(j, why) for j in missing for why in [stale_settings(j)] if why]
+    if stale:
+        md += ("\nTrained with other settings than the YAML's now, so neither counted nor continued (move the "
+               "directory aside to train it again): " + "; ".join(
+                   f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']} ({why})" for j, why in stale)
+               + ".\n")
     if pending:
         md += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
                f"(--raise-budget; tabulated at their budget until then): "

@@ -9,6 +9,8 @@ import pytest
 
 from planners.cli import main
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def test_train_and_evaluate_cli(tmp_path, capsys):
     out = tmp_path / "ppo"
@@ -111,6 +113,37 @@ def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
     (d / "eval.json").write_text(json.dumps({"train": {"train_wall_s": 5400.0}}))
     assert rl_vs_ddp.cpu_hours(dagger[-1]) == pytest.approx(1.5)                      # that cell's measurement
     assert rl_vs_ddp.cpu_hours(dagger[0]) == rl_vs_ddp.DAGGER_CPU_H["car"]            # not another cell's
+
+
+def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_touched(tmp_path, capsys):
+    """A finished run whose config.json differs from the YAML entry its job would train with now (a search
+    replaced it) is left out of the tables and not continued in place; every committed run matches."""
+    import shutil
+
+    from experiments import rl_vs_ddp
+
+    committed = ROOT / "results" / "compare"
+    for d in sorted(committed.glob("*/*/*/seed_*")):   # the committed sweep: all of today's settings
+        job = {"contender": d.parent.name, "dir": str(d),
+               "env_id": {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}[d.parents[2].name]}
+        assert rl_vs_ddp.stale_settings(job) is None, d
+    run = tmp_path / "car" / "1" / "ppo" / "seed_1"
+    shutil.copytree(committed / "car" / "1" / "ppo" / "seed_1", run)
+    job, = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["ppo"], seeds=2, quick=False, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=[1.0]))[1:]
+    assert rl_vs_ddp.stale_settings(job) is None and rl_vs_ddp._evaluated(job) is not None
+    config = json.loads((run / "config.json").read_text())
+    config["hyperparams"]["policy_kwargs"]["use_sde"] = False   # what sbx added to older records: not a change
+    (run / "config.json").write_text(json.dumps(config))
+    assert rl_vs_ddp.stale_settings(job) is None
+    config["hyperparams"]["learning_rate"] = "lin_1e-3"
+    (run / "config.json").write_text(json.dumps(config))
+    assert "learning_rate 'lin_1e-3' (now 'lin_3e-4')" in rl_vs_ddp.stale_settings(job)
+    assert rl_vs_ddp._evaluated(job) is None and not rl_vs_ddp._done(job)
+    before = {f.name: f.stat().st_mtime_ns for f in run.iterdir()}
+    assert rl_vs_ddp.run_one(job)["stale"].startswith("learning_rate")
+    assert {f.name: f.stat().st_mtime_ns for f in run.iterdir()} == before and "not touched" in capsys.readouterr().out
 
 
 def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
@@ -420,6 +453,10 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     assert after[:len(before)] == before and len(after) > len(before) and after == sorted(after)
     fresh = train(algo, "BODDP-Car-v0", tmp_path / "fresh", 1024, resume=True, **kw)   # nothing to resume: a new run
     assert fresh["resumed_from"] == 0
+    from planners.rl.setup import load_hyperparams   # config.json records the settings, not what the model added
+
+    recorded = json.loads((tmp_path / "fresh" / "config.json").read_text())["hyperparams"]["policy_kwargs"]
+    assert recorded == load_hyperparams("BODDP-Car-v0", algo)[0]["policy_kwargs"]
     if algo.startswith("sbx-"):   # the JAX model is evaluated like the others, and BC weights cannot seed it
         import sbx
 

@@ -6,6 +6,7 @@ resume/ (the latest full state, from which `train(..., resume=True)` continues) 
 """
 from __future__ import annotations
 
+import copy
 import json
 import time
 from pathlib import Path
@@ -43,7 +44,8 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     import torch
 
     torch.set_num_threads(1)
-    hp = dict(hp)
+    hp = copy.deepcopy(hp)   # the algorithms may add to nested dicts (sbx: policy_kwargs["use_sde"]); the
+    #                          caller's hp is what config.json records
     hp.pop("n_envs", None)
     hp.pop("normalize", None)
     policy = hp.pop("policy", "MlpPolicy")
