@@ -214,3 +214,41 @@ def test_a_plan_whose_steps_are_all_rejected_at_a_minimum_is_converged():
     plan = solve(problem, tau_starts=())   # the start from τ_max/2 is the one that ends this way
     assert plan.converged and plan.reason.startswith("no acceptable step at a first-order minimum"), plan.reason
     assert descent_probe(problem, plan.U, plan.T, plan.X) < 5e-6 and plan.terminal_error < 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class SpringParams:
+    k: float = 1.0
+
+
+class Spring(Oscillator):
+    """q̈ = −k q + f: a model whose dynamics depend on a parameter."""
+
+    name = "spring_test"
+    Params = SpringParams
+
+    def _vector_field(self, x, u):
+        return [x[1], -self.params.k * x[0] + u[0]]
+
+
+def test_bring_your_own_env_takes_a_mismatched_plant():
+    """BODDP-Task-v0 (single and vector) simulates plant= parameters while the task and the planner's
+    model stay nominal, as the paper's envs do: the plan's controls return −J on the nominal plant only."""
+    from planners.policy import BODDPPolicy
+
+    task = make_task(Spring(), w_t_over_w_e=1.0, horizon=20)
+    plan = solve(Problem.from_task(task))
+    returns = {}
+    for name, kw in (("nominal", {}), ("stiff", {"plant": {"k": 1.5}})):
+        env = gym.make("BODDP-Task-v0", task=task, **kw)
+        env.reset(seed=0)
+        returns[name] = sum(env.step(np.r_[u, t])[1] for u, t in zip(plan.U, plan.T))
+        vec = gym.make_vec("BODDP-Task-v0", num_envs=2, task=task, **kw)
+        vec.reset(seed=0)
+        vec_return = sum(vec.step(np.tile(np.r_[u, t], (2, 1)))[1] for u, t in zip(plan.U, plan.T))
+        np.testing.assert_allclose(vec_return, returns[name], rtol=1e-9)
+    assert returns["nominal"] == pytest.approx(-plan.cost, rel=1e-9)
+    assert abs(returns["stiff"] / returns["nominal"] - 1) > 1e-3
+    stiff = gym.make("BODDP-Task-v0", task=task, plant={"k": 1.5})
+    assert stiff.unwrapped.flow.model.params.k == 1.5 and stiff.unwrapped.task.model.params.k == 1.0
+    assert BODDPPolicy(stiff, mode="feedback").problem.flow.model.params.k == 1.0   # plans on the nominal model

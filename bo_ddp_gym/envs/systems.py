@@ -121,7 +121,7 @@ class TaskEnv(TimedControlEnv):
 
     def __init__(self, task: Task | None = None, *, model=None, order: int = 4, integrator: str = "taylor",
                  noise=0.0, reward_shaping=None, randomize_start: bool = False, render_mode=None,
-                 randomize_obstacles: bool = False, **task_fields) -> None:
+                 randomize_obstacles: bool = False, plant: dict | None = None, **task_fields) -> None:
         super().__init__(resolve_task(task, model, task_fields), order=order, integrator=integrator, noise=noise,
                          reward_shaping=reward_shaping, randomize_start=randomize_start, render_mode=render_mode,
-                         randomize_obstacles=randomize_obstacles)
+                         randomize_obstacles=randomize_obstacles, plant=plant)

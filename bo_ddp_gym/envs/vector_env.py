@@ -318,8 +318,8 @@ class TaskVectorEnv(TimedControlVectorEnv):
     def __init__(self, num_envs: int = 1, task: Task | None = None, *, model=None, order: int = 4,
                  integrator: str = "taylor", noise=0.0, reward_shaping=None, randomize_start: bool = False,
                  render_mode=None, autoreset_mode=AutoresetMode.NEXT_STEP, randomize_obstacles: bool = False,
-                 **task_fields) -> None:
+                 plant: dict | None = None, **task_fields) -> None:
         super().__init__(resolve_task(task, model, task_fields), num_envs, order=order, integrator=integrator,
                          noise=noise, reward_shaping=reward_shaping, randomize_start=randomize_start,
                          render_mode=render_mode, autoreset_mode=autoreset_mode,
-                         randomize_obstacles=randomize_obstacles)
+                         randomize_obstacles=randomize_obstacles, plant=plant)
