@@ -171,6 +171,7 @@ def headline_rl(results: Path) -> str:
                 continue
             sc, (lo, hi), fl = r["score_random"], r["success_random_wilson95"], r.get("flat_at_end")
             raised = r.get("raised", 0)   # runs continued past their budget because not flat (--raise-budget)
+            blocked = r.get("raise_blocked", 0)   # runs that were to be raised but whose saved state is gone
             g = r["gap_to_bo_ddp"]
             gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
             training = (f"{r['env_steps']:,} env steps" if r["env_steps"] else
@@ -178,7 +179,8 @@ def headline_rl(results: Path) -> str:
             lines.append(f"| {system}, w_t/w_e = {_fmt_ratio(ratio)} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
                          f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
-                         f"{f'{fl[0]} of {fl[1]}' if fl else '-'}{f', {raised} raised' if raised else ''} |")
+                         f"{f'{fl[0]} of {fl[1]}' if fl else '-'}{f', {raised} raised' if raised else ''}"
+                         f"{f', {blocked} not raisable' if blocked else ''} |")
     lines += ["", _dagger_targets(rows, results)]
     return "\n".join(lines) + "\n"
 

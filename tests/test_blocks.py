@@ -60,3 +60,20 @@ def test_the_tuning_table_names_searches_of_dashed_algorithms_and_unfinished_one
     table = tuning_summary(results)
     assert "| SBX-SAC, car at w_t/w_e = 1 | 19 / 21 / 0 | 300,000 | 10 | 13.78 | 11.73 (7.3352) |" in table
     assert "| SBX-TD3, car at w_t/w_e = 1 | 0 / 1 / 1 |" in table
+
+
+def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):
+    """A cell whose runs were raised (--raise-budget) or could not be (state gone) says so in its flat column."""
+    import json
+    import shutil
+
+    from experiments.blocks import headline_rl
+
+    results = tmp_path / "results"
+    shutil.copytree(ROOT / "results" / "compare", results / "compare", ignore=shutil.ignore_patterns("car", "quadcopter", "*.png"))
+    rows = json.loads((results / "compare" / "comparison.json").read_text())
+    ppo = next(r for r in rows if (r["system"], r["ratio"], r["contender"]) == ("car", 1.0, "ppo"))
+    ppo.update(flat_at_end=[2, 5], raised=1, raise_blocked=2)
+    (results / "compare" / "comparison.json").write_text(json.dumps(rows))
+    line = next(x for x in headline_rl(results).splitlines() if x.startswith("| car, w_t/w_e = 1 | PPO |"))
+    assert line.endswith("| 2 of 5, 1 raised, 2 not raisable |")
