@@ -405,12 +405,16 @@ def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
         tune.sample(optuna.trial.FixedTrial(base), "sac")
 
 
-def test_an_algorithm_entry_can_override_the_env_section():
-    from planners.rl.setup import load_hyperparams
+def test_an_algorithm_entry_can_override_the_env_section(tmp_path, monkeypatch):
+    from planners.rl import setup
 
-    hp, env = load_hyperparams("BODDP-Car-v0", "ppo")
+    hp, env = setup.load_hyperparams("BODDP-Car-v0", "ppo")
     assert env["reward_shaping"] is None and env["randomize_start"] is True and "env_kwargs" not in hp
-    assert load_hyperparams("BODDP-Car-v0", "sac")[1]["reward_shaping"] == "potential"
+    (tmp_path / "X-v0.yml").write_text("a: {lr: 1, env_kwargs: {reward_shaping: null}}\nb: {lr: 2}\n"
+                                       "env: {reward_shaping: potential, randomize_start: true}\n")
+    monkeypatch.setattr(setup, "HYPERPARAMS_DIR", tmp_path)
+    assert setup.load_hyperparams("X-v0", "a") == ({"lr": 1}, {"reward_shaping": None, "randomize_start": True})
+    assert setup.load_hyperparams("X-v0", "b")[1] == {"reward_shaping": "potential", "randomize_start": True}
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "sbx-sac"])

@@ -31,14 +31,25 @@ ppo:
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}}
 sac: &sac
+  # Searched 2026-12-18 (experiments/tune.py --algo sbx-sac, results/tuning/sbx-sac-car-1: Optuna TPE + median
+  # pruning, 16 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e = 1; 6
+  # completed, 10 pruned). Best: trial 4, mean J 2576 over the tuning starts (2388 from the paper's start;
+  # BO-DDP 7.34). The Pendulum-derived entry before (lr 1e-3, batch 256, 256x256, warm-up 1000, entropy weight
+  # from 1.0, potential shaping) was at J 7.7e5 and 1.8e5 from the paper's start after 40k and 60k steps of its
+  # 200k-step run (results/rl_long/car-1/sbx-sac-untuned). Searched with sbx's SAC (~1.5x SB3's speed per
+  # core); SB3's SAC, sbx's SAC/TQC and the BC-seeded SAC share the entry.
+  env_kwargs: {reward_shaping: null}
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 1.0e-3
+  learning_rate: 0.0005192032534497486
   gamma: 1.0
   buffer_size: 200000
-  learning_starts: 1000
-  batch_size: 256
-  policy_kwargs: {net_arch: [256, 256]}
+  learning_starts: 5000
+  batch_size: 128
+  tau: 0.02
+  ent_coef: auto_0.1
+  normalize: {clip_reward: 10.0}
+  policy_kwargs: {net_arch: [128, 128]}
 td3: &td3
   n_envs: 1
   policy: MlpPolicy
