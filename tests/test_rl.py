@@ -538,8 +538,12 @@ def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
 def test_the_throughput_benchmark_builds_each_learner_from_the_yaml_and_tabulates_ratios(tmp_path):
     from benchmarks import rl_throughput
 
+    from planners.rl.setup import load_hyperparams
+
     model, starts = rl_throughput.build("sac", "BODDP-Car-v0")
-    assert starts == 1000 and model.batch_size == 256 and model.gamma == 1.0   # the YAML's sac entry
+    hp = load_hyperparams("BODDP-Car-v0", "sac")[0]   # the YAML's sac entry, whatever a search last put there
+    assert starts == hp["learning_starts"] and model.batch_size == hp["batch_size"] and model.gamma == 1.0
+    assert model.policy.net_arch == hp["policy_kwargs"]["net_arch"]
     fake = {"env_id": "BODDP-Car-v0", "date": "today", "reps": 2, "steps": 10,
             "steps_per_s": {"ppo": {"median": 1000.0}, "sac": {"median": 50.0}, "sbx-sac": {"median": 75.0},
                             "td3": {"median": 80.0}, "sbx-tqc": {"median": 40.0}}}
