@@ -1,4 +1,4 @@
-"""The long PPO runs (issue 18.3): learning curves and plateau checks of every run under results/rl_long.
+"""The long and side runs on the headline cells (issue 18.3): learning curves and plateau checks of every run under results/rl_long.
 
     python experiments/long_runs.py [--root results/rl_long]
 
@@ -52,8 +52,9 @@ def write(rows: list[dict], root: Path) -> None:
     from planners.plotting import pyplot, save_figure
 
     (root / "long_runs.json").write_text(json.dumps(rows, indent=1))
-    lines = ["PPO on the headline cells at long budgets (`python experiments/long_runs.py`): J = −return from the "
-             "paper's start at each evaluation (every 500k env steps). Flat: every evaluation of the last 20 % of the "
+    lines = ["Runs on the headline cells beside the sweep (`python experiments/long_runs.py`; the variant names the learner "
+             "and what differs from the YAML): J = −return from the paper's start at each evaluation (every tenth of "
+             "the run's budget). Flat: every evaluation of the last 20 % of the "
              "steps trained so far within 2 % of the last one (issue 18.3, read strictly).", "",
              "| cell | variant | seed | env steps so far | J per evaluation | last J | best J | flat | finished |",
              "|---|---|---|---:|---|---:|---:|---|---|"]
@@ -77,7 +78,7 @@ def write(rows: list[dict], root: Path) -> None:
     ax.set_ylabel("J = −return, paper's start")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title("long PPO runs", fontsize=10)
+    ax.set_title("runs beside the sweep (results/rl_long)", fontsize=10)
     save_figure(fig, root / "long_runs.png")
 
 
