@@ -405,6 +405,27 @@ def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
         tune.sample(optuna.trial.FixedTrial(base), "sac")
 
 
+def test_every_yaml_number_is_a_number():
+    """PyYAML reads 1.0e9 (no sign in the exponent) as the string '1.0e9': every numeric setting of every
+    entry must load as a number (learning rates may be rl-zoo3's "lin_<v>")."""
+    import yaml
+
+    from planners.rl.setup import HYPERPARAMS_DIR
+
+    for path in sorted(HYPERPARAMS_DIR.glob("*.yml")):
+        for algo, hp in yaml.safe_load(path.read_text()).items():
+            if algo == "env":
+                continue
+            for key in ("learning_rate", "gamma", "batch_size", "buffer_size", "learning_starts", "tau", "ent_coef",
+                        "action_noise_std", "n_steps", "n_epochs", "gae_lambda", "clip_range"):
+                v = hp.get(key)
+                ok = v is None or isinstance(v, (int, float)) or (isinstance(v, str) and (
+                    v.startswith("lin_") and float(v[4:]) > 0 or key == "ent_coef" and v.startswith("auto")))
+                assert ok, f"{path.name} {algo}.{key} = {v!r}"
+            for key, v in hp.get("normalize", {}).items():
+                assert isinstance(v, (int, float, bool)), f"{path.name} {algo}.normalize.{key} = {v!r}"
+
+
 def test_an_algorithm_entry_can_override_the_env_section(tmp_path, monkeypatch):
     from planners.rl import setup
 

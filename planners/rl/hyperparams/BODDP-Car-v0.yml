@@ -51,15 +51,23 @@ sac: &sac
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: [128, 128]}
 td3: &td3
+  # Searched 2026-12-18 (experiments/tune.py --algo sbx-td3, results/tuning/sbx-td3-car-1: Optuna TPE + median
+  # pruning, 12 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e = 1; 7
+  # completed, 5 pruned). Best: trial 1 (potential shaping, no reward clip, 64x64, warm-up 100, tau 0.02),
+  # mean J 3304 over the tuning starts (2115 from the paper's start; BO-DDP 7.34); no TD3 run of the
+  # Pendulum-derived entry before (lr 1e-3, 256x256, warm-up 1000, tau 0.005, reward clip 10) exists to
+  # compare with. Searched with sbx's TD3; SB3's TD3 shares the entry.
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 1.0e-3
+  learning_rate: 0.0008579567837713562
   gamma: 1.0
   buffer_size: 200000
-  learning_starts: 1000
+  learning_starts: 100
   batch_size: 256
+  tau: 0.02
   action_noise_std: 0.1
-  policy_kwargs: {net_arch: [256, 256]}
+  normalize: {clip_reward: 1.0e+9}
+  policy_kwargs: {net_arch: [64, 64]}
 # The same settings for the JAX implementations (sbx, planners.rl.setup.JAX_ALGOS; TQC as SAC with sbx's
 # default quantiles): not tuned on their own
 sbx-sac: *sac

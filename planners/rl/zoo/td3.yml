@@ -3,13 +3,15 @@ BODDP-Car-v0:
   n_timesteps: 200000.0
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 0.001
+  learning_rate: 0.0008579567837713562
   gamma: 1.0
   buffer_size: 200000
-  learning_starts: 1000
+  learning_starts: 100
   batch_size: 256
-  policy_kwargs: '{''net_arch'': [256, 256]}'
-  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0}'
+  tau: 0.02
+  policy_kwargs: '{''net_arch'': [64, 64]}'
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
+    1000000000.0}'
   env_wrapper:
   - bo_ddp_gym.wrappers.NormalizedAction
   env_kwargs:
