@@ -32,8 +32,8 @@ ppo:
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [256, 256]}}
 sac: &sac
   # Searched 2026-12-18 (experiments/tune.py --algo sbx-sac, results/tuning/sbx-sac-car-1: Optuna TPE + median
-  # pruning, 16 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e = 1; 6
-  # completed, 10 pruned). Best: trial 4, mean J 2576 over the tuning starts (2388 from the paper's start;
+  # pruning, 16 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e = 1; 7
+  # completed, 9 pruned). Best: trial 4, mean J 2576 over the tuning starts (2388 from the paper's start;
   # BO-DDP 7.34). The Pendulum-derived entry before (lr 1e-3, batch 256, 256x256, warm-up 1000, entropy weight
   # from 1.0, potential shaping) was at J 7.7e5 and 1.8e5 from the paper's start after 40k and 60k steps of its
   # 200k-step run (results/rl_long/car-1/sbx-sac-untuned). Searched with sbx's SAC (~1.5x SB3's speed per
