@@ -472,6 +472,8 @@ def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
+    """learning_curves.png: per cell, J from the paper's start over env steps of every learner; `jobs` are
+    the evaluated runs of `records` (the ones the tables count)."""
     from planners.plotting import pyplot, save_figure
     from planners.rl.stats import iqm
 
@@ -486,10 +488,10 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         ax.set_visible(any(ax is a for a in place.values()))
     for (system, ratio), ax in place.items():
         for contender in RL + ("bc-sac",):
-            # the finished runs only (those the tables count), each seed's curve in full: a raised run's
-            # extension shows (a band over the common prefix alone hid it); the median where all have points
+            # each seed's curve in full: a raised run's extension shows (a band over the common prefix alone
+            # hid it); the median where all have points
             curves = [c for j in jobs if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender)
-                      and (Path(j["dir"]) / "eval.json").exists() for c in [_curve(j["dir"])] if c is not None]
+                      for c in [_curve(j["dir"])] if c is not None]
             if not curves:
                 continue
             n = min(len(c[0]) for c in curves)

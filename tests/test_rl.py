@@ -124,8 +124,7 @@ def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_
 
     committed = ROOT / "results" / "compare"
     for d in sorted(committed.glob("*/*/*/seed_*")):   # the committed sweep: all of today's settings
-        job = {"contender": d.parent.name, "dir": str(d),
-               "env_id": {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}[d.parents[2].name]}
+        job = {"contender": d.parent.name, "dir": str(d), "env_id": rl_vs_ddp.SYSTEMS[d.parents[2].name][0]}
         assert rl_vs_ddp.stale_settings(job) is None, d
     run = tmp_path / "car" / "1" / "ppo" / "seed_1"
     shutil.copytree(committed / "car" / "1" / "ppo" / "seed_1", run)
