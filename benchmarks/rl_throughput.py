@@ -4,13 +4,13 @@
 
 What the comparison's compute plan rests on (issue 18: the sweep must fit a stated CPU budget, and SB3's
 SAC is the slowest part of it). Each learner is built from the project's YAML hyperparameters (the same for
-its SB3 and sbx versions; off-policy: one gradient step per env step, batch 256, 256×256 networks) on the
-training env (planners.rl.setup.make_vec_env), warmed up past `learning_starts` and its JIT compilation,
+its SB3 and sbx versions; off-policy: one gradient step per env step) on the training env (planners.rl.setup.make_vec_env), warmed up past `learning_starts` and its JIT compilation,
 then timed over --steps env steps of training (PPO: 16 × that, as its steps are cheap); the contenders run
 interleaved, rep after rep, so that a noisy machine affects them alike, and the table reports the median.
 The process pins itself to one core: with the XLA flags alone JAX's runtime still spread over a free
 core (user time 1.24× wall, sbx's SAC 108 env steps/s unpinned against 71 pinned), and a sweep runs one
-learner per core. Writes rl_throughput.json and rl_throughput.md.
+learner per core. Writes rl_throughput.json (with each learner's cost-setting hyperparameters as measured,
+`settings`) and rl_throughput.md; `stale_settings` names the learners whose YAML entry has changed since.
 """
 from __future__ import annotations
 
@@ -33,6 +33,41 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 PAIRS = [("ppo", None), ("sac", "sbx-sac"), ("td3", "sbx-td3"), (None, "sbx-tqc")]   # (SB3, sbx) of one algorithm
+# the hyperparameters that set a learner's cost per env step (the rest change what it learns, not its speed)
+COST_KEYS = ("n_envs", "n_steps", "n_epochs", "batch_size", "train_freq", "gradient_steps", "policy_kwargs")
+
+
+def settings(algo: str, env_id: str) -> dict:
+    """The cost-setting hyperparameters (COST_KEYS) of `algo`'s YAML entry for env_id today."""
+    from planners.rl.setup import load_hyperparams
+
+    hp = load_hyperparams(env_id, algo)[0]
+    return {k: hp[k] for k in COST_KEYS if k in hp}
+
+
+def describe(s: dict) -> str:
+    """A settings dict in a table cell: "batch 128, 128×128" (PPO adds n_envs × n_steps, epochs)."""
+    parts = []
+    if "n_steps" in s:
+        parts.append(f"{s.get('n_envs', 1)} × {s['n_steps']} steps, {s.get('n_epochs', 10)} epochs")
+    if "batch_size" in s:
+        parts.append(f"batch {s['batch_size']}")
+    arch = (s.get("policy_kwargs") or {}).get("net_arch")
+    if isinstance(arch, dict):
+        parts.append(", ".join(f"{k} {'×'.join(map(str, v))}" for k, v in arch.items()))
+    elif arch:
+        parts.append("×".join(map(str, arch)))
+    for k in ("train_freq", "gradient_steps"):
+        if k in s:
+            parts.append(f"{k} {s[k]}")
+    return ", ".join(parts) or "—"
+
+
+def stale_settings(result: dict) -> list[str]:
+    """The learners of a throughput record whose cost-setting hyperparameters differ from the YAML's today
+    (or were not recorded): their rates describe settings the project no longer trains with."""
+    recorded = result.get("settings", {})
+    return [n for n in result["steps_per_s"] if recorded.get(n) != settings(n, result["env_id"])]
 
 
 def build(algo: str, env_id: str, seed: int = 0):
@@ -80,7 +115,8 @@ def main(argv=None) -> dict:
             rates[name].append(measure(models[name], steps))
         print(f"rep {rep + 1}/{args.reps}: " + ", ".join(f"{n} {rates[n][-1]:.0f}" for n in names), flush=True)
     result = {"env_id": args.env, "date": time.strftime("%Y-%m-%d"), "reps": args.reps, "steps": args.steps,
-              "steps_per_s": {n: {"median": float(np.median(r)), "all": r} for n, r in rates.items()}}
+              "steps_per_s": {n: {"median": float(np.median(r)), "all": r} for n, r in rates.items()},
+              "settings": {n: settings(n, args.env) for n in names}}
     write(result, args.out)
     return result
 
@@ -91,16 +127,18 @@ def write(result: dict, out: Path) -> None:
     med = {n: r["median"] for n, r in result["steps_per_s"].items()}
     lines = [f"Training throughput on {result['env_id']}, one core (pinned), measured {result['date']} "
              f"(`python benchmarks/rl_throughput.py`): env steps per second, median of {result['reps']} interleaved "
-             "reps, the project's YAML hyperparameters (off-policy: one gradient step per env step, batch 256, "
-             "256×256 networks).", "",
-             "| algorithm | SB3 (PyTorch) | sbx (JAX) | sbx / SB3 |", "|---|---:|---:|---:|"]
+             "reps, the project's YAML hyperparameters as they were then (off-policy: one gradient step per env step; "
+             "an algorithm's SB3 and sbx learners share their entry).", "",
+             "| algorithm | SB3 (PyTorch) | sbx (JAX) | sbx / SB3 | settings measured |", "|---|---:|---:|---:|---|"]
+    recorded = result.get("settings", {})
     for sb3, jax in PAIRS:
         a = med.get(sb3) if sb3 else None
         b = med.get(jax) if jax else None
         label = (sb3 or jax.split("-", 1)[1]).upper()
         cell = (lambda v: f"{v:.0f}" if v is not None else "—")
         ratio = f"{b / a:.2f}×" if a and b else "—"
-        lines.append(f"| {label} | {cell(a)} | {cell(b)} | {ratio} |")
+        entry = recorded.get(sb3) or recorded.get(jax)
+        lines.append(f"| {label} | {cell(a)} | {cell(b)} | {ratio} | {describe(entry) if entry else 'not recorded'} |")
     (out / "rl_throughput.md").write_text("\n".join(lines) + "\n")
 
 

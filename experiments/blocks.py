@@ -297,6 +297,21 @@ def zoo_summary(results: Path) -> str:
     return text + "\n"
 
 
+def rl_throughput(results: Path) -> str:
+    """The learners' training throughput (benchmarks/rl_throughput.py) with a line naming the learners whose
+    YAML entry has changed since it was measured: their rates are for settings no longer trained with."""
+    from benchmarks.rl_throughput import stale_settings
+
+    d = results / "rl_throughput"
+    text = _md(d / "rl_throughput.md")
+    stale = stale_settings(_json(d / "rl_throughput.json"))
+    if stale:
+        text += (f"\n**Stale for {', '.join(stale)}**: their YAML entries' batch size, networks or update schedule "
+                 "have changed since this was measured (the last column is what was measured); re-run "
+                 "`python benchmarks/rl_throughput.py` on an idle machine.\n")
+    return text
+
+
 def mpc_heavy_tail(results: Path) -> str:
     """The quadcopter at w_t/w_e = ∞ under noise σ = 0.01 over 100 noise seeds (results/mpc/quadcopter_inf_100seeds)
     beside the 20-seed figures of the main MPC table: closed-loop J and its gap to the full-solve MPC only (that
@@ -326,7 +341,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
     "mpc-heavy-tail": mpc_heavy_tail,
-    "rl-throughput": lambda r: _md(r / "rl_throughput" / "rl_throughput.md"),
+    "rl-throughput": rl_throughput,
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),

@@ -571,3 +571,12 @@ def test_the_throughput_benchmark_builds_each_learner_from_the_yaml_and_tabulate
     md = (tmp_path / "rl_throughput.md").read_text()
     assert "| SAC | 50 | 75 | 1.50× |" in md and "| TD3 | 80 | — | — |" in md and "| TQC | — | 40 | — |" in md
     assert json.loads((tmp_path / "rl_throughput.json").read_text())["steps_per_s"]["sac"]["median"] == 50.0
+    assert "| SAC | 50 | 75 | 1.50× | not recorded |" in md
+    assert rl_throughput.stale_settings(fake) == list(fake["steps_per_s"])    # nothing recorded: all stale
+    fake["settings"] = {n: rl_throughput.settings(n, "BODDP-Car-v0") for n in fake["steps_per_s"]}
+    assert rl_throughput.stale_settings(fake) == []
+    rl_throughput.write(fake, tmp_path)
+    arch = "×".join(map(str, hp["policy_kwargs"]["net_arch"]))
+    assert f"| SAC | 50 | 75 | 1.50× | batch {hp['batch_size']}, {arch} |" in (tmp_path / "rl_throughput.md").read_text()
+    fake["settings"]["sac"] = {**fake["settings"]["sac"], "batch_size": hp["batch_size"] + 1}
+    assert rl_throughput.stale_settings(fake) == ["sac"]
