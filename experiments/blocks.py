@@ -245,6 +245,68 @@ def tuning_summary(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _curve(run: Path) -> dict[int, float]:
+    """A learner run's evaluations (evaluations.npz): env steps → mean J (= −return) from the paper's start."""
+    import numpy as np
+
+    e = np.load(run / "evaluations.npz")
+    return {int(t): float(-np.mean(r)) for t, r in zip(e["timesteps"], e["results"])}
+
+
+def _g(v: float) -> str:
+    """A J in prose: 2388, 7.7e5."""
+    if v < 1e4:
+        return f"{v:.0f}"
+    mantissa, exponent = f"{v:.1e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def offpolicy_tuning(results: Path) -> str:
+    """The off-policy searches' best trials against the planner's J* and, where one was run, the entry they
+    replaced at the same env steps (its run in results/rl_long/<cell>/<algo>-untuned; the evaluations either
+    side where it has none there): the RL page's prose."""
+    rows = _json(results / "compare" / "comparison.json")
+    lines = []
+    for search in sorted((results / "tuning").glob("sbx-*/search.json")):
+        record, name = _json(search), search.parent.name
+        algo, system, ratio = name.rsplit("-", 2)
+        if record["best"] is None:
+            continue
+        best = record["best"]
+        steps = _json(search.parent / "trials" / f"trial_{best['number']}" / "config.json")["timesteps"]
+        plan = _cell_row(rows, system, float(ratio), "bo-ddp-open_loop")
+        text = (f"- {algo.upper()}, {system} at w_t/w_e = {ratio}: best trial {best['number']} ends at J = "
+                f"{_g(best['J_fixed'])} from the paper's start after {steps:,} env steps")
+        if plan:
+            text += f", {best['J_fixed'] / plan['J_fixed_iqm']:.0f}× BO-DDP's {plan['J_fixed_iqm']:.4g}"
+        old = results / "rl_long" / f"{system}-{ratio}" / f"{algo}-untuned" / "seed_0"
+        if (old / "evaluations.npz").exists():
+            curve = _curve(old)
+            below, above = [t for t in curve if t < steps], [t for t in curve if t > steps]
+            near = [steps] if steps in curve else [max(below)] * bool(below) + [min(above)] * bool(above)
+            text += ("; the entry it replaced was at J = " + " and ".join(f"{_g(curve[t])} ({t // 1000}k steps)"
+                                                                          for t in near)
+                     + f" of its run (`results/rl_long/{system}-{ratio}/{algo}-untuned`)")
+        lines.append(text + ".")
+    return "\n".join(lines) + "\n"
+
+
+def shaping_quad(results: Path) -> str:
+    """The quadcopter's shaped PPO run (results/rl_long/quadcopter-199/ppo-shaped) against the sweep's unshaped
+    seeds at the shaped run's last step: the RL page's shaping paragraph."""
+    shaped = _curve(results / "rl_long" / "quadcopter-199" / "ppo-shaped" / "seed_0")
+    end = max(shaped)
+    best = min(shaped, key=shaped.get)
+    sweep = results / "compare" / "quadcopter" / "199" / "ppo"
+    plain = {p.name: _curve(p)[end] for p in sorted(sweep.glob("seed_*"))
+             if (p / "evaluations.npz").exists() and end in _curve(p)}
+    text = (f"Shaped (seed 0, {end / 1e6:g}M steps): J = {_g(shaped[end])} from the paper's start at the end, best "
+            f"{_g(shaped[best])} at {best / 1e6:g}M, worst evaluation {_g(max(shaped.values()))}. The sweep's unshaped "
+            f"seeds after the same {end / 1e6:g}M steps (J, and the shaped run's J over it): "
+            + ", ".join(f"seed {k.split('_')[1]} {_g(v)} ({shaped[end] / v:.2g}×)" for k, v in plain.items()))
+    return text + ".\n"
+
+
 def plan_summary(results: Path) -> str:
     """Where the comparison's estimated CPU-hours go (results/compare/plan.md): the total against issue 18's
     ~25 CPU-hours, the headline cells' PPO, the quadcopter's DAgger and the off-policy learners."""
@@ -342,6 +404,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
     "mpc-heavy-tail": mpc_heavy_tail,
     "rl-throughput": rl_throughput,
+    "offpolicy-tuning": offpolicy_tuning,
+    "shaping-quad": shaping_quad,
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),

@@ -77,3 +77,42 @@ def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):
     (results / "compare" / "comparison.json").write_text(json.dumps(rows))
     line = next(x for x in headline_rl(results).splitlines() if x.startswith("| car, w_t/w_e = 1 | PPO |"))
     assert line.endswith("| 2 of 5, 1 raised, 2 not raisable |")
+
+
+def _curve(run, steps, J):
+    import numpy as np
+
+    run.mkdir(parents=True)
+    np.savez(run / "evaluations.npz", timesteps=np.asarray(steps), results=-np.asarray(J, dtype=float)[:, None],
+             ep_lengths=np.ones((len(steps), 1)))
+
+
+def test_the_prose_blocks_quote_the_runs_they_compare(tmp_path):
+    """The RL page's off-policy tuning and shaping sentences come from the runs: the entry a search replaced at
+    the evaluations either side of the search's budget, and the shaped run's J over each unshaped seed's."""
+    import json
+    import shutil
+
+    from experiments.blocks import offpolicy_tuning, shaping_quad
+
+    results = tmp_path / "results"
+    (results / "compare").mkdir(parents=True)
+    shutil.copy(ROOT / "results" / "compare" / "comparison.json", results / "compare")
+    search = results / "tuning" / "sbx-sac-car-1"
+    (search / "trials" / "trial_3").mkdir(parents=True)
+    (search / "search.json").write_text(json.dumps({"best": {"number": 3, "J_fixed": 73.352}, "trials": []}))
+    (search / "trials" / "trial_3" / "config.json").write_text(json.dumps({"timesteps": 50000}))
+    old = results / "rl_long" / "car-1" / "sbx-sac-untuned" / "seed_0"
+    _curve(old, [20000, 40000, 60000, 200000], [9e6, 7.7e5, 1.8e5, 10.0])
+    text = offpolicy_tuning(results)
+    assert "best trial 3 ends at J = 73 from the paper's start after 50,000 env steps, 10× BO-DDP's 7.335" in text
+    assert "J = 7.7e5 (40k steps) and 1.8e5 (60k steps) of its run" in text
+    shutil.rmtree(old)
+    _curve(old, [40000, 50000, 60000], [7.7e5, 5e5, 1.8e5])
+    assert "J = 5.0e5 (50k steps) of its run" in offpolicy_tuning(results)   # an evaluation at the search's budget
+    _curve(results / "rl_long" / "quadcopter-199" / "ppo-shaped" / "seed_0", [1000, 2000], [5e5, 4e6])
+    _curve(results / "compare" / "quadcopter" / "199" / "ppo" / "seed_0", [1000, 2000, 3000], [1.0, 2e5, 3.0])
+    _curve(results / "compare" / "quadcopter" / "199" / "ppo" / "seed_1", [1000, 2000], [1.0, 8e6])
+    text = shaping_quad(results)
+    assert "J = 4.0e6 from the paper's start at the end, best 5.0e5 at 0.001M" in text
+    assert "seed 0 2.0e5 (20×), seed 1 8.0e6 (0.5×)" in text
