@@ -94,6 +94,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--steps", type=int, default=2000, help="timed env steps per rep (PPO: 16×)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "rl_throughput")
+    parser.add_argument("--algos", nargs="+", help="only these learners (default: every SB3 and sbx one)")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -103,6 +104,11 @@ def main(argv=None) -> dict:
     except ImportError:
         print("sbx is not installed (pip install -e '.[sbx]'): SB3 only")
         names = [a for a, _ in PAIRS if a is not None]
+    if args.algos:
+        unknown = sorted(set(args.algos) - set(names))
+        if unknown:
+            parser.error(f"--algos: {unknown} not among the measurable learners {names}")
+        names = [n for n in names if n in args.algos]
     models = {}
     for name in names:
         model, starts = build(name, args.env)

@@ -28,6 +28,7 @@ from planners.rl.setup import TRAINABLE  # noqa: E402
 SYSTEMS = {"car": ("BODDP-Car-v0", [0.0, 1.0, math.inf]), "quadcopter": ("BODDP-Quadcopter-v0", [0.0, 199.0, math.inf])}
 RL = TRAINABLE                                                   # SB3's PPO/SAC/TD3 and sbx's SAC/TD3/TQC
 OFF_POLICY = tuple(a for a in RL if a != "ppo") + ("bc-sac",)
+BC_SAC = "sbx-sac"   # the BC-seeded SAC: BC on sbx SAC's actor, then sbx SAC from it (faster per core than SB3's)
 CONTENDERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc") + RL + ("bc", "bc-sac", "dagger")
 # What a sweep runs unless --contenders names others: SAC and TD3 in their JAX implementation (sbx; the same
 # algorithms and YAML settings as SB3's, 1.3-1.5× faster per core: results/rl_throughput), SB3's SAC for the
@@ -42,9 +43,9 @@ TRAIN_SEEDS0, EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 0, 50_000, 60_000
 # system to measure (`rate`: their median then)
 # (car: results/rl_throughput, one pinned core; the quadcopter's off-policy rates scaled by the car's SB3
 # quadcopter/car ratio, 0.875)
-RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 45.0, "sbx-sac": 65.0, "sbx-td3": 84.0,
+RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-sac": 65.0, "sbx-td3": 84.0,
                  "sbx-tqc": 51.0},
-         "quadcopter": {"ppo": 700.0, "sac": 39.0, "td3": 55.0, "bc-sac": 39.0, "sbx-sac": 57.0, "sbx-td3": 74.0,
+         "quadcopter": {"ppo": 700.0, "sac": 39.0, "td3": 55.0, "bc-sac": 57.0, "sbx-sac": 57.0, "sbx-td3": 74.0,
                         "sbx-tqc": 45.0}}
 # DAgger's CPU-hours per run: the mean of the headline cells' finished runs (train_cpu_s; car 1: 10 runs,
 # 0.12-0.34; quadcopter 199: 4 runs of 16 rounds with the closed-loop warm-started labels, 1.3-2.4)
@@ -104,9 +105,12 @@ def measured_dagger_cpu_h(out: Path, system: str, ratio: float) -> float | None:
 
 
 def rate(job: dict) -> float:
-    """The throughput a job is priced at: measured_rate over its sweep's finished runs, else RATES."""
+    """The throughput a job is priced at: measured_rate over its sweep's finished runs (the BC-seeded SAC,
+    before any of its runs has finished: sbx SAC's, the learner it trains after cloning), else RATES."""
     out = Path(job["dir"]).parents[3]
-    return measured_rate(out, job["system"], job["contender"]) or RATES[job["system"]][job["contender"]]
+    name, system = job["contender"], job["system"]
+    return (measured_rate(out, system, name) or (name == "bc-sac" and measured_rate(out, system, "sbx-sac"))
+            or RATES[system][name])
 
 
 def cpu_hours(job: dict, left: bool = False) -> float:
@@ -187,9 +191,9 @@ def run_one(job: dict) -> dict:
                 train = behaviour_cloning(env_id, demos, out, algo="ppo", epochs=b["bc_epochs"], seed=seed,
                                           env_kwargs=env_kwargs)
             else:  # BC on SAC's actor, then SAC from it with a replay buffer seeded by the demonstrations
-                behaviour_cloning(env_id, demos, out / "bc", algo="sac", epochs=b["bc_epochs"], seed=seed,
+                behaviour_cloning(env_id, demos, out / "bc", algo=BC_SAC, epochs=b["bc_epochs"], seed=seed,
                                   env_kwargs=env_kwargs)
-                train = train_rl("sac", env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
+                train = train_rl(BC_SAC, env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
                                  init_from=out / "bc", demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
@@ -239,7 +243,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
         return done
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
-    train = train_rl("sac" if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
+    train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
                      env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000))
     train["raised_from"] = int(done["train"].get("timesteps", budget))
     (out / "off_nominal.json").unlink(missing_ok=True)
@@ -368,7 +372,8 @@ def stale_settings(job: dict) -> str | None:
     from planners.rl.setup import load_hyperparams
 
     record = json.loads(cfg.read_text())
-    hp, env = load_hyperparams(job["env_id"], "sac" if name == "bc-sac" else name)
+    algo = BC_SAC if name == "bc-sac" else name
+    hp, env = load_hyperparams(job["env_id"], algo)
     got = dict(record.get("hyperparams", {}))
     if "use_sde" in got.get("policy_kwargs", {}) and "use_sde" not in hp.get("policy_kwargs", {}):
         # sbx added it to the policy_kwargs of the records made before 2026-12-18 (train() shared the dict)
@@ -376,6 +381,8 @@ def stale_settings(job: dict) -> str | None:
     why = [f"{k} {got.get(k)!r} (now {hp.get(k)!r})" for k in sorted(set(hp) | set(got)) if hp.get(k) != got.get(k)]
     why += [f"{k} {record.get('env_kwargs', {}).get(k)!r} (now {v!r})" for k, v in env.items()
             if record.get("env_kwargs", {}).get(k) != v]
+    if record.get("algo", algo) != algo:   # e.g. a BC-seeded SAC trained with SB3's SAC before it moved to sbx
+        why.insert(0, f"algo {record['algo']!r} (now {algo!r})")
     return ", ".join(why) or None
 
 

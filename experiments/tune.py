@@ -182,7 +182,12 @@ def main(argv=None):
                                              args.random_starts),
                        n_trials=remaining, callbacks=[lambda s, t: write(s, out)])
     write(study, out)
-    print(f"best J {math.exp(study.best_value):.5g} with {json.dumps(study.best_params)}")
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if done:   # study.best_value raises while no trial has completed (every one pruned or failed so far)
+        best = min(done, key=lambda t: t.value)
+        print(f"best J {math.exp(best.value):.5g} with {json.dumps(best.params)}")
+    else:
+        print(f"no trial completed yet ({len(study.trials)} pruned or failed): nothing to report")
     return study
 
 

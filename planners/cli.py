@@ -483,7 +483,8 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--out", required=True)
     tr.add_argument("--demos", default=None, help="demonstrations .npz (bc; seeds SAC/TD3 buffers)")
     tr.add_argument("--init-from", default=None, help="a BC run directory to initialize the policy from")
-    tr.add_argument("--bc-policy", default="ppo", choices=["ppo", "sac", "td3"])
+    tr.add_argument("--bc-policy", default="ppo", choices=["ppo", "sac", "td3", "sbx-sac", "sbx-td3", "sbx-tqc"],
+                    help="the learner whose policy network BC fits (the one --init-from will seed)")
     tr.add_argument("--checkpoint-freq", type=int, default=None)
     tr.add_argument("--resume", action="store_true",
                     help="continue from OUT/resume (saved at every evaluation) to --timesteps in all")

@@ -47,6 +47,44 @@ def test_bc_learns_the_demonstrations(tmp_path):
     assert err_bc < 0.5 * err_mean  # fits the expert better than its mean action does
 
 
+@pytest.mark.parametrize("algo", ["sbx-sac", "sbx-td3"])
+def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
+    """planners.rl.bc_jax: BC on the JAX actor fits the planner's demonstrations like the PyTorch BC does, and
+    `train(algo, init_from=BC run)` starts from exactly those weights and observation statistics; a PyTorch
+    BC policy cannot seed an sbx learner (nor the reverse), and the error names the --bc-policy to use."""
+    pytest.importorskip("sbx")
+    import gymnasium as gym
+
+    from planners import BODDPPolicy, collect_demonstrations
+    from planners.rl.evaluate import SB3Agent
+    from planners.rl.train import behaviour_cloning, train
+
+    env = gym.make("BODDP-Car-v0", horizon=20, randomize_start=True)
+    demos = tmp_path / "d.npz"
+    data = collect_demonstrations(env, BODDPPolicy(env), 4, 0, path=str(demos), options={"randomize_start": True})
+    res = behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc", algo=algo, epochs=150, env_kwargs={"horizon": 20})
+    assert res["policy_algo"] == algo and not (tmp_path / "bc" / "policy.pt").exists()
+    bc = SB3Agent(tmp_path / "bc")
+    pred = np.array([bc.predict(o)[0] for o in data["observations"]])
+    err_bc = np.mean((pred - data["actions_normalized"]) ** 2)
+    err_mean = np.mean((data["actions_normalized"].mean(0) - data["actions_normalized"]) ** 2)
+    assert err_bc < 0.5 * err_mean   # fits the expert better than its mean action does
+    kw = {"env_kwargs": {"horizon": 20}, "hyperparams": {"learning_starts": 10_000}, "eval_freq": 10_000}
+    train(algo, "BODDP-Car-v0", tmp_path / "seeded", 64, init_from=tmp_path / "bc", **kw)   # no update yet
+    import jax
+
+    seeded = SB3Agent(tmp_path / "seeded")
+    same = jax.tree_util.tree_map(np.array_equal, seeded.model.policy.actor_state.params, bc.model.policy.actor_state.params)
+    assert all(jax.tree_util.tree_leaves(same))
+    # the observation statistics continue from the BC data's: its count plus the first reset and 64 steps since
+    assert seeded.vecnorm.obs_rms.count == pytest.approx(bc.vecnorm.obs_rms.count + 1 + 64)
+    behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc_torch", algo="sac", epochs=2, env_kwargs={"horizon": 20})
+    with pytest.raises(ValueError, match=f"holds a sac policy, which cannot seed {algo}.*--bc-policy {algo}"):
+        train(algo, "BODDP-Car-v0", tmp_path / "mixed", 64, init_from=tmp_path / "bc_torch", **kw)
+    with pytest.raises(ValueError, match=f"holds a {algo} policy, which cannot seed sac"):
+        train("sac", "BODDP-Car-v0", tmp_path / "mixed2", 64, init_from=tmp_path / "bc", **kw)
+
+
 def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     from experiments import rl_vs_ddp
 
@@ -143,6 +181,9 @@ def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_
     before = {f.name: f.stat().st_mtime_ns for f in run.iterdir()}
     assert rl_vs_ddp.run_one(job)["stale"].startswith("learning_rate")
     assert {f.name: f.stat().st_mtime_ns for f in run.iterdir()} == before and "not touched" in capsys.readouterr().out
+    config["hyperparams"]["learning_rate"], config["algo"] = "lin_3e-4", "sac"   # the same settings, another learner
+    (run / "config.json").write_text(json.dumps(config))
+    assert rl_vs_ddp.stale_settings(job) == "algo 'sac' (now 'ppo')"
 
 
 def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
@@ -388,6 +429,19 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     assert [t["state"] for t in json.loads((tmp_path / "search.json").read_text())["trials"]] == states
 
 
+def test_a_search_with_no_completed_trial_reports_so_instead_of_raising(tmp_path, capsys):
+    """Optuna's study.best_value raises while no trial has completed (all pruned or failed): the search's end
+    of run must say so, not crash after the record was written."""
+    optuna = pytest.importorskip("optuna", reason="optuna is not installed")
+    from experiments import tune
+
+    study = optuna.create_study(study_name=tmp_path.name, storage=f"sqlite:///{tmp_path / 'study.db'}")
+    study.ask()   # left RUNNING by a killed search: closed as FAIL on restart
+    tune.main(["--quick", "--trials", "0", "--out", str(tmp_path)])
+    assert "no trial completed yet" in capsys.readouterr().out
+    assert json.loads((tmp_path / "search.json").read_text())["best"] is None
+
+
 def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
     """SAC-type learners also search the entropy weight's start (SB3's 1.0 against normalized per-step
     rewards of ~1e-2 is what stalled them, issue 18); TD3 has none, PPO keeps its own space."""
@@ -489,8 +543,8 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
         assert isinstance(SB3Agent(tmp_path).model, sbx.SAC)
         ev = evaluate_run(tmp_path, episodes=2, seed=0)
         assert ev["episodes"] == 2 and np.isfinite(ev["return_mean"])
-        with pytest.raises(ValueError, match="cannot seed sbx-sac"):
-            train(algo, "BODDP-Car-v0", tmp_path / "bc_init", 100, init_from=tmp_path, **kw)
+        with pytest.raises(ValueError, match="holds a sbx-sac policy, which cannot seed sac"):
+            train("sac", "BODDP-Car-v0", tmp_path / "bc_init", 100, init_from=tmp_path, **kw)
         import jax
 
         jax.config.update("jax_enable_x64", True)   # what a float64 JAX user (or benchmark) might have set

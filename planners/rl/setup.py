@@ -10,7 +10,7 @@ HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 ALGOS = ("ppo", "sac", "td3")   # stable-baselines3 (PyTorch): every path, rl-zoo3 conf files, BC and DAgger policies
 # The same algorithms in JAX (sbx, by the SB3 maintainers; optional extra `sbx`): faster per core for the
 # off-policy learners (benchmarks/rl_throughput.py, results/rl_throughput). Trained, resumed and evaluated like
-# the others; BC initialization (init_from) stays with the PyTorch policies.
+# the others; BC clones their actors too (planners.rl.bc_jax), so init_from seeds them from a BC run of their own.
 JAX_ALGOS = ("sbx-sac", "sbx-td3", "sbx-tqc")
 TRAINABLE = ALGOS + JAX_ALGOS
 

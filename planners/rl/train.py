@@ -129,8 +129,6 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
 
     if algo not in TRAINABLE:
         raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
-    if init_from is not None and algo in JAX_ALGOS:
-        raise ValueError(f"init_from (a BC run's PyTorch weights) cannot seed {algo}: use sac or td3")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     hp, env_cfg = load_hyperparams(env_id, algo)
@@ -161,7 +159,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     else:
         model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
         if init_from is not None:
-            _load_bc(model, venv, Path(init_from))
+            _load_bc(model, algo, venv, Path(init_from))
         if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
             _seed_replay_buffer(model, Path(demos))
     freq = eval_freq or max(timesteps // 10, 1000)
@@ -203,21 +201,35 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     return result
 
 
-def _load_bc(model, venv, bc_dir: Path) -> None:
-    """Copy a BC run's policy weights (as far as the architectures match) and its observation statistics."""
-    import torch
+def _load_bc(model, algo: str, venv, bc_dir: Path) -> None:
+    """Copy a BC run's policy weights and its observation statistics: PyTorch policies as far as the
+    architectures match, an sbx actor whole (planners.rl.bc_jax). A PyTorch BC policy cannot seed an sbx
+    learner, nor the reverse: the error names the --bc-policy to clone with."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    state = torch.load(bc_dir / "policy.pt", map_location="cpu")
-    target = model.policy.actor if hasattr(model.policy, "actor") else model.policy
-    own = target.state_dict()
-    matched = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
-    if not matched:
-        raise ValueError(f"no parameter of {bc_dir} matches the {type(model).__name__} policy")
-    own.update(matched)
-    target.load_state_dict(own)
-    if hasattr(model, "actor_target"):
-        model.actor_target.load_state_dict(model.actor.state_dict())
+    config = json.loads((bc_dir / "config.json").read_text()) if (bc_dir / "config.json").exists() else {}
+    source = config.get("policy_algo", config.get("algo"))
+    if source is not None and (source in JAX_ALGOS) != (algo in JAX_ALGOS):
+        raise ValueError(f"init_from: {bc_dir} holds a {source} policy, which cannot seed {algo}: clone with "
+                         f"`bo-ddp train bc --bc-policy {algo}` (or behaviour_cloning(..., algo={algo!r}))")
+    if algo in JAX_ALGOS:
+        from planners.rl.bc_jax import copy_actor
+
+        copy_actor(model, algo_class(source if source in JAX_ALGOS else algo).load(bc_dir / "model.zip", device="cpu"),
+                   bc_dir)
+    else:
+        import torch
+
+        state = torch.load(bc_dir / "policy.pt", map_location="cpu")
+        target = model.policy.actor if hasattr(model.policy, "actor") else model.policy
+        own = target.state_dict()
+        matched = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+        if not matched:
+            raise ValueError(f"no parameter of {bc_dir} matches the {type(model).__name__} policy")
+        own.update(matched)
+        target.load_state_dict(own)
+        if hasattr(model, "actor_target"):
+            model.actor_target.load_state_dict(model.actor.state_dict())
     stats = VecNormalize.load(str(bc_dir / "vecnormalize.pkl"), venv.venv)
     venv.obs_rms = stats.obs_rms
 
@@ -305,10 +317,14 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
 def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str = "ppo", epochs: int = 200,
                       seed: int = 0, env_kwargs: dict | None = None, lr: float = 1e-3) -> dict:
     """Fit the SB3 `algo` policy network to BO-DDP demonstrations (by hand: the `imitation` package would
-    downgrade gymnasium/SB3). Observations are normalized with the dataset's own statistics (stored in
-    vecnormalize.pkl, like a trained run), actions mapped to the agent's [-1, 1] box."""
+    downgrade gymnasium/SB3), or an sbx learner's actor (`algo` sbx-sac/sbx-td3/sbx-tqc, planners.rl.bc_jax),
+    so that `train(algo, ..., init_from=out)` starts from it. Observations are normalized with the dataset's
+    own statistics (stored in vecnormalize.pkl, like a trained run), actions mapped to the agent's [-1, 1]
+    box. PyTorch policies are also saved as policy.pt; an sbx actor lives in model.zip."""
     import torch
 
+    if algo not in TRAINABLE:
+        raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
@@ -320,11 +336,16 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
     obs, acts = data["observations"].astype(np.float64), data["actions_normalized"].astype(np.float32)
     model = _build_model(algo, venv, hp, seed, None)
     t0 = time.perf_counter()
-    net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed)
+    if algo in JAX_ALGOS:
+        from planners.rl.bc_jax import fit_actor
+
+        losses = fit_actor(model, algo, venv, obs, acts, epochs, lr, seed)
+    else:
+        net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed)
+        torch.save(net.state_dict(), out / "policy.pt")
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
-    torch.save(net.state_dict(), out / "policy.pt")
     config = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
               "demos": str(demos), "epochs": epochs,
               "eval_env_kwargs": {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}}
