@@ -110,6 +110,9 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
              f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |",
              f"| learning curve flat at the end (J within 2 % over the last 20 % of labels) | "
              f"{sum(s['flat_seeds'])} of {len(s['flat_seeds'])} seeds |"]
+    if s.get("not_continued"):
+        lines += ["", f"Not in the table: seeds {', '.join(map(str, s['not_continued']))}, finished with fewer rounds "
+                  f"than these settings' {settings['rounds']} and without the saved state to continue from."]
     (out / "study.md").write_text("\n".join(lines) + "\n")
     (out / "study.json").write_text(json.dumps(summary, indent=1))
     plt = pyplot()
@@ -157,9 +160,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--rollout-noise", type=float, default=0.0,
                         help="process noise σ of the labelled rollouts (DART-style); > 0 writes to <cell>-noise<σ>")
     parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default per cell: {ROUNDS}); "
-                        "more than a finished seed has continue it")
+                        "more than a finished seed has continue it from its saved state (out/resume)")
+    parser.add_argument("--restart", action="store_true",
+                        help="train a finished seed whose saved state is gone from round 0 with --rounds "
+                             "(without it such a seed is reported and kept as it is)")
     args = parser.parse_args(argv)
     from planners.rl.dagger import dagger
+    from planners.rl.train import RESUME
 
     env_id, ratio = CELLS[args.system]
     settings = dict(SETTINGS)
@@ -179,13 +186,23 @@ def main(argv=None) -> dict:
     out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
                       + (f"-gains{args.gain_weight:g}" if args.gain_weight else "")
                       + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else ""))
-    runs = {}
+    runs, blocked = {}, []
     for seed in range(args.seeds):
         run_dir = out / f"seed_{seed}"
         if args.summarize and not (run_dir / "result.json").exists():
             continue
-        done = (run_dir / "result.json").exists() and json.loads((run_dir / "result.json").read_text()).get(
-            "rounds") == settings["rounds"]
+        finished = json.loads((run_dir / "result.json").read_text()) if (run_dir / "result.json").exists() else None
+        done = finished is not None and finished.get("rounds") == settings["rounds"]
+        if finished is not None and not done and (args.summarize or (
+                not args.restart and not (run_dir / RESUME / "dagger_state.json").exists())):
+            # more rounds for a finished seed continue it from its saved state; without that state dagger()
+            # would start over and overwrite the committed seed hours later: keep it, say so (and a summary
+            # of these settings does not pool a seed of other rounds with them)
+            print(f"seed {seed}: finished with {finished.get('rounds')} rounds, not {settings['rounds']}"
+                  + ("" if args.summarize else f", and its saved state ({run_dir / RESUME}) is gone: kept as it is "
+                     "(--restart trains it from round 0)"), flush=True)
+            blocked.append(seed)
+            continue
         if not done and not args.summarize:   # new, interrupted, or asked for more rounds: continued by dagger()
             dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
                    workers=args.workers, backend=args.backend, **settings)
@@ -196,9 +213,13 @@ def main(argv=None) -> dict:
 
             ensure_off_nominal(run_dir, args.system, quick=args.quick)
         print(f"seed {seed}: J {runs[seed]['J_fixed']:.5g}", flush=True)
+    if not runs:
+        print(f"no seed of {out} has finished with these settings; nothing to report")
+        return {"seeds": [], "settings": settings, "not_continued": blocked}
     ref = reference(env_id, ratio, out) if not args.quick else _quick_reference(env_id, env_kwargs, out)
     summary = summarize(runs, ref, runs_dir=out)
     summary["settings"] = settings
+    summary["not_continued"] = blocked   # finished seeds asked for more rounds whose state is gone
     write(summary, out, args.system, ratio, out, settings)
     print((out / "study.md").read_text())
     return summary

@@ -161,6 +161,18 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert again["J_fixed"] == summary["J_fixed"]
     more = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "2", "--seeds", "1"])
     assert json.loads((out / "seed_0" / "result.json").read_text())["rounds"] == 2 and more["seeds"] == [0]
+    # more rounds for a finished seed whose saved state is gone (a fresh checkout): kept, not retrained from 0
+    import shutil
+
+    shutil.rmtree(out / "seed_0" / "resume")
+    before = (out / "seed_0" / "rounds.json").read_text()
+    kept = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "3", "--seeds", "1"])
+    assert kept == {"seeds": [], "settings": kept["settings"], "not_continued": [0]}
+    assert (out / "seed_0" / "rounds.json").read_text() == before
+    summary = dagger_study.main(["--quick", "--out", str(tmp_path), "--rounds", "3", "--seeds", "1", "--summarize"])
+    assert summary["not_continued"] == [0] and summary["seeds"] == []   # not pooled under settings it did not run
+    dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "3", "--seeds", "1", "--restart"])
+    assert len(json.loads((out / "seed_0" / "rounds.json").read_text())) == 4   # round 0 and 3 more, from scratch
     gains = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--gain-weight", "1", "--seeds", "1"])
     assert gains["settings"]["gain_weight"] == 1.0 and (tmp_path / "car-1-gains1" / "study.md").exists()
 
