@@ -307,6 +307,28 @@ def shaping_quad(results: Path) -> str:
     return text + ".\n"
 
 
+def dagger_misses(results: Path, cell: str = "quadcopter-199", tol: float = 0.1, near: float = 0.02) -> str:
+    """Where a DAgger cell's successes are lost: per finished seed, the random starts whose terminal error is
+    at or above `tol`, how many of those are within `near` of it (a miss by a hair, where the planner's own
+    error from the same start is just under `tol`) and the median of learner − planner terminal error."""
+    import numpy as np
+
+    d = results / "dagger" / cell
+    planner = np.array(_json(d / "reference.json")["terminal_error_random"])
+    lines = [f"Misses of the success criterion (terminal error < {tol:g}) by seed, over the {len(planner)} random "
+             f"starts (BO-DDP's own terminal errors there: {planner.min():.3f}-{planner.max():.3f}):", "",
+             "| seed | misses | of which below " + f"{tol + near:g}" + " | the others' errors | learner − planner "
+             "terminal error: median |", "|---:|---:|---:|---|---:|"]
+    for seed in sorted((p for p in d.glob("seed_*") if (p / "final_eval.json").exists()),
+                       key=lambda p: int(p.name.split("_")[1])):
+        learner = np.array(_json(seed / "final_eval.json")["terminal_error_random"])
+        miss = learner[learner >= tol]
+        far = ", ".join(f"{e:.2f}" for e in sorted(miss[miss >= tol + near])) or "—"
+        lines.append(f"| {seed.name.split('_')[1]} | {len(miss)} | {int(np.sum(miss < tol + near))} | {far} | "
+                     f"{np.median(learner - planner):+.4f} |")
+    return "\n".join(lines) + "\n"
+
+
 def plan_summary(results: Path) -> str:
     """Where the comparison's estimated CPU-hours go (results/compare/plan.md): the total against issue 18's
     ~25 CPU-hours, the headline cells' PPO, the quadcopter's DAgger and the off-policy learners."""
@@ -406,6 +428,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "rl-throughput": rl_throughput,
     "offpolicy-tuning": offpolicy_tuning,
     "shaping-quad": shaping_quad,
+    "dagger-quad-misses": dagger_misses,
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),

@@ -116,3 +116,19 @@ def test_the_prose_blocks_quote_the_runs_they_compare(tmp_path):
     text = shaping_quad(results)
     assert "J = 4.0e6 from the paper's start at the end, best 5.0e5 at 0.001M" in text
     assert "seed 0 2.0e5 (20×), seed 1 8.0e6 (0.5×)" in text
+
+
+def test_the_dagger_misses_table_splits_near_misses_from_real_ones(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_misses
+
+    d = tmp_path / "dagger" / "quadcopter-199"
+    (d / "seed_0").mkdir(parents=True)
+    (d / "seed_10").mkdir()
+    (d / "reference.json").write_text(json.dumps({"terminal_error_random": [0.09, 0.08, 0.095, 0.05]}))
+    (d / "seed_0" / "final_eval.json").write_text(json.dumps({"terminal_error_random": [0.1, 0.3, 0.095, 0.119]}))
+    (d / "seed_10" / "final_eval.json").write_text(json.dumps({"terminal_error_random": [0.09, 0.08, 0.095, 0.05]}))
+    rows = [x for x in dagger_misses(tmp_path).splitlines() if x.startswith("| ") and x[2].isdigit()]
+    # 0.1 is a miss (the criterion is strict), 0.119 a near one, 0.3 a real one; seeds sorted as numbers
+    assert rows == ["| 0 | 3 | 2 | 0.30 | +0.0395 |", "| 10 | 0 | 0 | — | +0.0000 |"]
