@@ -60,6 +60,9 @@ def sample(trial, algo: str, quick: bool = False) -> tuple[dict, dict]:
         if algo in ("sac", "sbx-sac", "sbx-tqc"):   # the entropy weight's start: SB3's 1.0 ("auto") dwarfs
             # normalized per-step rewards of ~1e-2 here (issue 18), so smaller starts are searched too
             hp["ent_coef"] = trial.suggest_categorical("ent_coef", ["auto", "auto_0.1", "auto_0.01"])
+        if algo in ("td3", "sbx-td3"):   # its Gaussian exploration noise (normalized actions; rl-zoo3 tunes
+            # noise_std too); added 2026-12-19, after the car's search (which kept 0.1)
+            hp["action_noise_std"] = trial.suggest_categorical("action_noise_std", [0.05, 0.1, 0.2, 0.3])
     return hp, env
 
 

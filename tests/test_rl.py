@@ -444,7 +444,8 @@ def test_a_search_with_no_completed_trial_reports_so_instead_of_raising(tmp_path
 
 def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
     """SAC-type learners also search the entropy weight's start (SB3's 1.0 against normalized per-step
-    rewards of ~1e-2 is what stalled them, issue 18); TD3 has none, PPO keeps its own space."""
+    rewards of ~1e-2 is what stalled them, issue 18); TD3 has none but searches its exploration noise; PPO
+    keeps its own space."""
     optuna = pytest.importorskip("optuna", reason="optuna is not installed")
     from experiments import tune
 
@@ -452,8 +453,9 @@ def test_the_off_policy_search_spaces_differ_where_the_algorithms_do():
             "learning_starts": 1000, "tau": 0.005}
     hp, env = tune.sample(optuna.trial.FixedTrial({**base, "ent_coef": "auto_0.01"}), "sbx-sac")
     assert hp["ent_coef"] == "auto_0.01" and env["reward_shaping"] is None and hp["policy_kwargs"]["net_arch"] == [64, 64]
-    hp, _ = tune.sample(optuna.trial.FixedTrial(base), "sbx-td3")
-    assert "ent_coef" not in hp and hp["learning_rate"] == 3e-4
+    hp, _ = tune.sample(optuna.trial.FixedTrial({**base, "action_noise_std": 0.2}), "sbx-td3")
+    assert "ent_coef" not in hp and hp["learning_rate"] == 3e-4 and hp["action_noise_std"] == 0.2
+    assert "action_noise_std" not in tune.sample(optuna.trial.FixedTrial({**base, "ent_coef": "auto"}), "sbx-sac")[0]
     with pytest.raises(ValueError):   # FixedTrial refuses a parameter it was not given: SAC asks for ent_coef
         tune.sample(optuna.trial.FixedTrial(base), "sac")
 
