@@ -329,6 +329,44 @@ def dagger_misses(results: Path, cell: str = "quadcopter-199", tol: float = 0.1,
     return "\n".join(lines) + "\n"
 
 
+def learners_vs_planner(results: Path, cell: str) -> str:
+    """Issue 18.6's "if a learner beats BO-DDP anywhere, say so", from a trained off-nominal table
+    (results/rl_robustness/trained/<cell>/rl_robustness.json): per plant, every learner whose mean J is
+    below that of a BO-DDP mode (open loop, feedback, MPC) on the same plant, with its success and terminal
+    error there; then the plants where none is."""
+    rows = _json(results / "rl_robustness" / "trained" / cell / "rl_robustness.json")
+    modes = ("open_loop", "feedback", "mpc")
+    plants = list(dict.fromkeys(r["plant"] for r in rows))
+    lines, clean, under_mpc = [], [], []
+    for plant in plants:
+        here = [r for r in rows if r["plant"] == plant]
+        planner = {r["contender"].removeprefix("bo-ddp-"): -r["return_mean"] for r in here
+                   if r["contender"].startswith("bo-ddp-")}
+        found = []
+        for r in here:
+            if r["contender"].startswith("bo-ddp-"):
+                continue
+            J = -r["return_mean"]
+            below = [m for m in modes if m in planner and J < planner[m]]
+            if "mpc" in below:
+                under_mpc.append(f"{r['contender']} ({plant})")
+            if below:
+                seeds = f" ({r['training_seeds']} seeds)" if r.get("training_seeds") else ""
+                found.append(f"{r['contender']}{seeds}: J {J:.4g} below the plan's " + ", ".join(
+                    f"{m.replace('_', '-')} {planner[m]:.4g}" for m in below)
+                    + f"; success {100 * r['success_rate']:.0f} %, terminal error {r['terminal_error_mean']:.3g}"
+                    + (f" (the MPC's {next(x['terminal_error_mean'] for x in here if x['contender'] == 'bo-ddp-mpc'):.3g})"
+                       if "mpc" in planner else ""))
+        if found:
+            lines.append(f"- **{plant}**: " + "; ".join(found) + ".")
+        else:
+            clean.append(plant)
+    if clean:
+        lines.append(f"- No learner's mean J is below any BO-DDP mode's on: {', '.join(clean)}.")
+    lines.append(f"- Below the MPC's J: {', '.join(under_mpc) if under_mpc else 'no learner on any plant'}.")
+    return "\n".join(lines) + "\n"
+
+
 def plan_summary(results: Path) -> str:
     """Where the comparison's estimated CPU-hours go (results/compare/plan.md): the total against issue 18's
     ~25 CPU-hours, the headline cells' PPO, the quadcopter's DAgger and the off-policy learners."""
@@ -429,6 +467,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "offpolicy-tuning": offpolicy_tuning,
     "shaping-quad": shaping_quad,
     "dagger-quad-misses": dagger_misses,
+    "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
+    "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
     "state-constraints": lambda r: _md(r / "obstacles" / "state_constraints.md"),
     "obstacle-margin": lambda r: _md(r / "obstacles" / "margin.md"),
