@@ -368,16 +368,11 @@ def learners_vs_planner(results: Path, cell: str) -> str:
 
 
 def plan_summary(results: Path) -> str:
-    """Where the comparison's estimated CPU-hours go (results/compare/plan.md): the total against issue 18's
-    ~25 CPU-hours, the headline cells' PPO, the quadcopter's DAgger and the off-policy learners."""
-    rows, total = [], None
-    for line in (results / "compare" / "plan.md").read_text().splitlines():
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 7 and cells[0] in ("car", "quadcopter"):
-            rows.append({"system": cells[0], "ratio": cells[1], "contender": cells[2], "cpu_h": float(cells[6])})
-        m = re.match(r"Estimated total: ([\d.]+) CPU-hours \(([\d.]+) still to run", line)
-        if m:
-            total, left = float(m.group(1)), float(m.group(2))
+    """Where the comparison's estimated CPU-hours go (results/compare/plan.json, `rl_vs_ddp.py --plan
+    --plan-out results/compare`): the total against issue 18's ~25 CPU-hours, the headline cells' PPO, the
+    quadcopter's DAgger and the off-policy learners."""
+    p = _json(results / "compare" / "plan.json")
+    rows, total, left = p["rows"], p["total_cpu_h"], p["left_cpu_h"]
 
     def part(keep) -> float:
         return sum(r["cpu_h"] for r in rows if keep(r))

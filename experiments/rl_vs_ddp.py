@@ -403,8 +403,9 @@ def _done(job: dict) -> bool:
     return done is not None and pending_raise(job, done) is None
 
 
-def plan(jobs: list[dict]) -> str:
-    """What the sweep will cost: runs, budgets and estimated CPU-hours per cell and contender, done or not."""
+def plan_rows(jobs: list[dict]) -> dict:
+    """What the sweep will cost, as data: per (system, ratio, contender) its runs, those done, the budget and
+    the estimated CPU-hours; the total and what is still to run."""
     rows: dict = {}
     for j in jobs:
         key = (j["system"], _ratio_name(j["ratio"]), j["contender"])
@@ -412,12 +413,21 @@ def plan(jobs: list[dict]) -> str:
         r["runs"] += 1
         r["done"] += int(_done(j))
         r["cpu_h"] += cpu_hours(j)
+    return {"rows": [{"system": k[0], "ratio": k[1], "contender": k[2], **v} for k, v in rows.items()],
+            "total_cpu_h": sum(r["cpu_h"] for r in rows.values()),
+            "left_cpu_h": sum(cpu_hours(j, left=True) for j in jobs if not _done(j))}
+
+
+def plan(jobs: list[dict], rows: dict | None = None) -> str:
+    """What the sweep will cost (plan_rows) as a Markdown table: runs, budgets and estimated CPU-hours per
+    cell and contender, done or not."""
+    p = rows or plan_rows(jobs)
     lines = ["| system | w_t/w_e | contender | seeds | done | env steps per run | est. CPU-hours |", "|---|---|---|---:|---:|---:|---:|"]
-    for (system, ratio, contender), r in rows.items():
-        lines.append(f"| {system} | {ratio} | {contender} | {r['runs']} | {r['done']} | {r['budget']} | {r['cpu_h']:.1f} |")
-    total = sum(r["cpu_h"] for r in rows.values())
-    left = sum(cpu_hours(j, left=True) for j in jobs if not _done(j))
-    lines += ["", f"Estimated total: {total:.1f} CPU-hours ({left:.1f} still to run; the machine has 2 cores)."]
+    for r in p["rows"]:
+        lines.append(f"| {r['system']} | {r['ratio']} | {r['contender']} | {r['runs']} | {r['done']} | {r['budget']} | "
+                     f"{r['cpu_h']:.1f} |")
+    lines += ["", f"Estimated total: {p['total_cpu_h']:.1f} CPU-hours ({p['left_cpu_h']:.1f} still to run; the machine "
+              "has 2 cores)."]
     return "\n".join(lines) + "\n"
 
 
@@ -676,6 +686,8 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--raise-budget", type=float, default=None, metavar="F",
                         help="continue every finished PPO/SAC/TD3/BC-SAC run whose learning curve is not flat at "
                              "the end (issue 18.3's plateau criterion) to F times its budget, from its saved state")
+    parser.add_argument("--plan-out", type=Path, default=None,
+                        help="with --plan: also write DIR/plan.md and DIR/plan.json (the docs read them)")
     parser.add_argument("--plan", action="store_true", help="only print the runs and their estimated CPU-hours")
     parser.add_argument("--summarize", action="store_true",
                         help="only tabulate the runs that have finished (the rest are listed as missing)")
@@ -689,7 +701,13 @@ def main(argv=None) -> list[dict]:
         args.seeds = 1
     jobs = jobs_for(args)
     if args.plan:
-        print(plan(jobs))
+        rows = plan_rows(jobs)
+        text = plan(jobs, rows)
+        print(text)
+        if args.plan_out:   # the committed plan (results/compare): the table and its numbers for the docs
+            args.plan_out.mkdir(parents=True, exist_ok=True)
+            (args.plan_out / "plan.md").write_text(text)
+            (args.plan_out / "plan.json").write_text(json.dumps(rows, indent=1))
         return []
     t0 = time.perf_counter()
     print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)

@@ -126,6 +126,14 @@ def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     assert "| car | 1 | ppo | 10 | 0 | 5000000 |" in plan and "| car | 0 | sbx-sac |" not in plan   # issue 18's budgets
     assert "| car | 1 | sbx-sac | 5 | 0 | 200000 |" in plan and "| car | 1 | sac |" not in plan      # SB3's only by name
     assert "Estimated total" in plan
+    out = tmp_path / "plan"   # --plan-out: the table and the same numbers as JSON (what the docs' summary reads)
+    rl_vs_ddp.main(["--plan", "--systems", "car", "--out", str(tmp_path), "--plan-out", str(out)])
+    data = json.loads((out / "plan.json").read_text())
+    row = next(r for r in data["rows"] if (r["ratio"], r["contender"]) == ("1", "ppo"))
+    assert row["runs"] == 10 and row["budget"] == 5000000
+    assert f"| car | 1 | ppo | 10 | 0 | 5000000 | {row['cpu_h']:.1f} |" in (out / "plan.md").read_text()
+    assert data["total_cpu_h"] == pytest.approx(sum(r["cpu_h"] for r in data["rows"]))
+    assert f"Estimated total: {data['total_cpu_h']:.1f} CPU-hours" in (out / "plan.md").read_text()
 
 
 def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
