@@ -119,10 +119,10 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
     for name, runs in learners.items():
         for ax, key in zip(axes, ("steps", "cpu_s")):
             xs = [r[key] for r in runs]
-            finite = np.concatenate([x[np.isfinite(x)] for x in xs])
-            if finite.size == 0:
+            finite = np.concatenate([x[np.isfinite(x) & (x > 0)] for x in xs])   # a seeded run's step-0
+            if finite.size == 0:                                                   # evaluation is off a log axis
                 continue
-            grid = np.geomspace(max(finite.min(), 1e-3), finite.max(), 200)
+            grid = np.geomspace(finite.min(), finite.max(), 200)
             ys = [normalized_score(r["J"], reference) for r in runs]
             med, lo, hi = _band(xs, ys, grid)
             line, = ax.plot(grid, med, label=f"{name} ({len(runs)} runs)")

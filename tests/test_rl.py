@@ -78,6 +78,12 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     assert all(jax.tree_util.tree_leaves(same))
     # the observation statistics continue from the BC data's: its count plus the first reset and 64 steps since
     assert seeded.vecnorm.obs_rms.count == pytest.approx(bc.vecnorm.obs_rms.count + 1 + 64)
+    from planners.rl.evaluate import evaluate_run
+
+    curve = np.load(tmp_path / "seeded" / "evaluations.npz")   # step 0: the clone itself, before any training
+    assert curve["timesteps"].tolist() == [0]
+    clone = evaluate_run(tmp_path / "bc", episodes=1, seed=10_000)   # train()'s evaluation env seed
+    assert np.mean(curve["results"][0]) == pytest.approx(clone["return_mean"], rel=1e-6)
     behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc_torch", algo="sac", epochs=2, env_kwargs={"horizon": 20})
     with pytest.raises(ValueError, match=f"holds a sac policy, which cannot seed {algo}.*--bc-policy {algo}"):
         train(algo, "BODDP-Car-v0", tmp_path / "mixed", 64, init_from=tmp_path / "bc_torch", **kw)

@@ -113,7 +113,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
           checkpoint_freq: int | None = None, hyperparams: dict | None = None, after_eval=None,
           resume: bool = False) -> dict:
     """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
-    `demos` seeds the replay buffer); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
+    `demos` seeds the replay buffer; the seeded policy is evaluated before training, at step 0 of the curve); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
     "learning_rate": "lin_3e-4", "normalize": {"clip_reward": 1e9}}). Returns the result dict also
     written to result.json. `after_eval`: an SB3 callback run after every evaluation (its parent's
     last_mean_reward is the unshaped return from the paper's start); returning False stops training.
@@ -172,6 +172,18 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_timesteps = earlier["timesteps"][keep].tolist()
         evaluation.evaluations_results = earlier["results"][keep].tolist()
         evaluation.evaluations_length = earlier["ep_lengths"][keep].tolist()
+    elif init_from is not None:   # the seeded policy before any training: the curve shows what training does to it
+        from stable_baselines3.common.evaluation import evaluate_policy
+        from stable_baselines3.common.vec_env import sync_envs_normalization
+
+        sync_envs_normalization(venv, eval_env)
+        returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes, deterministic=True,
+                                           return_episode_rewards=True)
+        evaluation.evaluations_timesteps.append(0)
+        evaluation.evaluations_results.append(list(returns))
+        evaluation.evaluations_length.append(list(lengths))
+        np.savez(out / "evaluations.npz", timesteps=evaluation.evaluations_timesteps,
+                 results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
     t0 = time.perf_counter()
 
     def elapsed() -> float:   # training seconds over every segment so far
