@@ -146,10 +146,23 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
     save_figure(fig, out / "rounds.png")
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        seeds = sorted({int(t) for t in text.split(",")})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of seeds") from None
+    if seeds[0] < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds are non-negative")
+    return seeds
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--system", choices=list(CELLS), default="car")
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--only", type=_seed_list, default=None, metavar="S[,S...]",
+                        help="train only these seeds (e.g. one process per core: --only 4, --only 5); the report "
+                             "still pools every finished seed below --seeds")
     parser.add_argument("--workers", type=int, default=2, help="labelling worker processes per run")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--quick", action="store_true", help="2 rounds of 2 episodes, N = 15, 2 seeds (the tests)")
@@ -187,28 +200,31 @@ def main(argv=None) -> dict:
                       + (f"-gains{args.gain_weight:g}" if args.gain_weight else "")
                       + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else ""))
     runs, blocked = {}, []
+    if args.only is not None and max(args.only) >= args.seeds:
+        parser.error(f"--only {','.join(map(str, args.only))}: seeds must be below --seeds {args.seeds}")
     for seed in range(args.seeds):
         run_dir = out / f"seed_{seed}"
-        if args.summarize and not (run_dir / "result.json").exists():
+        report_only = args.summarize or (args.only is not None and seed not in args.only)
+        if report_only and not (run_dir / "result.json").exists():
             continue
         finished = json.loads((run_dir / "result.json").read_text()) if (run_dir / "result.json").exists() else None
         done = finished is not None and finished.get("rounds") == settings["rounds"]
-        if finished is not None and not done and (args.summarize or (
+        if finished is not None and not done and (report_only or (
                 not args.restart and not (run_dir / RESUME / "dagger_state.json").exists())):
             # more rounds for a finished seed continue it from its saved state; without that state dagger()
             # would start over and overwrite the committed seed hours later: keep it, say so (and a summary
             # of these settings does not pool a seed of other rounds with them)
             print(f"seed {seed}: finished with {finished.get('rounds')} rounds, not {settings['rounds']}"
-                  + ("" if args.summarize else f", and its saved state ({run_dir / RESUME}) is gone: kept as it is "
+                  + ("" if report_only else f", and its saved state ({run_dir / RESUME}) is gone: kept as it is "
                      "(--restart trains it from round 0)"), flush=True)
             blocked.append(seed)
             continue
-        if not done and not args.summarize:   # new, interrupted, or asked for more rounds: continued by dagger()
+        if not done and not report_only:   # new, interrupted, or asked for more rounds: continued by dagger()
             dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
                    workers=args.workers, backend=args.backend, **settings)
             (run_dir / "final_eval.json").unlink(missing_ok=True)   # evaluate the final policy again
         runs[seed] = evaluate_seed(run_dir)
-        if not args.summarize:   # kept in git for the off-nominal study of a later session (weights are not)
+        if not report_only:   # kept in git for the off-nominal study of a later session (weights are not)
             from experiments.rl_robustness import ensure_off_nominal
 
             ensure_off_nominal(run_dir, args.system, quick=args.quick)

@@ -177,6 +177,20 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert gains["settings"]["gain_weight"] == 1.0 and (tmp_path / "car-1-gains1" / "study.md").exists()
 
 
+def test_the_dagger_study_trains_only_the_seeds_asked_and_reports_all_finished(tmp_path):
+    """One process per core (--only 1 here, --only 0 there) must not train the same seed twice."""
+    from experiments import dagger_study
+
+    first = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--only", "1"])
+    out = tmp_path / "car-1"
+    assert first["seeds"] == [1] and not (out / "seed_0").exists()
+    both = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--only", "0"])
+    assert both["seeds"] == [0, 1] and both["J_fixed"][1] == first["J_fixed"][0]   # seed 1 reported, not retrained
+    for bad in ("2", "a,b", "-1"):
+        with pytest.raises(SystemExit):
+            dagger_study.main(["--quick", "--out", str(tmp_path), "--only", bad])
+
+
 def test_the_plateau_criterion():
     from planners.rl.stats import plateau
 
