@@ -329,6 +329,21 @@ def dagger_misses(results: Path, cell: str = "quadcopter-199", tol: float = 0.1,
     return "\n".join(lines) + "\n"
 
 
+def dagger_cost(results: Path, cell: str = "quadcopter-199") -> str:
+    """What one DAgger seed of a cell costs (results/dagger/<cell>/seed_*/result.json): the training seconds
+    (labels, the planner's share of them, and the fits) per finished seed, mean and range, in CPU-hours."""
+    import numpy as np
+
+    runs = [_json(p) for p in sorted((results / "dagger" / cell).glob("seed_*/result.json"))]
+    if not runs:
+        return f"No DAgger seed of {cell} has finished.\n"
+    wall = np.array([r["train_wall_s"] for r in runs]) / 3600
+    expert = np.array([r["expert_cpu_s"] for r in runs]) / 3600
+    return (f"A {cell.split('-')[0]} DAgger seed costs ~{wall.mean():.1f} CPU-hours ({len(runs)} "
+            f"{'run' if len(runs) == 1 else 'runs'}: {wall.min():.1f}-{wall.max():.1f}; the planner's labels "
+            f"{np.sum(expert) / np.sum(wall):.0%} of it, the rest rollouts and fits).\n")
+
+
 def learners_vs_planner(results: Path, cell: str) -> str:
     """Issue 18.6's "if a learner beats BO-DDP anywhere, say so", from a trained off-nominal table
     (results/rl_robustness/trained/<cell>/rl_robustness.json): per plant, every learner whose mean J is
@@ -462,6 +477,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "offpolicy-tuning": offpolicy_tuning,
     "shaping-quad": shaping_quad,
     "dagger-quad-misses": dagger_misses,
+    "dagger-quad-cost": dagger_cost,
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),

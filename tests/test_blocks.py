@@ -134,6 +134,22 @@ def test_the_dagger_misses_table_splits_near_misses_from_real_ones(tmp_path):
     assert rows == ["| 0 | 3 | 2 | 0.30 | +0.0395 |", "| 10 | 0 | 0 | — | +0.0000 |"]
 
 
+def test_the_dagger_cost_line_reads_every_finished_seed(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_cost
+
+    assert "No DAgger seed" in dagger_cost(tmp_path)
+    d = tmp_path / "dagger" / "quadcopter-199"
+    for seed, (wall, expert) in enumerate([(3600, 1800), (10800, 3600), (3600, 1800)]):
+        (d / f"seed_{seed}").mkdir(parents=True)
+        (d / f"seed_{seed}" / "result.json").write_text(json.dumps({"train_wall_s": wall, "expert_cpu_s": expert}))
+    (d / "seed_3").mkdir()   # unfinished: no result.json
+    # the mean seed (not the median, 1.0), the labels' share of all the time (not the mean of the shares, 44 %)
+    assert dagger_cost(tmp_path) == ("A quadcopter DAgger seed costs ~1.7 CPU-hours (3 runs: 1.0-3.0; the planner's "
+                                     "labels 40% of it, the rest rollouts and fits).\n")
+
+
 def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_below_a_mode(tmp_path):
     import json
 
