@@ -352,6 +352,62 @@ def test_gain_supervision_fits_the_slopes_and_generalizes_from_few_samples():
 
 
 
+def test_a_weighted_fit_follows_the_weighted_labels_and_scales_out_the_weights():
+    """Two groups of samples at the same observations with different labels: unweighted, the policy fits
+    their mean; with weight 0 on one group, the other group's labels; weights 2·1 give the very fit of
+    weights None (they are scaled to mean 1); bad weights are an error naming the shape."""
+    import torch
+
+    from planners.rl.setup import load_hyperparams, make_vec_env
+    from planners.rl.train import _build_model, fit_policy, predicted_actions
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(0, 1, (32, 9))   # the car's observation size
+    obs = np.concatenate([X, X])
+    acts = np.concatenate([np.full((32, 3), 0.6), np.full((32, 3), -0.2)]).astype(np.float32)
+
+    def fit(weights):
+        hp, _ = load_hyperparams("BODDP-Car-v0", "ppo")
+        hp["policy_kwargs"] = {"net_arch": [32, 32]}
+        torch.manual_seed(0)
+        venv = make_vec_env("BODDP-Car-v0", {}, 1, 0, training=True)
+        model = _build_model("ppo", venv, hp, 0, None)
+        _, losses = fit_policy(model, "ppo", venv, obs, acts, 150, 3e-3, 0, batch=16, weights=weights)
+        with torch.no_grad():
+            pred = predicted_actions(model, "ppo", torch.as_tensor(venv.normalize_obs(obs[:32]), dtype=torch.float32))
+        return pred.numpy(), losses
+
+    plain, plain_losses = fit(None)
+    np.testing.assert_allclose(plain, 0.2, atol=0.05)
+    first_only, _ = fit(np.r_[np.ones(32), np.zeros(32)])
+    np.testing.assert_allclose(first_only, 0.6, atol=0.05)
+    assert fit(np.full(64, 2.0))[1] == plain_losses
+    for bad in (np.ones(3), np.r_[np.ones(63), -1.0], np.zeros(64)):
+        with pytest.raises(ValueError, match="weights must be 64"):
+            fit(bad)
+
+
+def test_the_refit_study_refits_a_finished_seed_on_its_aggregate(tmp_path):
+    from experiments import dagger_refit, dagger_study
+
+    dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--seeds", "1"])
+    run = tmp_path / "car-1" / "seed_0"
+    rows = dagger_refit.main([str(run), "--out", str(tmp_path / "refit"), "--variants", "scratch-100", "continue-100"])
+    assert [r["variant"] for r in rows] == ["as trained (DAgger's own fits)", "scratch-100", "continue-100"]
+    labels = len(np.load(run / "dataset.npz")["steps"])
+    assert all(r["labels"] == labels and r["starts"] == 3 and 0 <= r["success"] <= 1 for r in rows[1:])
+    assert rows[0]["J_fixed"] == json.loads((run / "final_eval.json").read_text())["J_fixed"]
+    # the refits are policies of their own, each evaluated on the same starts
+    assert rows[1]["J_fixed"] != rows[0]["J_fixed"] and rows[2]["J_fixed"] != rows[1]["J_fixed"]
+    assert "| scratch-100 |" in (tmp_path / "refit" / "refit.md").read_text()
+    again = dagger_refit.main([str(run), "--out", str(tmp_path / "refit"), "--variants", "scratch-100"])
+    assert again[1] == rows[1]   # a finished variant is read back, not refitted
+    np.testing.assert_allclose(dagger_refit.late_weights(np.array([0, 5, 10]), 4.0), [1.0, 3.0, 5.0])
+    (run / "dataset.npz").unlink()
+    with pytest.raises(SystemExit):
+        dagger_refit.main([str(run), "--out", str(tmp_path / "refit2")])
+
+
 def test_the_gain_supervision_experiment_writes_its_table(tmp_path):
     from experiments import gain_supervision
 

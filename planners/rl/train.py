@@ -271,13 +271,18 @@ def predicted_actions(model, algo: str, x):
 
 def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs: int, lr: float, seed: int,
                batch: int = 256, decay: bool = True, gains: np.ndarray | None = None,
-               state_jacobian: np.ndarray | None = None, gain_weight: float = 0.0) -> tuple:
+               state_jacobian: np.ndarray | None = None, gain_weight: float = 0.0,
+               weights: np.ndarray | None = None) -> tuple:
     """Regress the policy's deterministic action on `acts` (normalized, (M, m+1)) at `obs` (raw, (M, d)):
     the observation statistics of `venv` (VecNormalize) are set to the data's own, frozen; Adam on the mean
     squared error, its learning rate annealed from `lr` to 0 over the fit (cosine) when `decay`, so that the
     weights end at a minimum of the data's loss rather than wherever the last minibatches left them
     (measured: without it DAgger's J from the paper's start jumped by ~15 % between rounds). Returns
     (network, per-epoch last-batch losses). Used by BC and by every DAgger round.
+
+    `weights` (M,), ≥ 0: a weighted mean squared error, the weights scaled to mean 1 over the data so that
+    the learning rate means the same as without them (e.g. more weight on an episode's last steps, whose
+    actions the terminal error depends on most: experiments/dagger_refit.py).
 
     Gain supervision (Sobolev training): with gains G (M, m+1, n) — the expert's ∂a_norm/∂x per sample, NaN
     where unknown — and state_jacobian S = ∂obs/∂x (d, n), the loss adds gain_weight × the mean Huber loss
@@ -290,6 +295,13 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
     venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = obs.mean(0), obs.var(0) + 1e-8, len(obs)
     x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
     y = torch.as_tensor(np.clip(acts, -1, 1), dtype=torch.float32)
+    if weights is not None:
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (len(obs),) or not np.all(np.isfinite(weights)) or np.any(weights < 0) \
+                or weights.sum() <= 0:
+            raise ValueError(f"weights must be {len(obs)} finite non-negative numbers, not all 0; got shape "
+                             f"{weights.shape}, min {np.min(weights) if weights.size else 'none'}")
+        sample_w = torch.as_tensor(weights / weights.mean(), dtype=torch.float32)[:, None]   # (M, 1)
     net = policy_network(model, algo)
     use_gains = gains is not None and gain_weight > 0
     if use_gains:
@@ -308,7 +320,8 @@ def fit_policy(model, algo: str, venv, obs: np.ndarray, acts: np.ndarray, epochs
         perm = rng.permutation(len(x))
         for i in range(0, len(x), batch):
             idx = torch.as_tensor(perm[i:i + batch])
-            loss = torch.mean((predicted_actions(model, algo, x[idx]) - y[idx]) ** 2)
+            err = (predicted_actions(model, algo, x[idx]) - y[idx]) ** 2
+            loss = torch.mean(err if weights is None else sample_w[idx] * err)
             if use_gains:
                 v = torch.randn(len(idx), DS.shape[1], generator=gen) * sigma                 # (B, n)
                 w = v @ DS.T                                                                  # (B, d)
