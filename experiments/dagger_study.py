@@ -222,7 +222,10 @@ def main(argv=None) -> dict:
         if not done and not report_only:   # new, interrupted, or asked for more rounds: continued by dagger()
             dagger(env_id, run_dir, seed=seed, env_kwargs=env_kwargs, eval_episodes=5 if not args.quick else 1,
                    workers=args.workers, backend=args.backend, **settings)
-            (run_dir / "final_eval.json").unlink(missing_ok=True)   # evaluate the final policy again
+            # evaluate the final policy again, on the nominal plant and off it (a seed continued with more
+            # rounds would otherwise report its earlier policy's cached off-nominal evaluations)
+            (run_dir / "final_eval.json").unlink(missing_ok=True)
+            (run_dir / "off_nominal.json").unlink(missing_ok=True)
         runs[seed] = evaluate_seed(run_dir)
         if not report_only:   # kept in git for the off-nominal study of a later session (weights are not)
             from experiments.rl_robustness import ensure_off_nominal

@@ -159,8 +159,11 @@ def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     assert np.mean(summary["success_per_seed"]) == pytest.approx(summary["success_random"])   # same starts per seed
     again = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1"])  # restart: nothing re-trained
     assert again["J_fixed"] == summary["J_fixed"]
+    off = out / "seed_0" / "off_nominal.json"
+    off.write_text(json.dumps(json.loads(off.read_text()) | {"a plant of the 1-round policy": {}}))
     more = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--rounds", "2", "--seeds", "1"])
     assert json.loads((out / "seed_0" / "result.json").read_text())["rounds"] == 2 and more["seeds"] == [0]
+    assert "a plant of the 1-round policy" not in json.loads(off.read_text())   # re-evaluated, not the old cache
     # more rounds for a finished seed whose saved state is gone (a fresh checkout): kept, not retrained from 0
     import shutil
 
