@@ -47,6 +47,45 @@ def test_bc_learns_the_demonstrations(tmp_path):
     assert err_bc < 0.5 * err_mean  # fits the expert better than its mean action does
 
 
+def test_the_critic_warm_up_holds_the_actor_still_then_lets_it_learn(tmp_path):
+    """actor_warmup W: for W env steps sbx SAC's critic learns and its actor's weights stay bit for bit; the
+    actor moves once W has passed; a resumed run keeps the warm-up; learners whose actor rate cannot be
+    scheduled apart from the critic's (SB3's, sbx's TD3) are refused by name."""
+    pytest.importorskip("sbx")
+    import jax
+
+    from planners.rl.evaluate import SB3Agent
+    from planners.rl.train import RESUME, train
+
+    def params(run, part):
+        return jax.tree_util.tree_map(np.array, getattr(SB3Agent(run).model.policy, part).params)
+
+    def same(a, b):
+        return all(jax.tree_util.tree_leaves(jax.tree_util.tree_map(np.array_equal, a, b)))
+
+    kw = {"env_kwargs": {"horizon": 20}, "eval_freq": 10_000, "seed": 3}
+    hp = {"learning_starts": 20, "batch_size": 16, "buffer_size": 1000}
+    train("sbx-sac", "BODDP-Car-v0", tmp_path / "start", 20, hyperparams=hp, **kw)   # no gradient step yet
+    start_actor, start_qf = params(tmp_path / "start", "actor_state"), params(tmp_path / "start", "qf_state")
+    train("sbx-sac", "BODDP-Car-v0", tmp_path / "held", 120, hyperparams=hp | {"actor_warmup": 120}, **kw)
+    assert same(params(tmp_path / "held", "actor_state"), start_actor)            # 100 gradient steps: actor still
+    assert not same(params(tmp_path / "held", "qf_state"), start_qf)              # ... the critic learned
+    train("sbx-sac", "BODDP-Car-v0", tmp_path / "free", 120, hyperparams=hp | {"actor_warmup": 60}, **kw)
+    assert not same(params(tmp_path / "free", "actor_state"), start_actor)        # after step 60 it learns
+    # resumed past its checkpoint at step 80, the warm-up (to 100 of 160) still holds the actor
+    train("sbx-sac", "BODDP-Car-v0", tmp_path / "resumed", 80, hyperparams=hp | {"actor_warmup": 100}, **kw,
+          checkpoint_freq=80)
+    assert (tmp_path / "resumed" / RESUME / "state.json").exists()
+    before = params(tmp_path / "resumed", "actor_state")
+    train("sbx-sac", "BODDP-Car-v0", tmp_path / "resumed", 95, hyperparams=hp | {"actor_warmup": 100}, **kw,
+          resume=True)
+    assert same(params(tmp_path / "resumed", "actor_state"), before)
+    for algo in ("sbx-td3", "sac"):
+        with pytest.raises(ValueError, match=f"actor_warmup needs .*{algo!r} has none"):
+            train(algo, "BODDP-Car-v0", tmp_path / algo, 30, hyperparams={"learning_starts": 10, "actor_warmup": 10},
+                  **kw)
+
+
 @pytest.mark.parametrize("algo", ["sbx-sac", "sbx-td3"])
 def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     """planners.rl.bc_jax: BC on the JAX actor fits the planner's demonstrations like the PyTorch BC does, and

@@ -48,6 +48,7 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     #                          caller's hp is what config.json records
     hp.pop("n_envs", None)
     hp.pop("normalize", None)
+    hp.pop("actor_warmup", None)   # applied by train() (warm_up_critic), which knows the run's length
     policy = hp.pop("policy", "MlpPolicy")
     for key in ("learning_rate", "clip_range"):
         if key in hp:
@@ -59,6 +60,44 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
         n = venv.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(n), std * np.ones(n))
     return algo_class(algo)(policy, venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard, **hp)
+
+
+# learners whose actor and critic learning rates are set apart every training step (sbx's SAC and TQC; sbx's
+# TD3 takes qf_learning_rate but never updates a rate after construction, so a schedule would do nothing)
+WARMUP_ALGOS = ("sbx-sac", "sbx-tqc")
+
+
+class WarmupRate:
+    """The actor's learning rate under a critic warm-up: 0 while the run has taken at most `steps` of its
+    `total` env steps, then `base`'s (an SB3 schedule of the progress remaining, 1 → 0 over the run)."""
+
+    def __init__(self, base, steps: int, total: int) -> None:
+        self.base, self.steps, self.total = base, int(steps), int(total)
+
+    def __call__(self, progress_remaining: float) -> float:
+        taken = round((1.0 - progress_remaining) * self.total)   # SB3's num_timesteps when it trains
+        return 0.0 if taken <= self.steps else float(self.base(progress_remaining))
+
+
+def warm_up_critic(model, algo: str, steps: int, total: int) -> None:
+    """Hold the actor still for the first `steps` env steps of a `total`-step run while the critic learns:
+    the actor's learning rate is 0 until then and the YAML's after (the critic's stays at the YAML's initial
+    rate throughout, and the entropy weight's optimizer keeps it, as sbx builds them). Why: a BC-seeded
+    actor updated from the first gradient step follows an untrained critic and loses its clone (measured:
+    the car's clone at J = 7.84 from the paper's start, J = 3.1e5 after 20k SAC steps); with the actor
+    frozen the critic first learns the clone's values from the demonstrations and the clone's own
+    transitions (the critic warm-up of jump-start and offline-to-online RL). SB3's load rebuilds the
+    schedule from `learning_rate`, so train() applies it again to a resumed model (whose run may now be
+    longer: the warm-up stays `steps` env steps)."""
+    if algo not in WARMUP_ALGOS:
+        raise ValueError(f"actor_warmup needs a learner whose actor learning rate follows a schedule apart from "
+                         f"its critic's, one of {WARMUP_ALGOS}; {algo!r} has none")
+    if steps < 0:
+        raise ValueError(f"actor_warmup must be >= 0 env steps, got {steps}")
+    base = model.lr_schedule.base if isinstance(model.lr_schedule, WarmupRate) else model.lr_schedule
+    if model.initial_qf_learning_rate is None:
+        model.initial_qf_learning_rate = float(base(1.0))
+    model.lr_schedule = WarmupRate(base, steps, total)
 
 
 RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
@@ -156,8 +195,12 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
         if (out / RESUME / "replay_buffer.pkl").exists():
             model.load_replay_buffer(out / RESUME / "replay_buffer.pkl")
+        if hp.get("actor_warmup"):   # the run may be longer now (a raised budget): the warm-up's steps stay
+            warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
     else:
         model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
+        if hp.get("actor_warmup"):
+            warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
         if init_from is not None:
             _load_bc(model, algo, venv, Path(init_from))
         if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
