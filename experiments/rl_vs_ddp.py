@@ -185,8 +185,8 @@ def run_one(job: dict) -> dict:
             train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval,
                            **_dagger_settings(job))
         else:
-            demos = out / "demos.npz"
-            _demos(env_id, env_kwargs, b["bc_demos"], seed, demos)
+            demos = out / "demos.npz"   # from the training env of the learner they seed (its rewards)
+            _demos(env_id, env_kwargs, b["bc_demos"], seed, demos, algo="ppo" if name == "bc" else BC_SAC)
             if name == "bc":
                 train = behaviour_cloning(env_id, demos, out, algo="ppo", epochs=b["bc_epochs"], seed=seed,
                                           env_kwargs=env_kwargs)
@@ -317,7 +317,10 @@ def _off_nominal(job: dict, out: Path) -> bool:
     return rl_robustness.ensure_off_nominal(out, job["system"], quick=bool(job.get("quick")))
 
 
-def _demos(env_id, env_kwargs, episodes, seed, path):
+def _demos(env_id, env_kwargs, episodes, seed, path, algo: str = "ppo"):
+    """BO-DDP feedback episodes from random starts on `algo`'s training env (its YAML env settings): the
+    rewards that go into an off-policy learner's replay buffer must be the ones its own env pays (the
+    quadcopter's SAC entry shapes its rewards, PPO's does not)."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
@@ -325,8 +328,8 @@ def _demos(env_id, env_kwargs, episodes, seed, path):
     from planners.rl.setup import load_hyperparams
     from planners.rollouts import collect_demonstrations
 
-    _, env_cfg = load_hyperparams(env_id, "ppo")
-    env = gym.make(env_id, **{**env_cfg, **env_kwargs})  # the training env: shaped rewards, random starts
+    _, env_cfg = load_hyperparams(env_id, algo)
+    env = gym.make(env_id, **{**env_cfg, **env_kwargs})  # the training env: its shaping, random starts
     collect_demonstrations(env, BODDPPolicy(env, mode="feedback"), episodes, seed, path=str(path),
                            options={"randomize_start": True})
 

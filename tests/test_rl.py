@@ -47,6 +47,27 @@ def test_bc_learns_the_demonstrations(tmp_path):
     assert err_bc < 0.5 * err_mean  # fits the expert better than its mean action does
 
 
+def test_the_sweep_s_demonstrations_pay_the_rewards_of_the_learner_they_seed(tmp_path):
+    """A BC-seeded SAC's replay buffer gets the planner's episodes with the rewards SAC's own training env
+    pays: on the quadcopter SAC's YAML entry shapes them and PPO's does not, so the two files differ, and
+    SAC's equal a replay of its actions on SAC's env."""
+    import gymnasium as gym
+
+    from experiments.rl_vs_ddp import _demos
+    from planners.rl.setup import load_hyperparams
+
+    kw = {"horizon": 8, "w_t_over_w_e": 199.0}
+    _demos("BODDP-Quadcopter-v0", kw, 1, 5, tmp_path / "sac.npz", algo="sbx-sac")
+    _demos("BODDP-Quadcopter-v0", kw, 1, 5, tmp_path / "ppo.npz", algo="ppo")
+    sac, ppo = np.load(tmp_path / "sac.npz"), np.load(tmp_path / "ppo.npz")
+    np.testing.assert_allclose(sac["actions"], ppo["actions"])   # the same planner episodes
+    assert not np.allclose(sac["rewards"], ppo["rewards"])       # paid differently
+    env = gym.make("BODDP-Quadcopter-v0", **{**load_hyperparams("BODDP-Quadcopter-v0", "sbx-sac")[1], **kw})
+    env.reset(seed=5, options={"randomize_start": True})
+    replay = [env.step(a)[1] for a in sac["actions"]]
+    np.testing.assert_allclose(sac["rewards"], replay, rtol=1e-12)
+
+
 def test_the_critic_warm_up_holds_the_actor_still_then_lets_it_learn(tmp_path):
     """actor_warmup W: for W env steps sbx SAC's critic learns and its actor's weights stay bit for bit; the
     actor moves once W has passed; a resumed run keeps the warm-up; learners whose actor rate cannot be
