@@ -313,6 +313,18 @@ def _train(args) -> int:
         return _usage_error(f"--init-from: {args.init_from} is not a run directory (no config.json)")
     if args.timesteps < 1:
         return _usage_error(f"--timesteps must be >= 1, got {args.timesteps}")
+    if args.epochs < 1:
+        return _usage_error(f"--epochs must be >= 1, got {args.epochs}")
+    # options a learner would not use are refused, not dropped: a run must be what its command line says
+    unused = {"--hyperparam": bool(args.hyperparam) and args.algo in ("bc", "dagger"),
+              "--init-from": bool(args.init_from) and args.algo in ("bc", "dagger"),
+              "--demos": bool(args.demos) and args.algo in ("ppo", "dagger")}
+    for option, refused in unused.items():
+        if refused:
+            return _usage_error(f"{option} does not apply to {args.algo} "
+                                + {"--hyperparam": "(bc: --bc-policy and --epochs; dagger: its own options)",
+                                   "--init-from": "(it trains its policy from demonstrations or labels)",
+                                   "--demos": "(PPO is on-policy: no buffer to seed; dagger makes its own)"}[option])
     if args.algo == "dagger":
         from planners.rl.dagger import check_settings, dagger
 
@@ -331,7 +343,7 @@ def _train(args) -> int:
         if not args.demos:
             return _usage_error("bc needs --demos FILE.npz (see `bo-ddp demos`)")
         res = behaviour_cloning(args.env, args.demos, args.out, algo=args.bc_policy, seed=args.seed,
-                                env_kwargs=env_kwargs)
+                                env_kwargs=env_kwargs, epochs=args.epochs)
     else:
         res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
                     init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
@@ -494,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--episodes-per-round", type=int, default=20, help="dagger: learner episodes labelled per round")
     tr.add_argument("--initial-episodes", type=int, default=None, help="dagger: expert episodes of round 0")
     tr.add_argument("--beta", type=float, default=0.5, help="dagger: expert mixing β (round i uses β^i)")
-    tr.add_argument("--epochs", type=int, default=200, help="dagger: fitting epochs per round")
+    tr.add_argument("--epochs", type=int, default=200, help="bc: fitting epochs; dagger: per round")
     tr.add_argument("--workers", type=int, default=1, help="dagger: labelling worker processes")
     tr.add_argument("--gain-weight", type=float, default=0.0,
                     help="dagger: weight of the planner's feedback gains as extra supervision (Sobolev; 0: off)")

@@ -26,6 +26,25 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
                  "--hyperparam", "learning_rate=lin_1e-4", "--hyperparam", "n_steps=128"]) == 0
     hp = json.loads((other / "config.json").read_text())["hyperparams"]
     assert hp["learning_rate"] == "lin_1e-4" and hp["n_steps"] == 128 and hp["gamma"] == 1.0
+    # an option the learner would not use is refused by name, not silently dropped
+    demos = tmp_path / "d.npz"
+    demos.write_bytes(b"")
+    for argv, option in ((["bc", "--demos", str(demos), "--hyperparam", "n_steps=8"], "--hyperparam"),
+                         (["dagger", "--init-from", str(out)], "--init-from"),
+                         (["ppo", "--demos", str(demos)], "--demos"),
+                         (["bc", "--demos", str(demos), "--epochs", "0"], "--epochs")):
+        assert main(["train", *argv, "--env", "BODDP-Car-v0", "--out", str(tmp_path / "x")]) == 2
+        assert option in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    import gymnasium as gym
+
+    from planners import BODDPPolicy, collect_demonstrations
+
+    env = gym.make("BODDP-Car-v0", horizon=10)
+    collect_demonstrations(env, BODDPPolicy(env), 1, 0, path=str(demos))
+    assert main(["train", "bc", "--env", "BODDP-Car-v0", "--env-kwarg", "horizon=10", "--demos", str(demos),
+                 "--epochs", "3", "--out", str(tmp_path / "bc")]) == 0
+    assert len(np.load(tmp_path / "bc" / "bc_losses.npy")) == 3   # --epochs reaches the clone's fit
 
 
 def test_bc_learns_the_demonstrations(tmp_path):
