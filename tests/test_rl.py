@@ -155,8 +155,16 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     seeded = SB3Agent(tmp_path / "seeded")
     same = jax.tree_util.tree_map(np.array_equal, seeded.model.policy.actor_state.params, bc.model.policy.actor_state.params)
     assert all(jax.tree_util.tree_leaves(same))
-    # the observation statistics continue from the BC data's: its count plus the first reset and 64 steps since
-    assert seeded.vecnorm.obs_rms.count == pytest.approx(bc.vecnorm.obs_rms.count + 1 + 64)
+    # the observation statistics stay the BC data's (the clone's input map), unless asked to run on
+    assert seeded.vecnorm.obs_rms.count == bc.vecnorm.obs_rms.count
+    np.testing.assert_array_equal(seeded.vecnorm.obs_rms.mean, bc.vecnorm.obs_rms.mean)
+    assert json.loads((tmp_path / "seeded" / "config.json").read_text())["obs_stats"] == "frozen at the BC run's"
+    train(algo, "BODDP-Car-v0", tmp_path / "seeded", 96, init_from=tmp_path / "bc", resume=True, **kw)
+    assert SB3Agent(tmp_path / "seeded").vecnorm.obs_rms.count == bc.vecnorm.obs_rms.count   # frozen across a resume
+    train(algo, "BODDP-Car-v0", tmp_path / "running", 64, init_from=tmp_path / "bc",
+          **(kw | {"hyperparams": kw["hyperparams"] | {"freeze_obs_stats": False}}))
+    running = SB3Agent(tmp_path / "running")   # its count: the BC data's plus the first reset and 64 steps since
+    assert running.vecnorm.obs_rms.count == pytest.approx(bc.vecnorm.obs_rms.count + 1 + 64)
     from planners.rl.evaluate import evaluate_run
 
     curve = np.load(tmp_path / "seeded" / "evaluations.npz")   # step 0: the clone itself, before any training

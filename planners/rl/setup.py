@@ -38,6 +38,30 @@ def schedule(value):
     return value
 
 
+try:   # the `rl` extra; without it the module still imports (its functions import SB3 when called)
+    from stable_baselines3.common.running_mean_std import RunningMeanStd as _RunningMeanStd
+except ImportError:  # pragma: no cover
+    _RunningMeanStd = object
+
+
+class FrozenRunningMeanStd(_RunningMeanStd):
+    """VecNormalize statistics that ignore updates (see frozen_statistics); pickled with vecnormalize.pkl."""
+
+    def update(self, arr) -> None:
+        return None
+
+
+def frozen_statistics(rms) -> FrozenRunningMeanStd:
+    """A copy of a VecNormalize RunningMeanStd whose update() does nothing: the observation statistics of a
+    policy seeded by behaviour cloning stay those it was fitted with. Why: SB3's VecNormalize keeps
+    updating them from training's own states, and a cloned network fed differently normalized inputs is no
+    longer the clone (measured: the car's BC actor, J = 7.84 from the paper's start, at J = 8014 with its
+    weights untouched after 20k SAC steps' worth of statistics, the first 5000 of them random actions)."""
+    frozen = FrozenRunningMeanStd(shape=rms.mean.shape)
+    frozen.mean, frozen.var, frozen.count = rms.mean.copy(), rms.var.copy(), rms.count
+    return frozen
+
+
 def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training: bool, monitor_dir: str | None = None,
                  normalize: dict | None = None):
     """VecNormalize over the native vector env (`bo_ddp_gym.wrappers.make_sb3_vec_env`: n_envs copies

@@ -49,6 +49,7 @@ def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     hp.pop("n_envs", None)
     hp.pop("normalize", None)
     hp.pop("actor_warmup", None)   # applied by train() (warm_up_critic), which knows the run's length
+    hp.pop("freeze_obs_stats", None)   # applied by train() to a BC-seeded run's statistics (_load_bc)
     policy = hp.pop("policy", "MlpPolicy")
     for key in ("learning_rate", "clip_range"):
         if key in hp:
@@ -202,7 +203,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         if hp.get("actor_warmup"):
             warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
         if init_from is not None:
-            _load_bc(model, algo, venv, Path(init_from))
+            _load_bc(model, algo, venv, Path(init_from), freeze_obs=bool(hp.get("freeze_obs_stats", True)))
         if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
             _seed_replay_buffer(model, Path(demos))
     freq = eval_freq or max(timesteps // 10, 1000)
@@ -244,7 +245,9 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
               "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
-              "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None}
+              "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None,
+              "obs_stats": ("frozen at the BC run's" if init_from and hp.get("freeze_obs_stats", True)
+                            else "running")}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
     # is lost); train_wall_known is False when a segment's time was never recorded (older runs)
@@ -256,10 +259,14 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     return result
 
 
-def _load_bc(model, algo: str, venv, bc_dir: Path) -> None:
+def _load_bc(model, algo: str, venv, bc_dir: Path, freeze_obs: bool = True) -> None:
     """Copy a BC run's policy weights and its observation statistics: PyTorch policies as far as the
     architectures match, an sbx actor whole (planners.rl.bc_jax). A PyTorch BC policy cannot seed an sbx
-    learner, nor the reverse: the error names the --bc-policy to clone with."""
+    learner, nor the reverse: the error names the --bc-policy to clone with. With `freeze_obs` the
+    statistics stay the BC data's for the whole run (planners.rl.setup.frozen_statistics: otherwise
+    training's own states move them and the clone's inputs with them)."""
+    from planners.rl.setup import frozen_statistics
+
     from stable_baselines3.common.vec_env import VecNormalize
 
     config = json.loads((bc_dir / "config.json").read_text()) if (bc_dir / "config.json").exists() else {}
@@ -286,7 +293,7 @@ def _load_bc(model, algo: str, venv, bc_dir: Path) -> None:
         if hasattr(model, "actor_target"):
             model.actor_target.load_state_dict(model.actor.state_dict())
     stats = VecNormalize.load(str(bc_dir / "vecnormalize.pkl"), venv.venv)
-    venv.obs_rms = stats.obs_rms
+    venv.obs_rms = frozen_statistics(stats.obs_rms) if freeze_obs else stats.obs_rms
 
 
 def _seed_replay_buffer(model, demos: Path) -> None:
