@@ -478,6 +478,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "shaping-quad": shaping_quad,
     "dagger-quad-misses": dagger_misses,
     "dagger-quad-cost": dagger_cost,
+    "dagger-refit": lambda r: _md(r / "dagger_refit" / "quadcopter-199-seed_4" / "refit.md"),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),
