@@ -212,8 +212,8 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                 text += (f", {100 * (success_min - r['success_random']):.0f} points short; the planner's own terminal "
                          f"errors from these starts are {min(e):.3f}-{max(e):.3f}, just under the 0.1 threshold, so the "
                          "criterion asks the learner to end within ~0.01 of where the planner ends (tried: 16 rounds "
-                         "instead of 8: J is flat there, but success per round has not settled in some seeds, so more "
-                         "rounds are the next thing to try; the RL page has the rest)")
+                         "instead of 8; a refit shows success depends strongly on how long the policy is fitted, so "
+                         "more rounds or longer fits come next; the RL page has the rest)")
         parts.append(text)
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 
