@@ -185,15 +185,16 @@ def run_one(job: dict) -> dict:
             train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval,
                            **_dagger_settings(job))
         else:
+            learner = "ppo" if name == "bc" else BC_SAC   # whose network BC fits
             demos = out / "demos.npz"   # from the training env of the learner they seed (its rewards)
-            _demos(env_id, env_kwargs, b["bc_demos"], seed, demos, algo="ppo" if name == "bc" else BC_SAC)
+            _demos(env_id, env_kwargs, b["bc_demos"], seed, demos, algo=learner)
             if name == "bc":
-                train = behaviour_cloning(env_id, demos, out, algo="ppo", epochs=b["bc_epochs"], seed=seed,
+                train = behaviour_cloning(env_id, demos, out, algo=learner, epochs=b["bc_epochs"], seed=seed,
                                           env_kwargs=env_kwargs)
             else:  # BC on SAC's actor, then SAC from it with a replay buffer seeded by the demonstrations
-                behaviour_cloning(env_id, demos, out / "bc", algo=BC_SAC, epochs=b["bc_epochs"], seed=seed,
+                behaviour_cloning(env_id, demos, out / "bc", algo=learner, epochs=b["bc_epochs"], seed=seed,
                                   env_kwargs=env_kwargs)
-                train = train_rl(BC_SAC, env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
+                train = train_rl(learner, env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
                                  init_from=out / "bc", demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)

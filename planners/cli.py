@@ -316,15 +316,12 @@ def _train(args) -> int:
     if args.epochs < 1:
         return _usage_error(f"--epochs must be >= 1, got {args.epochs}")
     # options a learner would not use are refused, not dropped: a run must be what its command line says
-    unused = {"--hyperparam": bool(args.hyperparam) and args.algo in ("bc", "dagger"),
-              "--init-from": bool(args.init_from) and args.algo in ("bc", "dagger"),
-              "--demos": bool(args.demos) and args.algo in ("ppo", "dagger")}
-    for option, refused in unused.items():
-        if refused:
-            return _usage_error(f"{option} does not apply to {args.algo} "
-                                + {"--hyperparam": "(bc: --bc-policy and --epochs; dagger: its own options)",
-                                   "--init-from": "(it trains its policy from demonstrations or labels)",
-                                   "--demos": "(PPO is on-policy: no buffer to seed; dagger makes its own)"}[option])
+    for option, given, algos, why in (
+            ("--hyperparam", args.hyperparam, ("bc", "dagger"), "bc: --bc-policy and --epochs; dagger: its own options"),
+            ("--init-from", args.init_from, ("bc", "dagger"), "it trains its policy from demonstrations or labels"),
+            ("--demos", args.demos, ("ppo", "dagger"), "PPO is on-policy: no buffer to seed; dagger makes its own")):
+        if given and args.algo in algos:
+            return _usage_error(f"{option} does not apply to {args.algo} ({why})")
     if args.algo == "dagger":
         from planners.rl.dagger import check_settings, dagger
 

@@ -174,6 +174,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     hp, env_cfg = load_hyperparams(env_id, algo)
     hp.update(hyperparams or {})
     kwargs = {**env_cfg, **(env_kwargs or {})}
+    freeze_obs = init_from is not None and bool(hp.get("freeze_obs_stats", True))   # a BC-seeded run's statistics
     n_envs = int(hp.get("n_envs", 1))
     normalize = hp.get("normalize")
     venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
@@ -196,16 +197,14 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
         if (out / RESUME / "replay_buffer.pkl").exists():
             model.load_replay_buffer(out / RESUME / "replay_buffer.pkl")
-        if hp.get("actor_warmup"):   # the run may be longer now (a raised budget): the warm-up's steps stay
-            warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
     else:
         model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
-        if hp.get("actor_warmup"):
-            warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
         if init_from is not None:
-            _load_bc(model, algo, venv, Path(init_from), freeze_obs=bool(hp.get("freeze_obs_stats", True)))
+            _load_bc(model, algo, venv, Path(init_from), freeze_obs=freeze_obs)
         if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
             _seed_replay_buffer(model, Path(demos))
+    if hp.get("actor_warmup"):   # also on a resumed model, whose run may be longer now: the warm-up's steps stay
+        warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
     freq = eval_freq or max(timesteps // 10, 1000)
     evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
                               log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0,
@@ -246,8 +245,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
               "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
               "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None,
-              "obs_stats": ("frozen at the BC run's" if init_from and hp.get("freeze_obs_stats", True)
-                            else "running")}
+              "obs_stats": "frozen at the BC run's" if freeze_obs else "running"}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
     # is lost); train_wall_known is False when a segment's time was never recorded (older runs)
