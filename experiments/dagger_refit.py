@@ -15,7 +15,8 @@ that the fit, not the data, was short; one that does not, that more labels (roun
 - `scratch-400`: the same, 4× the epochs;
 - `scratch-400-late`: 400 epochs, each sample weighted 1 + 4·k/(N − 1) by its step k, so the last steps —
   whose actions the terminal error depends on most directly — count up to 5×;
-- `continue-100`: the run's final network, 100 more epochs (a polish of what DAgger ended with).
+- `continue-100`: the run's final network, 100 more epochs (a polish of what DAgger ended with);
+- `continue-400`: the same, 400 more epochs (is a longer final fit the lever for a seed that misses?).
 
 Every refit is evaluated exactly as `dagger_study.py` evaluates a seed (the paper's start and its 50 random
 starts, env seeds 60000 + i) and written with the run's own evaluation to `refit.json` and `refit.md`.
@@ -38,6 +39,7 @@ VARIANTS: dict[str, dict] = {
     "scratch-400": {"init": "scratch", "epochs": 400},
     "scratch-400-late": {"init": "scratch", "epochs": 400, "late": 4.0},
     "continue-100": {"init": "final", "epochs": 100},
+    "continue-400": {"init": "final", "epochs": 400},
 }
 
 

@@ -64,6 +64,23 @@ def test_bc_learns_the_demonstrations(tmp_path):
     err_bc = np.mean((pred - data["actions_normalized"]) ** 2)
     err_mean = np.mean((data["actions_normalized"].mean(0) - data["actions_normalized"]) ** 2)
     assert err_bc < 0.5 * err_mean  # fits the expert better than its mean action does
+    # the clone seeds PPO whole; a PPO of another width is refused by name (copying only the parameters
+    # whose shapes happen to match, e.g. log_std, would start from a policy that is not the clone)
+    import torch
+
+    from planners.rl.train import train
+
+    kw = {"env_kwargs": {"horizon": 20}, "eval_freq": 10_000}
+    train("ppo", "BODDP-Car-v0", tmp_path / "seeded", 32, init_from=tmp_path / "bc",
+          hyperparams={"n_steps": 32, "batch_size": 32, "learning_rate": 0.0}, **kw)
+    clone, seeded = torch.load(tmp_path / "bc" / "policy.pt"), SB3Agent(tmp_path / "seeded").model.policy.state_dict()
+    action_path = [k for k in clone if "value_net" not in k]
+    assert "action_net.weight" in action_path and "log_std" in action_path
+    for k in action_path:
+        torch.testing.assert_close(seeded[k], clone[k], rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"does not match the PPO policy's action path: mlp_extractor.policy_net.0.weight"):
+        train("ppo", "BODDP-Car-v0", tmp_path / "other", 32, init_from=tmp_path / "bc",
+              hyperparams={"n_steps": 32, "batch_size": 32, "policy_kwargs": {"net_arch": [16, 16]}}, **kw)
 
 
 def test_the_sweep_s_demonstrations_pay_the_rewards_of_the_learner_they_seed(tmp_path):

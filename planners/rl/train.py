@@ -258,8 +258,9 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
 
 
 def _load_bc(model, algo: str, venv, bc_dir: Path, freeze_obs: bool = True) -> None:
-    """Copy a BC run's policy weights and its observation statistics: PyTorch policies as far as the
-    architectures match, an sbx actor whole (planners.rl.bc_jax). A PyTorch BC policy cannot seed an sbx
+    """Copy a BC (or DAgger) run's policy weights and its observation statistics: a PyTorch policy's action
+    path whole (an architecture that differs there is an error naming the parameters; PPO's value net is
+    copied where its shapes match), an sbx actor whole (planners.rl.bc_jax). A PyTorch BC policy cannot seed an sbx
     learner, nor the reverse: the error names the --bc-policy to clone with. With `freeze_obs` the
     statistics stay the BC data's for the whole run (planners.rl.setup.frozen_statistics: otherwise
     training's own states move them and the clone's inputs with them)."""
@@ -283,15 +284,25 @@ def _load_bc(model, algo: str, venv, bc_dir: Path, freeze_obs: bool = True) -> N
         state = torch.load(bc_dir / "policy.pt", map_location="cpu")
         target = model.policy.actor if hasattr(model.policy, "actor") else model.policy
         own = target.state_dict()
-        matched = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
-        if not matched:
-            raise ValueError(f"no parameter of {bc_dir} matches the {type(model).__name__} policy")
-        own.update(matched)
+        # the action path must come over whole (a partial copy, e.g. only PPO's log_std, would start from a
+        # policy that is not the clone, silently); a PPO value net is copied only where its shapes match
+        missing = [f"{k} {tuple(v.shape)} (source {tuple(state[k].shape) if k in state else 'absent'})"
+                   for k, v in own.items() if _action_path(k) and (k not in state or state[k].shape != v.shape)]
+        if missing:
+            raise ValueError(f"init_from: the policy in {bc_dir} does not match the {type(model).__name__} policy's "
+                             f"action path: {', '.join(missing)}; seed it from a policy of the learner's own "
+                             f"network (policy_kwargs.net_arch)")
+        own.update({k: v for k, v in state.items() if k in own and own[k].shape == v.shape})
         target.load_state_dict(own)
         if hasattr(model, "actor_target"):
             model.actor_target.load_state_dict(model.actor.state_dict())
     stats = VecNormalize.load(str(bc_dir / "vecnormalize.pkl"), venv.venv)
     venv.obs_rms = frozen_statistics(stats.obs_rms) if freeze_obs else stats.obs_rms
+
+
+def _action_path(key: str) -> bool:
+    """Whether a PyTorch policy parameter maps observations to actions (not PPO's value function)."""
+    return "value_net" not in key and not key.startswith("vf_features_extractor")
 
 
 def _seed_replay_buffer(model, demos: Path) -> None:
