@@ -12,7 +12,9 @@ nav:
   - The planner as a policy: policy.md
   - Real-time MPC: mpc.md
   - Obstacles: obstacles.md
-  - RL baselines and the comparison: rl.md
+  - RL baselines: rl.md
+  - RL against BO-DDP: comparison.md
+  - RL notes: rl_notes.md
   - Reproducing the paper: reproduce.md
   - Bring your own system: byo_model.md
   - Status and lab notes: status.md

@@ -213,7 +213,7 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                          f"errors from these starts are {min(e):.3f}-{max(e):.3f}, just under the 0.1 threshold, so the "
                          "criterion asks the learner to end within ~0.01 of where the planner ends (tried: 16 rounds "
                          "instead of 8; a refit shows success depends strongly on how long the policy is fitted, so "
-                         "more rounds or longer fits come next; the RL page has the rest)")
+                         "more rounds or longer fits come next; the comparison page has the rest)")
         parts.append(text)
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 
@@ -264,7 +264,7 @@ def _g(v: float) -> str:
 def offpolicy_tuning(results: Path) -> str:
     """The off-policy searches' best trials against the planner's J* and, where one was run, the entry they
     replaced at the same env steps (its run in results/rl_long/<cell>/<algo>-untuned; the evaluations either
-    side where it has none there): the RL page's prose."""
+    side where it has none there): the comparison page's prose."""
     rows = _json(results / "compare" / "comparison.json")
     lines = []
     for search in sorted((results / "tuning").glob("sbx-*/search.json")):
@@ -293,7 +293,7 @@ def offpolicy_tuning(results: Path) -> str:
 
 def shaping_quad(results: Path) -> str:
     """The quadcopter's shaped PPO run (results/rl_long/quadcopter-199/ppo-shaped) against the sweep's unshaped
-    seeds at the shaped run's last step: the RL page's shaping paragraph."""
+    seeds at the shaped run's last step: the RL notes' shaping paragraph."""
     shaped = _curve(results / "rl_long" / "quadcopter-199" / "ppo-shaped" / "seed_0")
     end = max(shaped)
     best = min(shaped, key=shaped.get)

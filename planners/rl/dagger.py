@@ -176,7 +176,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     visits, each still labelled with the planner's action from that state (noise injection, DART: Laskey
     et al., CoRL 2017); evaluation stays on the nominal plant. A policy trained on noise-free closed loops
     only sees the planner's own tube (measured: the quadcopter's DAgger succeeds at 10 % under σ = 0.01,
-    the planner's MPC at 80 %, docs/rl.md).
+    the planner's MPC at 80 %, docs/comparison.md).
 
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
