@@ -323,7 +323,9 @@ def dagger_misses(results: Path, cell: str = "quadcopter-199", tol: float = 0.1,
                        key=lambda p: int(p.name.split("_")[1])):
         learner = np.array(_json(seed / "final_eval.json")["terminal_error_random"])
         miss = learner[learner >= tol]
-        far = ", ".join(f"{e:.2f}" for e in sorted(miss[miss >= tol + near])) or "—"
+        others = np.sort(miss[miss >= tol + near])
+        far = (", ".join(f"{e:.2f}" for e in others) or "—") if len(others) <= 6 else \
+            f"{len(others)} from {others[0]:.2f} to {others[-1]:.2f}, median {np.median(others):.2f}"
         lines.append(f"| {seed.name.split('_')[1]} | {len(miss)} | {int(np.sum(miss < tol + near))} | {far} | "
                      f"{np.median(learner - planner):+.4f} |")
     return "\n".join(lines) + "\n"
@@ -478,7 +480,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "shaping-quad": shaping_quad,
     "dagger-quad-misses": dagger_misses,
     "dagger-quad-cost": dagger_cost,
-    "dagger-refit": lambda r: _md(r / "dagger_refit" / "quadcopter-199-seed_4" / "refit.md"),
+    "dagger-refit": lambda r: "\n".join(_md(f) for f in sorted((r / "dagger_refit").glob("*/refit.md"))),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),
     "obstacles": lambda r: _md(r / "obstacles" / "obstacles.md"),

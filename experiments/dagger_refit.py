@@ -16,7 +16,14 @@ that the fit, not the data, was short; one that does not, that more labels (roun
 - `scratch-400-late`: 400 epochs, each sample weighted 1 + 4·k/(N − 1) by its step k, so the last steps —
   whose actions the terminal error depends on most directly — count up to 5×;
 - `continue-100`: the run's final network, 100 more epochs (a polish of what DAgger ended with);
-- `continue-400`: the same, 400 more epochs (is a longer final fit the lever for a seed that misses?).
+- `continue-400`: the same, 400 more epochs (is a longer final fit the lever for a seed that misses?);
+- `continue-400-late`: 400 more epochs with the last steps weighted up as in `scratch-400-late`;
+- `scratch-400-recent`: a fresh network, 400 epochs, on round 0's expert episodes and the second half of
+  the rounds only (do the labels of the early rounds' wild rollouts — states far off the planner's tube,
+  where the fit's capacity goes and some label solves do not converge — spoil the fit?);
+- `scratch-400-tube`: a fresh network, 400 epochs, on the labels whose planned cost-to-go is at most 2× the
+  largest of round 0's expert episodes (the same question asked by state, not by round: only the labels
+  inside the expert's own tube of costs; planners.rl.dagger.tube_mask, DAgger's `fit_tube` option).
 
 Every refit is evaluated exactly as `dagger_study.py` evaluates a seed (the paper's start and its 50 random
 starts, env seeds 60000 + i) and written with the run's own evaluation to `refit.json` and `refit.md`.
@@ -40,6 +47,9 @@ VARIANTS: dict[str, dict] = {
     "scratch-400-late": {"init": "scratch", "epochs": 400, "late": 4.0},
     "continue-100": {"init": "final", "epochs": 100},
     "continue-400": {"init": "final", "epochs": 400},
+    "continue-400-late": {"init": "final", "epochs": 400, "late": 4.0},
+    "scratch-400-recent": {"init": "scratch", "epochs": 400, "recent": 0.5},
+    "scratch-400-tube": {"init": "scratch", "epochs": 400, "tube": 2.0},
 }
 
 
@@ -50,11 +60,20 @@ def late_weights(steps: np.ndarray, late: float) -> np.ndarray:
     return 1.0 + late * steps / max(N - 1, 1)
 
 
+def recent_rounds(rounds: np.ndarray, fraction: float) -> np.ndarray:
+    """Mask of the samples of round 0 (the expert's episodes) and of the last `fraction` of the later rounds."""
+    rounds = np.asarray(rounds)
+    last = int(rounds.max())
+    first_kept = last - max(1, int(round(fraction * last))) + 1
+    return (rounds == 0) | (rounds >= first_kept)
+
+
 def refit(run_dir: Path, out: Path, variant: dict, seed: int = 0) -> dict:
     """Fit `variant` on run_dir's dataset.npz into out (a run directory `bo-ddp evaluate` reads); returns the
     fit's record (epochs, seconds, final loss)."""
     import torch
 
+    from planners.rl.dagger import tube_mask
     from planners.rl.setup import load_hyperparams, make_vec_env
     from planners.rl.train import _build_model, algo_class, fit_policy
 
@@ -70,16 +89,19 @@ def refit(run_dir: Path, out: Path, variant: dict, seed: int = 0) -> dict:
         hp, _ = load_hyperparams(env_id, algo)
         hp["policy_kwargs"] = {"net_arch": config["net_arch"]}
         model = _build_model(algo, venv, hp, seed, None)
-    weights = late_weights(data["steps"], variant["late"]) if variant.get("late") else None
+    keep = recent_rounds(data["round"], variant["recent"]) if variant.get("recent") else np.ones(len(data["round"]), bool)
+    if variant.get("tube"):
+        keep &= tube_mask(data["expert_J"], data["round"], variant["tube"])
+    weights = late_weights(data["steps"][keep], variant["late"]) if variant.get("late") else None
     t0 = time.perf_counter()
-    _, losses = fit_policy(model, algo, venv, data["observations"].astype(np.float64), data["actions_normalized"],
-                           variant["epochs"], config["lr"], seed, weights=weights)
+    _, losses = fit_policy(model, algo, venv, data["observations"][keep].astype(np.float64),
+                           data["actions_normalized"][keep], variant["epochs"], config["lr"], seed, weights=weights)
     fit_s = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     shutil.copy(run_dir / "config.json", out / "config.json")
-    return {"fit_s": fit_s, "final_loss": float(losses[-1]), "labels": int(len(data["steps"]))}
+    return {"fit_s": fit_s, "final_loss": float(losses[-1]), "labels": int(np.sum(keep))}
 
 
 def main(argv=None) -> list[dict]:
@@ -129,18 +151,19 @@ def _scores(ev: dict, ref: dict | None, tol: float) -> dict:
 
 
 def _table(rows: list[dict], run: Path, tol: float) -> str:
-    lines = [f"Refits of {run} on its own aggregate ({rows[-1].get('labels', '?')} labels), evaluated on the "
+    labels = max((r["labels"] for r in rows if "labels" in r), default="?")
+    lines = [f"Refits of {run} on its own aggregate ({labels} labels), evaluated on the "
              f"study's starts (success: terminal error < {tol:g} over {rows[0]['starts']} random starts):", "",
              "| fit | success | misses | terminal error, median | J from the paper's start (BO-DDP) | "
-             "J / J* − 1, median over the random starts | fit seconds | final loss |",
-             "|---|---:|---:|---:|---|---:|---:|---:|"]
+             "J / J* − 1, median over the random starts | labels fitted | fit seconds | final loss |",
+             "|---|---:|---:|---:|---|---:|---:|---:|---:|"]
     for r in rows:
         star = f" ({r['J_star_fixed']:.6g})" if "J_star_fixed" in r else ""
         gap = f"{100 * r['J_gap_random_median']:+.3f} %" if "J_gap_random_median" in r else "-"
         fit = f"{r['fit_s']:.0f}" if "fit_s" in r else "-"
         loss = f"{r['final_loss']:.2e}" if "final_loss" in r else "-"
         lines.append(f"| {r['variant']} | {100 * r['success']:.0f} % | {r['misses']} | {r['terminal_error_median']:.4f} | "
-                     f"{r['J_fixed']:.6g}{star} | {gap} | {fit} | {loss} |")
+                     f"{r['J_fixed']:.6g}{star} | {gap} | {r.get('labels', labels)} | {fit} | {loss} |")
     return "\n".join(lines) + "\n"
 
 

@@ -1,7 +1,7 @@
 """DAgger with BO-DDP as the expert on a headline cell, over training seeds, reported with rliable (issue 18).
 
     python experiments/dagger_study.py [--system car] [--seeds 10] [--workers 2] [--out results/dagger]
-                                       [--gain-weight W] [--rollout-noise SIGMA]
+                                       [--gain-weight W] [--rollout-noise SIGMA] [--fit-tube F]
 
 Each training seed is a restartable run directory (a finished seed is skipped). Every seed's final policy
 is evaluated on the paper's start and on the same 50 random starts (common random numbers: env seeds
@@ -172,6 +172,8 @@ def main(argv=None) -> dict:
                         help="the planner's gains as extra supervision (Sobolev); > 0 writes to <cell>-gains<w>")
     parser.add_argument("--rollout-noise", type=float, default=0.0,
                         help="process noise σ of the labelled rollouts (DART-style); > 0 writes to <cell>-noise<σ>")
+    parser.add_argument("--fit-tube", type=float, default=0.0,
+                        help="fit only labels with cost-to-go <= F x round 0's largest; > 0 writes to <cell>-tube<F>")
     parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default per cell: {ROUNDS}); "
                         "more than a finished seed has continue it from its saved state (out/resume)")
     parser.add_argument("--restart", action="store_true",
@@ -196,9 +198,12 @@ def main(argv=None) -> dict:
         settings["gain_weight"] = args.gain_weight
     if args.rollout_noise:
         settings["rollout_noise"] = args.rollout_noise
+    if args.fit_tube:
+        settings["fit_tube"] = args.fit_tube
     out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
                       + (f"-gains{args.gain_weight:g}" if args.gain_weight else "")
-                      + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else ""))
+                      + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else "")
+                      + (f"-tube{args.fit_tube:g}" if args.fit_tube else ""))
     runs, blocked = {}, []
     if args.only is not None and max(args.only) >= args.seeds:
         parser.error(f"--only {','.join(map(str, args.only))}: seeds must be below --seeds {args.seeds}")

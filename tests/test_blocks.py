@@ -132,6 +132,13 @@ def test_the_dagger_misses_table_splits_near_misses_from_real_ones(tmp_path):
     rows = [x for x in dagger_misses(tmp_path).splitlines() if x.startswith("| ") and x[2].isdigit()]
     # 0.1 is a miss (the criterion is strict), 0.119 a near one, 0.3 a real one; seeds sorted as numbers
     assert rows == ["| 0 | 3 | 2 | 0.30 | +0.0395 |", "| 10 | 0 | 0 | — | +0.0000 |"]
+    # a seed that misses everywhere is summarized (how many, range, median), not listed start by start
+    planner = [0.09] * 8
+    (d / "reference.json").write_text(json.dumps({"terminal_error_random": planner}))
+    (d / "seed_0" / "final_eval.json").write_text(json.dumps({"terminal_error_random": [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 4.0, 0.11]}))
+    (d / "seed_10" / "final_eval.json").write_text(json.dumps({"terminal_error_random": planner}))
+    rows = [x for x in dagger_misses(tmp_path).splitlines() if x.startswith("| 0 ")]
+    assert rows == ["| 0 | 8 | 1 | 7 from 0.20 to 4.00, median 0.50 | +0.3600 |"]
 
 
 def test_the_dagger_cost_line_reads_every_finished_seed(tmp_path):

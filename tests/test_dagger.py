@@ -406,6 +406,8 @@ def test_the_refit_study_refits_a_finished_seed_on_its_aggregate(tmp_path):
     again = dagger_refit.main([str(run), "--out", str(tmp_path / "refit"), "--variants", "scratch-100"])
     assert again[1] == rows[1]   # a finished variant is read back, not refitted
     np.testing.assert_allclose(dagger_refit.late_weights(np.array([0, 5, 10]), 4.0), [1.0, 3.0, 5.0])
+    r = np.repeat(np.arange(17), 2)   # round 0 (the expert's) and the last half of rounds 1-16
+    assert np.unique(r[dagger_refit.recent_rounds(r, 0.5)]).tolist() == [0, *range(9, 17)]
     (run / "dataset.npz").unlink()
     with pytest.raises(SystemExit):
         dagger_refit.main([str(run), "--out", str(tmp_path / "refit2")])
@@ -481,6 +483,35 @@ def test_dagger_cli_rejects_bad_settings_naming_the_option(tmp_path, capsys):
     assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), "--rollout-noise", "-1"]) == 2
     assert "--rollout-noise" in capsys.readouterr().err
     for option, value in (("--beta", "1.5"), ("--workers", "0"), ("--gain-weight", "nan"), ("--rounds", "-1"),
-                          ("--episodes-per-round", "0")):   # one check (dagger.check_settings), named as the option
+                          ("--episodes-per-round", "0"), ("--fit-tube", "0.5")):   # one check (dagger.check_settings), named as the option
         assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), option, value]) == 2
         assert f"{option} must" in capsys.readouterr().err and not (tmp_path / "d").exists()
+
+
+def test_fit_tube_fits_only_the_labels_inside_the_expert_s_costs(tmp_path, monkeypatch):
+    """fit_tube F: every round's fit gets exactly the labels whose planned cost-to-go is at most F × the
+    largest of round 0's (the expert's), all of round 0 among them; the aggregate keeps every label."""
+    import planners.rl.train as train_module
+    from planners.rl.dagger import tube_mask
+
+    np.testing.assert_array_equal(tube_mask([5.0, 10.0, 19.0, 21.0, 3.0], [0, 0, 1, 1, 2], 2.0),
+                                  [True, True, True, False, True])   # ≤ 2 × round 0's largest (10)
+    fitted, fit = [], train_module.fit_policy
+
+    def recording_fit(model, algo, venv, obs, acts, *args, **kwargs):
+        fitted.append(obs.copy())
+        return fit(model, algo, venv, obs, acts, *args, **kwargs)
+
+    monkeypatch.setattr(train_module, "fit_policy", recording_fit)
+    out = tmp_path / "tube"
+    dagger("BODDP-Car-v0", out, rounds=2, episodes_per_round=2, seed=0, env_kwargs={"w_t_over_w_e": 1.0, "horizon": 15},
+           epochs=2, eval_episodes=1, fit_tube=1.0)
+    data = np.load(out / "dataset.npz")
+    rounds = json.loads((out / "rounds.json").read_text())
+    inside = data["expert_J"] <= data["expert_J"][data["round"] == 0].max()
+    assert len(data["round"]) == 90 and 30 < inside.sum() < 90   # every label kept; some outside the tube
+    for r, obs in enumerate(fitted):   # round r fits the inside labels of rounds 0..r, in aggregate order
+        mask = inside & (data["round"] <= r)
+        np.testing.assert_array_equal(obs, data["observations"][mask].astype(np.float64))
+        assert rounds[r]["labels_fitted"] == mask.sum()
+    assert json.loads((out / "config.json").read_text())["fit_tube"] == 1.0

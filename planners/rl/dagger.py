@@ -138,7 +138,7 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 
 
 def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_noise: float = 0.0,
-                   workers: int = 1, gain_weight: float = 0.0) -> None:
+                   workers: int = 1, gain_weight: float = 0.0, fit_tube: float = 0.0) -> None:
     """Raise ValueError naming the first bad DAgger setting (`dagger` and `bo-ddp train dagger` both check
     with it, the CLI before any work)."""
     if rounds < 0:
@@ -153,13 +153,22 @@ def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_no
         raise ValueError(f"workers must be >= 1, got {workers}")
     if not (math.isfinite(gain_weight) and gain_weight >= 0.0):
         raise ValueError(f"gain_weight must be a finite number >= 0, got {gain_weight}")
+    if not (fit_tube == 0.0 or (math.isfinite(fit_tube) and fit_tube >= 1.0)):
+        raise ValueError(f"fit_tube must be 0 (off) or a finite number >= 1, got {fit_tube}")
+
+
+def tube_mask(expert_J: np.ndarray, rounds: np.ndarray, factor: float) -> np.ndarray:
+    """Mask of the labels whose planned cost-to-go is at most `factor` × the largest of round 0's (the
+    expert's own episodes from random starts: with factor >= 1 all of round 0 is inside)."""
+    expert_J = np.asarray(expert_J, dtype=float)
+    return expert_J <= factor * expert_J[np.asarray(rounds) == 0].max()
 
 
 def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
            eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
-           gain_weight: float = 0.0, rollout_noise: float = 0.0) -> dict:
+           gain_weight: float = 0.0, rollout_noise: float = 0.0, fit_tube: float = 0.0) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
@@ -178,6 +187,12 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     only sees the planner's own tube (measured: the quadcopter's DAgger succeeds at 10 % under σ = 0.01,
     the planner's MPC at 80 %, docs/comparison.md).
 
+    fit_tube F >= 1 fits every round only on the labels whose planned cost-to-go is at most F × the largest
+    of round 0's expert episodes (tube_mask; all labels stay in the aggregate): the labels of states an early,
+    poor learner flew far from the planner's tube (measured on the quadcopter's seed 7, whose early rounds
+    diverged: refitting its aggregate without the 8.5 % of labels outside 2× the expert's costs raised its
+    success from 2 to 42 %, experiments/dagger_refit.py). 0: every label.
+
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
     continues after its last finished round, and ends with the result an uninterrupted run gives (the
@@ -190,7 +205,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     from planners.rl.setup import load_hyperparams, make_vec_env
     from planners.rl.train import _build_model, fit_policy
 
-    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight)
+    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube)
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
@@ -211,6 +226,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     if rollout_noise:
         config["rollout_noise"] = float(rollout_noise)
         label_env_kwargs["noise"] = float(rollout_noise)
+    if fit_tube:
+        config["fit_tube"] = float(fit_tube)
     state_jacobian = None
     if gain_weight:
         config["gain_weight"] = float(gain_weight)
@@ -249,19 +266,21 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
             expert_s += ep["expert_s"]
         obs = np.concatenate(data["observations"]).astype(np.float64)
         acts = np.concatenate(data["actions_normalized"])
+        fit = tube_mask(np.concatenate(data["expert_J"]), np.concatenate(data["round"]), fit_tube) if fit_tube \
+            else np.ones(len(obs), bool)
         sobolev = {}
         if gain_weight:
-            sobolev = {"gains": np.concatenate(data["gains_normalized"]), "state_jacobian": state_jacobian,
+            sobolev = {"gains": np.concatenate(data["gains_normalized"])[fit], "state_jacobian": state_jacobian,
                        "gain_weight": float(gain_weight)}
         t0 = time.perf_counter()
-        net, losses = fit_policy(model, algo, venv, obs, acts, epochs, lr, seed + r, **sobolev)
+        net, losses = fit_policy(model, algo, venv, obs[fit], acts[fit], epochs, lr, seed + r, **sobolev)
         fit_s = time.perf_counter() - t0
         model.save(out / "model.zip")
         venv.save(str(out / "vecnormalize.pkl"))
         torch.save(net.state_dict(), out / "policy.pt")
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=eval_episodes, seed=EVAL_SEED_RANDOM, randomize_start=True)
-        rec = {"round": r, "beta": beta ** r, "labels": int(len(obs)), "new_labels": int(sum(len(e["actions"]) for e in episodes)),
+        rec = {"round": r, "beta": beta ** r, "labels": int(len(obs)), "labels_fitted": int(np.sum(fit)), "new_labels": int(sum(len(e["actions"]) for e in episodes)),
                "label_wall_s": label_wall, "expert_cpu_s": expert_s, "fit_s": fit_s, "final_mse": losses[-1],
                "J_fixed": -fixed["return_mean"], "terminal_error_fixed": fixed["terminal_error_mean"],
                "J_random_median": float(np.median(-np.array(rand["returns"]))),
