@@ -206,14 +206,19 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                 f"**{verdict}** over {r['seeds']} seeds — J {100 * r['gap_to_bo_ddp']:+.2f} %, success "
                 f"{100 * r['success_random']:.0f} %")
         if not ok_success:
-            ref = results / "dagger" / f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}" / "reference.json"
-            if ref.exists():
-                e = _json(ref)["terminal_error_random"]
-                text += (f", {100 * (success_min - r['success_random']):.0f} points short; the planner's own terminal "
-                         f"errors from these starts are {min(e):.3f}-{max(e):.3f}, just under the 0.1 threshold, so the "
-                         "criterion asks the learner to end within ~0.01 of where the planner ends (tried: 16 rounds "
-                         "instead of 8; a refit shows success depends strongly on how long the policy is fitted, so "
-                         "more rounds or longer fits come next; the comparison page has the rest)")
+            cell = results / "dagger" / f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+            text += f", {100 * (success_min - r['success_random']):.0f} points short"
+            if (cell / "study.json").exists():   # a seed that never succeeds, apart from the near misses
+                per_seed = _json(cell / "study.json")["success_per_seed"]
+                failed, rest = [x for x in per_seed if x == 0], [x for x in per_seed if x > 0]
+                if failed and rest:
+                    text += (f"; {len(failed)} of the {len(per_seed)} seeds never succeed{'s' if len(failed) == 1 else ''}"
+                             f", the others reach {100 * min(rest):.0f}-{100 * max(rest):.0f} %")
+            if (cell / "reference.json").exists():
+                e = _json(cell / "reference.json")["terminal_error_random"]
+                text += (f"; the planner itself ends {min(e):.3f}-{max(e):.3f} from the target, so the criterion asks "
+                         "the learner to end within ~0.01 of where the planner ends (tried: 16 rounds instead of 8, "
+                         "refits; next: `--fit-tube`; the comparison page has the rest)")
         parts.append(text)
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 
@@ -344,6 +349,33 @@ def dagger_cost(results: Path, cell: str = "quadcopter-199") -> str:
     return (f"A {cell.split('-')[0]} DAgger seed costs ~{wall.mean():.1f} CPU-hours ({len(runs)} "
             f"{'run' if len(runs) == 1 else 'runs'}: {wall.min():.1f}-{wall.max():.1f}; the planner's labels "
             f"{np.sum(expert) / np.sum(wall):.0%} of it, the rest rollouts and fits).\n")
+
+
+SEED7_RUNS = (("the study's run (16 rounds)", "dagger/quadcopter-199/seed_7"),
+              ("the same run raised to 24 rounds", "dagger_raised/quadcopter-199/seed_7"),
+              ("trained again with fit_tube 2 (16 rounds)", "dagger/quadcopter-199-tube2/seed_7"))
+
+
+def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
+    """One DAgger seed trained in other ways (each run directory's rounds.json and final_eval.json, evaluated
+    on the study's starts): rounds, J from the paper's start, success over the random starts, plateau."""
+    import numpy as np
+
+    from planners.rl.stats import plateau
+
+    lines = ["| run | rounds | J from the paper's start | success over the 50 random starts | terminal error, median "
+             "| flat at the end |", "|---|---:|---:|---:|---:|---|"]
+    for name, rel in runs:
+        d = results / rel
+        if not (d / "final_eval.json").exists():
+            lines.append(f"| {name} | not finished | | | | |")
+            continue
+        ev, rounds = _json(d / "final_eval.json"), _json(d / "rounds.json")
+        err = np.asarray(ev["terminal_error_random"])
+        flat = plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"]
+        lines.append(f"| {name} | {rounds[-1]['round']} | {ev['J_fixed']:.6g} | {100 * np.mean(err < tol):.0f} % | "
+                     f"{np.median(err):.3f} | {'yes' if flat else 'no'} |")
+    return "\n".join(lines) + "\n"
 
 
 def learners_vs_planner(results: Path, cell: str) -> str:
@@ -480,6 +512,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "shaping-quad": shaping_quad,
     "dagger-quad-misses": dagger_misses,
     "dagger-quad-cost": dagger_cost,
+    "dagger-quad-seed7": dagger_seed_runs,
     "dagger-refit": lambda r: "\n".join(_md(f) for f in sorted((r / "dagger_refit").glob("*/refit.md"))),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),

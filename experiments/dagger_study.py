@@ -123,7 +123,7 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
         rounds = json.loads((runs_dir / f"seed_{seed}" / "rounds.json").read_text())
         J, labels = [rec["J_fixed"] for rec in rounds], [rec["labels"] for rec in rounds]
         color = f"C{i % 10}"
-        axes[0].plot(labels, J, "o-", ms=3, alpha=0.7, color=color)
+        axes[0].plot(labels, J, "o-", ms=3, alpha=0.7, color=color, label=f"seed {seed}")
         axes[1].plot([rec["expert_cpu_s"] for rec in rounds], J, "o-", ms=3, alpha=0.7, color=color)
         axes[2].plot(labels, [100 * rec["success_random"] for rec in rounds], "o-", ms=3, alpha=0.7, color=color)
         axes[2].plot(labels[-1], 100 * s["success_per_seed"][i], "*", ms=11, color=color)
@@ -132,14 +132,15 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
         ax.set_yscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel("J from the paper's start")
-        ax.legend(fontsize=8)
+    axes[0].legend(fontsize=7, ncol=2, loc="upper right")   # the seeds, and J* (J ends low: the corner is free)
+    axes[1].legend(fontsize=8)
     axes[2].axhline(100 * s["planner_success_random"], color="k", ls="--", lw=1, label="BO-DDP")
     axes[2].plot([], [], "k*", ms=9, label=f"final policy, {N_RANDOM} evaluation starts")
     axes[2].set_xlabel("planner labels (aggregate size)")
     axes[2].set_ylabel("success (terminal error < 0.1) [%]")
     axes[2].set_title("lines: each round's own few random starts", fontsize=9)
     axes[2].set_ylim(-5, 105)
-    axes[2].legend(fontsize=8, loc="lower right")
+    axes[2].legend(fontsize=8, loc="upper left")   # lower right is where a seed that never succeeds ends
     for ax in axes:
         ax.locator_params(axis="x", nbins=6)   # label counts of five digits would run together
     fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}: each colour one training seed")

@@ -178,3 +178,37 @@ def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_be
     assert "dagger (2 seeds): J 19 below the plan's open-loop 50, feedback 30, mpc 20;" in lines[0]
     assert lines[1] == "- No learner's mean J is below any BO-DDP mode's on: nominal."
     assert lines[2] == "- Below the MPC's J: dagger (noise)."
+
+
+def test_the_seed_runs_table_reads_each_run_and_marks_the_unfinished(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_seed_runs
+
+    run = tmp_path / "a" / "seed_7"
+    run.mkdir(parents=True)
+    (run / "final_eval.json").write_text(json.dumps({"J_fixed": 1818.6, "terminal_error_random": [0.05, 0.3, 0.2, 0.09]}))
+    (run / "rounds.json").write_text(json.dumps([{"round": r, "labels": 1000 * (r + 1), "J_fixed": j}
+                                                 for r, j in enumerate([9e3, 5e3, 3e3, 2e3, 1700.0, 1818.6])]))
+    rows = dagger_seed_runs(tmp_path, (("one", "a/seed_7"), ("two", "b/seed_7"))).splitlines()[2:]
+    # 2 of 4 starts below 0.1; the tail (the last 20 % of 6000 labels: rounds 4-5) spreads 6.5 %: not flat
+    assert rows == ["| one | 5 | 1818.6 | 50 % | 0.145 | no |", "| two | not finished | | | | |"]
+
+
+def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_succeeds(tmp_path):
+    import json
+
+    from experiments.blocks import _dagger_targets
+
+    rows = [{"system": "car", "ratio": 1.0, "contender": "dagger", "gap_to_bo_ddp": 0.005, "success_random": 1.0,
+             "seeds": 10},
+            {"system": "quadcopter", "ratio": 199.0, "contender": "dagger", "gap_to_bo_ddp": 0.001,
+             "success_random": 0.84, "seeds": 3}]
+    cell = tmp_path / "dagger" / "quadcopter-199"
+    cell.mkdir(parents=True)
+    (cell / "study.json").write_text(json.dumps({"success_per_seed": [0.9, 0.0, 0.82]}))
+    (cell / "reference.json").write_text(json.dumps({"terminal_error_random": [0.08, 0.095]}))
+    text = _dagger_targets(rows, tmp_path)
+    assert "car at 1 (J within 2 %, success ≥ 98 %): **met** over 10 seeds" in text
+    assert "**missed** over 3 seeds — J +0.10 %, success 84 %, 11 points short" in text
+    assert "1 of the 3 seeds never succeeds, the others reach 82-90 %" in text and "0.080-0.095" in text
