@@ -231,6 +231,13 @@ def write(rows: list[dict], args) -> None:
         lines += ["", "Finished runs left out (trained in an earlier session: weights gone and no cached "
                   f"off-nominal evaluation, {OFF_NOMINAL}): " + ", ".join(f"{n} {k}" for n, k in skipped.items()) + "."]
     (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
+    plot(rows, args.system, args.ratio, args.tol, out / "rl_robustness.png")
+    print("\n".join(lines))
+
+
+def plot(rows: list[dict], system: str, ratio: float, tol: float, path: Path) -> None:
+    """Mean J and terminal error per plant and contender (log scales), the contenders' legend above the
+    panels (inside one it would cover bars)."""
     from planners.plotting import pyplot, save_figure
 
     plt = pyplot()
@@ -249,11 +256,11 @@ def write(rows: list[dict], args) -> None:
         ax.set_yscale("log")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, axis="y")
-    axes[1].axhline(args.tol, color="k", ls="--", lw=1, label=f"success tolerance {args.tol:g}")
-    axes[0].legend(fontsize=8)
-    fig.suptitle(f"{args.system}, w_t/w_e = {args.ratio:g}: planned vs learned policies off the nominal plant")
-    save_figure(fig, out / "rl_robustness.png")
-    print("\n".join(lines))
+    axes[1].axhline(tol, color="k", ls="--", lw=1)
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=3, fontsize=8, frameon=False)
+    axes[1].set_title(f"dashed: the success tolerance {tol:g}", fontsize=9)
+    fig.suptitle(f"{system}, w_t/w_e = {ratio:g}: planned vs learned policies off the nominal plant")
+    save_figure(fig, path)
 
 
 def main(argv=None) -> list[dict]:
@@ -272,7 +279,13 @@ def main(argv=None) -> list[dict]:
                         help="evaluate the comparison sweep's finished learners from this directory (no training)")
     parser.add_argument("--dagger-runs", type=Path, default=None,
                         help="with --runs: DAgger runs of experiments/dagger_study.py where the sweep has none")
+    parser.add_argument("--replot", action="store_true",
+                        help="redraw rl_robustness.png from the out directory's rl_robustness.json (nothing evaluated)")
     args = parser.parse_args(argv)
+    if args.replot:
+        rows = json.loads((args.out / "rl_robustness.json").read_text())
+        plot(rows, args.system, args.ratio, args.tol, args.out / "rl_robustness.png")
+        return rows
     if args.dagger_runs is not None and args.runs is None:
         parser.error("--dagger-runs needs --runs")
     if math.isnan(args.ratio) or args.ratio < 0:

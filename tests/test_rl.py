@@ -452,6 +452,9 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     saved = json.loads((tmp_path / "rl_robustness.json").read_text())
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
+    (tmp_path / "rl_robustness.png").unlink()   # --replot redraws the figure from the JSON alone
+    assert rl_robustness.main(["--replot", "--out", str(tmp_path)]) == saved
+    assert (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     mismatch = [kw["plant"] for _, kw in rl_robustness.plants(False, "quadcopter") if "plant" in kw]
     assert {"mass": 0.468 * 1.05} in mismatch and not any("plant" in kw for _, kw in rl_robustness.plants(False, "car"))
     assert all(r["inference_ms_per_step"] > 0 for r in rows)
