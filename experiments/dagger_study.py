@@ -140,10 +140,12 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
     axes[2].set_ylabel("success (terminal error < 0.1) [%]")
     axes[2].set_title("lines: each round's own few random starts", fontsize=9)
     axes[2].set_ylim(-5, 105)
-    axes[2].legend(fontsize=8, loc="upper left")   # lower right is where a seed that never succeeds ends
+    axes[2].legend(fontsize=8, loc="best")   # not a fixed corner: lower right is where a seed that never succeeds ends
     for ax in axes:
         ax.locator_params(axis="x", nbins=6)   # label counts of five digits would run together
-    fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}: each colour one training seed")
+    extra = "".join(f", {k} {settings[k]:g}" for k in ("rounds", "fit_tube", "rollout_noise", "gain_weight")
+                    if k in settings)   # what distinguishes a variant's figure from the cell's
+    fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}{extra}: each colour one training seed")
     save_figure(fig, out / "rounds.png")
 
 
