@@ -231,13 +231,13 @@ def write(rows: list[dict], args) -> None:
         lines += ["", "Finished runs left out (trained in an earlier session: weights gone and no cached "
                   f"off-nominal evaluation, {OFF_NOMINAL}): " + ", ".join(f"{n} {k}" for n, k in skipped.items()) + "."]
     (out / "rl_robustness.md").write_text("\n".join(lines) + "\n")
-    plot(rows, args.system, args.ratio, args.tol, out / "rl_robustness.png")
+    plot(rows, args.tol, out / "rl_robustness.png")
     print("\n".join(lines))
 
 
-def plot(rows: list[dict], system: str, ratio: float, tol: float, path: Path) -> None:
-    """Mean J and terminal error per plant and contender (log scales), the contenders' legend above the
-    panels (inside one it would cover bars)."""
+def plot(rows: list[dict], tol: float, path: Path) -> None:
+    """Mean J and terminal error per plant and contender (log scales; the cell named from the rows), the
+    contenders' legend above the panels (inside one it would cover bars)."""
     from planners.plotting import pyplot, save_figure
 
     plt = pyplot()
@@ -259,7 +259,7 @@ def plot(rows: list[dict], system: str, ratio: float, tol: float, path: Path) ->
     axes[1].axhline(tol, color="k", ls="--", lw=1)
     axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=3, fontsize=8, frameon=False)
     axes[1].set_title(f"dashed: the success tolerance {tol:g}", fontsize=9)
-    fig.suptitle(f"{system}, w_t/w_e = {ratio:g}: planned vs learned policies off the nominal plant")
+    fig.suptitle(f"{rows[0]['system']}, w_t/w_e = {rows[0]['ratio']:g}: planned vs learned policies off the nominal plant")
     save_figure(fig, path)
 
 
@@ -280,11 +280,11 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--dagger-runs", type=Path, default=None,
                         help="with --runs: DAgger runs of experiments/dagger_study.py where the sweep has none")
     parser.add_argument("--replot", action="store_true",
-                        help="redraw rl_robustness.png from the out directory's rl_robustness.json (nothing evaluated)")
+                        help="redraw rl_robustness.png from --out's rl_robustness.json (nothing evaluated; its rows name the cell)")
     args = parser.parse_args(argv)
     if args.replot:
         rows = json.loads((args.out / "rl_robustness.json").read_text())
-        plot(rows, args.system, args.ratio, args.tol, args.out / "rl_robustness.png")
+        plot(rows, args.tol, args.out / "rl_robustness.png")
         return rows
     if args.dagger_runs is not None and args.runs is None:
         parser.error("--dagger-runs needs --runs")
