@@ -29,6 +29,17 @@ SETTINGS = {"rounds": 8, "episodes_per_round": 20, "initial_episodes": 50, "epoc
 # starts 40 % after round 8, 70 % after 9, 95 % after 10, 100 % after 11), so its study runs 16
 ROUNDS = {"car": 8, "quadcopter": 16}
 EVAL_RANDOM, N_RANDOM, EVAL_FIXED = 60_000, 50, 50_000
+# The study's variants (each a dagger() option; 0 = off) and the suffix of their directory, in this order
+VARIANTS = {"gain_weight": "gains", "rollout_noise": "noise", "fit_tube": "tube"}
+
+
+def cell_dir(out: Path, system: str, ratio: float, settings: dict) -> Path:
+    """The study's directory for a cell and settings: out/<system>-<ratio>, suffixed by each variant option
+    that settings turn on (e.g. results/dagger/quadcopter-199-tube2 for fit_tube 2), so that runs of other
+    settings are never pooled in one study (experiments/rl_vs_ddp.py adopts seeds from the same path)."""
+    name = f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+    return Path(out) / (name + "".join(f"-{suffix}{settings[k]:g}" for k, suffix in VARIANTS.items()
+                                       if settings.get(k)))
 
 
 def reference(env_id: str, ratio: float, out: Path) -> dict:
@@ -203,10 +214,7 @@ def main(argv=None) -> dict:
         settings["rollout_noise"] = args.rollout_noise
     if args.fit_tube:
         settings["fit_tube"] = args.fit_tube
-    out = args.out / (f"{args.system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
-                      + (f"-gains{args.gain_weight:g}" if args.gain_weight else "")
-                      + (f"-noise{args.rollout_noise:g}" if args.rollout_noise else "")
-                      + (f"-tube{args.fit_tube:g}" if args.fit_tube else ""))
+    out = cell_dir(args.out, args.system, ratio, settings)
     runs, blocked = {}, []
     if args.only is not None and max(args.only) >= args.seeds:
         parser.error(f"--only {','.join(map(str, args.only))}: seeds must be below --seeds {args.seeds}")

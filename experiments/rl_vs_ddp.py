@@ -50,6 +50,10 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-s
 # DAgger's CPU-hours per run: the mean of the headline cells' finished runs (train_cpu_s; car 1: 10 runs,
 # 0.12-0.34; quadcopter 199: 4 runs of 16 rounds with the closed-loop warm-started labels, 1.3-2.4)
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9}
+# The DAgger variant options (experiments/dagger_study.py's VARIANTS, e.g. {"fit_tube": 2.0}) a cell's DAgger
+# runs use on top of the study's settings; every seed of the cell with the same ones, its study seeds adopted
+# from that variant's directory. Empty: the study's plain settings in every cell
+DAGGER_VARIANT: dict[tuple[str, float], dict] = {}
 
 
 def _ratio_name(r: float) -> str:
@@ -143,6 +147,11 @@ def run_one(job: dict) -> dict:
         print(f"{out}: trained with other settings than the YAML's now ({stale}); not counted and not touched "
               "(move the directory aside to train it again)", flush=True)
         return {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "stale": stale}
+    if _adopted_elsewhere(job):   # adopted from a study seed of other settings than the cell's now
+        print(f"{out}: adopted from {json.loads((out / 'eval.json').read_text())['train']['adopted_from']}, "
+              "not the DAgger study seed of the cell's settings now: adopted or trained again", flush=True)
+        (out / "eval.json").unlink()
+        (out / "off_nominal.json").unlink(missing_ok=True)
     if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run
         done = json.loads((out / "eval.json").read_text())
         if done.get("budget") == budget:
@@ -262,9 +271,21 @@ def _dagger_settings(job: dict) -> dict:
     """The DAgger settings of a sweep job: experiments/dagger_study.py's for the cell (tiny ones with quick)."""
     from experiments.dagger_study import ROUNDS, SETTINGS
 
+    variant = DAGGER_VARIANT.get((job["system"], job["ratio"]), {})
     if job.get("quick"):
-        return {"rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32]}
-    return dict(SETTINGS, rounds=ROUNDS[job["system"]])
+        return {"rounds": 1, "episodes_per_round": 2, "initial_episodes": 2, "epochs": 3, "net_arch": [32, 32],
+                **variant}
+    return dict(SETTINGS, rounds=ROUNDS[job["system"]], **variant)
+
+
+def _dagger_mismatch(job: dict, config: dict) -> list[str]:
+    """How a DAgger run's config.json differs from the settings this sweep trains the job's cell with
+    (_dagger_settings; a variant option the run has and the cell does not counts too): empty when the same."""
+    from experiments.dagger_study import VARIANTS
+
+    want = _dagger_settings(job)
+    return [f"{k} {config.get(k)!r} (now {want.get(k)!r})" for k in dict.fromkeys([*want, *VARIANTS])
+            if config.get(k) != want.get(k)]
 
 
 def _from_dagger_study(job: dict) -> dict | None:
@@ -281,15 +302,14 @@ def _from_dagger_study(job: dict) -> dict | None:
     study = job.get("dagger_study")
     if study is None:
         return None
-    src = Path(study) / f"{job['system']}-{_ratio_name(job['ratio'])}" / f"seed_{job['seed']}"
+    src = _study_seed(job)
     paths = {k: src / f"{k}.json" for k in ("config", "result", "final_eval")}
     if not all(p.exists() for p in paths.values()):
         return None
     config, ev = json.loads(paths["config"].read_text()), json.loads(paths["final_eval"].read_text())
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
-    same = all(config.get(k) == v for k, v in _dagger_settings(job).items()) and config.get("seed") == job["seed"] \
+    same = not _dagger_mismatch(job, config) and config.get("seed") == job["seed"] \
         and all(config["env_kwargs"].get(k) == v for k, v in env_kwargs.items()) \
-        and not any(k in config for k in ("gain_weight", "rollout_noise")) \
         and (dagger_study.EVAL_FIXED, dagger_study.EVAL_RANDOM) == (EVAL_SEED_FIXED, EVAL_SEED_RANDOM) \
         and len(ev.get("J_random", [])) == job["budgets"]["eval"]
     if not same:
@@ -308,6 +328,14 @@ def _from_dagger_study(job: dict) -> dict | None:
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     _off_nominal(job, src)
     return record
+
+
+def _study_seed(job: dict) -> Path:
+    """Where the DAgger study keeps the job's seed for the cell's settings (experiments/dagger_study.py's
+    cell_dir under job["dagger_study"])."""
+    from experiments.dagger_study import cell_dir
+
+    return cell_dir(job["dagger_study"], job["system"], job["ratio"], _dagger_settings(job)) / f"seed_{job['seed']}"
 
 
 def _off_nominal(job: dict, out: Path) -> bool:
@@ -371,6 +399,8 @@ def stale_settings(job: dict) -> str | None:
     ones), so the sweep neither counts nor touches it. PPO/SAC/TD3 (SB3 and sbx) and BC-seeded SAC."""
     name = job["contender"]
     cfg = Path(job["dir"]) / "config.json"
+    if name == "dagger" and cfg.exists():   # trained by the sweep itself
+        return ", ".join(_dagger_mismatch(job, json.loads(cfg.read_text()))) or None
     if not (name in RL or name == "bc-sac") or not cfg.exists():
         return None
     from planners.rl.setup import load_hyperparams
@@ -394,10 +424,24 @@ def _evaluated(job: dict) -> dict | None:
     """The job's eval.json when its run has been evaluated at the job's budget with the settings it would be
     trained with now (stale_settings), else None."""
     path = Path(job["dir"]) / "eval.json"
-    if not path.exists() or stale_settings(job):
+    if not path.exists() or stale_settings(job) or _adopted_elsewhere(job):
         return None
     done = json.loads(path.read_text())
     return done if done.get("budget") == job["budgets"].get(job["contender"]) else None
+
+
+def _adopted_elsewhere(job: dict) -> bool:
+    """Whether the job's eval.json was adopted from a DAgger study seed (_from_dagger_study) that is not the
+    one the cell's settings adopt now (another variant's directory, or a source trained with other settings
+    than the cell's now): such a record holds no run of its own, so the sweep adopts or trains again."""
+    path = Path(job["dir"]) / "eval.json"
+    src = json.loads(path.read_text())["train"].get("adopted_from") if path.exists() else None
+    if src is None:
+        return False
+    if job.get("dagger_study") is not None and Path(src) != _study_seed(job):
+        return True
+    cfg = Path(src) / "config.json"
+    return cfg.exists() and bool(_dagger_mismatch(job, json.loads(cfg.read_text())))
 
 
 def _done(job: dict) -> bool:

@@ -364,7 +364,7 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     assert rl_vs_ddp._done({**jobs[0], "raise_budget": 4.0})   # nothing left to run for it
 
 
-def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path):
+def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path, monkeypatch):
     import shutil
 
     from experiments import rl_vs_ddp
@@ -401,6 +401,30 @@ def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_aga
     rl_vs_ddp.main(base + ["--out", str(tmp_path / "other"), "--dagger-study", str(tmp_path / "study")])
     other = tmp_path / "other" / "car" / "1" / "dagger" / "seed_0"
     assert (other / "model.zip").exists() and "adopted_from" not in json.loads((other / "eval.json").read_text())["train"]
+    (study / "config.json").write_text(json.dumps(config))
+    # a cell with a DAgger variant adopts from the variant's directory (dagger_study.cell_dir) and nowhere else:
+    # the plain seed adopted above is dropped, the variant's seed taken; a variant seed with the plain settings
+    # is not adopted, nor is the sweep's own run of the plain settings counted (stale)
+    swept = ["--out", str(tmp_path / "swept"), "--dagger-study", str(tmp_path / "study")]
+    monkeypatch.setattr(rl_vs_ddp, "DAGGER_VARIANT", {("car", 1.0): {"fit_tube": 2.0}})
+    (job,) = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["dagger"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path / "swept", ratios=None, dagger_study=tmp_path / "study"))
+    assert rl_vs_ddp._adopted_elsewhere(job) and not rl_vs_ddp._done(job)
+    tube = tmp_path / "study" / "car-1-tube2" / "seed_0"
+    shutil.copytree(study, tube)
+    assert rl_vs_ddp._from_dagger_study(job) is None   # its config says fit_tube off
+    (tube / "config.json").write_text(json.dumps(config | {"fit_tube": 2.0}))
+    (tube / "final_eval.json").write_text(json.dumps(ev | {"J_fixed": 10.5}))
+    rows = rl_vs_ddp.main(base + swept)
+    rec = json.loads((run / "eval.json").read_text())
+    assert rec["train"]["adopted_from"] == str(tube) and rec["fixed_start"]["return_mean"] == -10.5
+    assert rl_vs_ddp._done(job) and [r["J_fixed_iqm"] for r in rows if r["contender"] == "dagger"] == [10.5]
+    own_job = {**job, "dir": str(own)}
+    assert rl_vs_ddp.stale_settings(own_job) == "fit_tube None (now 2.0)" and not rl_vs_ddp._done(own_job)
+    monkeypatch.setattr(rl_vs_ddp, "DAGGER_VARIANT", {})   # and a plain cell does not adopt a variant's run
+    (study / "config.json").write_text(json.dumps(config | {"fit_tube": 2.0}))
+    assert rl_vs_ddp._from_dagger_study(job) is None and rl_vs_ddp._adopted_elsewhere(job)
 
 
 def test_the_sweep_reports_whether_each_learning_curve_is_flat_at_its_end(tmp_path):
