@@ -73,22 +73,20 @@ def refit(run_dir: Path, out: Path, variant: dict, seed: int = 0) -> dict:
     fit's record (epochs, seconds, final loss)."""
     import torch
 
-    from planners.rl.dagger import tube_mask
-    from planners.rl.setup import load_hyperparams, make_vec_env
-    from planners.rl.train import _build_model, algo_class, fit_policy
+    from planners.rl.dagger import new_learner, tube_mask
+    from planners.rl.setup import make_vec_env
+    from planners.rl.train import algo_class, fit_policy
 
     config = json.loads((run_dir / "config.json").read_text())
-    algo, env_id = config["policy_algo"], config["env_id"]
+    algo = config["policy_algo"]
     data = np.load(run_dir / "dataset.npz")
     torch.manual_seed(seed)
     torch.set_num_threads(1)
-    venv = make_vec_env(env_id, config["env_kwargs"], 1, seed, training=True)
     if variant["init"] == "final":
+        venv = make_vec_env(config["env_id"], config["env_kwargs"], 1, seed, training=True)
         model = algo_class(algo).load(run_dir / "model.zip", env=venv, device="cpu")
     else:
-        hp, _ = load_hyperparams(env_id, algo)
-        hp["policy_kwargs"] = {"net_arch": config["net_arch"]}
-        model = _build_model(algo, venv, hp, seed, None)
+        venv, model, _ = new_learner(config["env_id"], algo, config["env_kwargs"], config["net_arch"], seed)
     keep = recent_rounds(data["round"], variant["recent"]) if variant.get("recent") else np.ones(len(data["round"]), bool)
     if variant.get("tube"):
         keep &= tube_mask(data["expert_J"], data["round"], variant["tube"])

@@ -164,6 +164,20 @@ def tube_mask(expert_J: np.ndarray, rounds: np.ndarray, factor: float) -> np.nda
     return expert_J <= factor * expert_J[np.asarray(rounds) == 0].max()
 
 
+def new_learner(env_id: str, algo: str, env_kwargs: dict, net_arch: list | None, seed: int):
+    """A fresh DAgger learner: `algo`'s YAML settings (planners/rl/hyperparams) with `net_arch` (None: the
+    YAML's) on a one-env training VecEnv of `env_kwargs` (the merged ones dagger() records in config.json).
+    Returns (venv, model, hyperparameters)."""
+    from planners.rl.setup import load_hyperparams, make_vec_env
+    from planners.rl.train import _build_model
+
+    hp, _ = load_hyperparams(env_id, algo)
+    if net_arch is not None:
+        hp["policy_kwargs"] = {"net_arch": net_arch}
+    venv = make_vec_env(env_id, env_kwargs, 1, seed, training=True)
+    return venv, _build_model(algo, venv, hp, seed, None), hp
+
+
 def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: int = 20, seed: int = 0,
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
@@ -202,22 +216,19 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     import torch
 
     from planners.rl.evaluate import evaluate_run
-    from planners.rl.setup import load_hyperparams, make_vec_env
-    from planners.rl.train import _build_model, fit_policy
+    from planners.rl.setup import load_hyperparams
+    from planners.rl.train import fit_policy
 
     check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube)
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    hp, env_cfg = load_hyperparams(env_id, algo)
-    if net_arch is not None:
-        hp["policy_kwargs"] = {"net_arch": net_arch}
+    _, env_cfg = load_hyperparams(env_id, algo)
     kwargs = {**env_cfg, **(env_kwargs or {})}
     kwargs.pop("reward_shaping", None)
     env_kwargs_eval = {k: v for k, v in kwargs.items() if k != "randomize_start"}
-    venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
-    model = _build_model(algo, venv, hp, seed, None)
+    venv, model, hp = new_learner(env_id, algo, kwargs, net_arch, seed)
     config = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
