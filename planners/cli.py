@@ -342,10 +342,15 @@ def _train(args) -> int:
         res = behaviour_cloning(args.env, args.demos, args.out, algo=args.bc_policy, seed=args.seed,
                                 env_kwargs=env_kwargs, epochs=args.epochs)
     else:
-        res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
-                    init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
-                    tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
-                    hyperparams=_parse_kwargs(args.hyperparam) or None)
+        from planners.rl.train import DemosMismatch
+
+        try:
+            res = train(args.algo, args.env, args.out, args.timesteps, seed=args.seed, env_kwargs=env_kwargs,
+                        init_from=args.init_from, demos=args.demos, progress_bar=not args.no_progress,
+                        tensorboard=args.tensorboard, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
+                        hyperparams=_parse_kwargs(args.hyperparam) or None)
+        except DemosMismatch as e:
+            return _usage_error(f"--demos: {e}")
     ev = evaluate_run(args.out, episodes=5)
     print(f"{args.algo} on {args.env}: {res.get('timesteps', 0)} env steps in {time.perf_counter() - t0:.1f} s -> {args.out}")
     print(f"  evaluation (5 episodes, fixed start): return {ev['return_mean']:.5g} ± {ev['return_std']:.2g}, "

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 
@@ -70,7 +71,9 @@ def collect_demonstrations(env, policy, n_episodes: int, seed: int, path: str | 
                            options: dict | None = None, show_progress: bool = False) -> dict:
     """Roll out `n_episodes` (seeds seed, seed+1, …) and return (and save as .npz) observations,
     next_observations, physical actions and actions_normalized (the [-1, 1] box of NormalizedAction),
-    rewards, episode_starts, terminals and returns: what behaviour cloning and buffer seeding read."""
+    rewards, episode_starts, terminals and returns: what behaviour cloning and buffer seeding read; and
+    env_signature, the env's reward_signature() as JSON (what its rewards and transitions depend on: an
+    off-policy learner seeded with the file checks it against its own env)."""
     obs, nxt, acts, acts_n, rews, starts, terms, rets = [], [], [], [], [], [], [], []
     inner = env.unwrapped
     low, high = inner._low, inner._high
@@ -94,6 +97,8 @@ def collect_demonstrations(env, policy, n_episodes: int, seed: int, path: str | 
             "next_observations": np.concatenate(nxt).astype(np.float32), "actions": np.concatenate(acts),
             "actions_normalized": np.concatenate(acts_n).astype(np.float32), "rewards": np.concatenate(rews),
             "episode_starts": np.concatenate(starts), "terminals": np.concatenate(terms), "returns": np.array(rets)}
+    if hasattr(inner, "reward_signature"):
+        data["env_signature"] = np.array(json.dumps(inner.reward_signature()))
     if path is not None:
         np.savez_compressed(path, **data)
     return data

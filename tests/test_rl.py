@@ -2,6 +2,8 @@
 Nothing here asserts RL performance."""
 import json
 import math
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -195,6 +197,44 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
         train("sac", "BODDP-Car-v0", tmp_path / "mixed2", 64, init_from=tmp_path / "bc", **kw)
 
 
+def test_demonstrations_seed_a_replay_buffer_only_from_the_learners_env(tmp_path, capsys):
+    """The rewards an off-policy learner's buffer is seeded with must be those of its own env: demonstrations
+    of another ratio or reward shaping are refused (naming the field, before anything is trained), other
+    dynamics (a noisy plant) or a file without a signature are warned about."""
+    import gymnasium as gym
+
+    from planners import BODDPPolicy, collect_demonstrations
+    from planners.rl.setup import make_vec_env
+    from planners.rl.train import DemosMismatch, check_demos_env, train
+
+    env = gym.make("BODDP-Car-v0", horizon=10)
+    demos = tmp_path / "d.npz"
+    collect_demonstrations(env, BODDPPolicy(env), 1, 0, path=str(demos))
+    data = np.load(demos)
+    assert json.loads(str(data["env_signature"])) == json.loads(json.dumps(env.unwrapped.reward_signature()))
+    same = make_vec_env("BODDP-Car-v0", {"horizon": 10}, 2, 0, training=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_demos_env(demos, data, same)   # the env they were recorded in: silent
+    for kwargs, named in (({"w_t_over_w_e": 3.0}, "w_t 1.0 (this learner's env: 3.0)"),
+                          ({"reward_shaping": "potential"}, "reward_shaping None (this learner's env: 'potential')"),
+                          ({"horizon": 12}, "horizon 10 (this learner's env: 12)")):
+        with pytest.raises(DemosMismatch, match=re.escape(named)):
+            check_demos_env(demos, data, make_vec_env("BODDP-Car-v0", {"horizon": 10} | kwargs, 1, 0, training=True))
+    with pytest.warns(UserWarning, match=r"other dynamics.*noise"):
+        check_demos_env(demos, data, make_vec_env("BODDP-Car-v0", {"horizon": 10, "noise": 0.01}, 1, 0, training=True))
+    np.savez(tmp_path / "old.npz", **{k: data[k] for k in data.files if k != "env_signature"})
+    with pytest.warns(UserWarning, match="records no env_signature"):
+        check_demos_env(tmp_path / "old.npz", np.load(tmp_path / "old.npz"), same)
+    # train() refuses before training (no model, no result), and the CLI says so as a usage error
+    with pytest.raises(DemosMismatch, match="w_t 1.0"):
+        train("sac", "BODDP-Car-v0", tmp_path / "sac", 64, env_kwargs={"horizon": 10, "w_t_over_w_e": 3.0}, demos=demos)
+    assert not (tmp_path / "sac" / "result.json").exists() and not (tmp_path / "sac" / "config.json").exists()
+    assert main(["train", "sac", "--env", "BODDP-Car-v0", "--env-kwarg", "horizon=10", "--wt-we", "3", "--demos",
+                 str(demos), "--timesteps", "64", "--out", str(tmp_path / "cli")]) == 2
+    assert "--demos: the demonstrations" in capsys.readouterr().err
+
+
 def test_compare_quick_writes_artefacts_and_restarts(tmp_path):
     from experiments import rl_vs_ddp
 
@@ -280,7 +320,8 @@ def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_
 
     committed = ROOT / "results" / "compare"
     for d in sorted(committed.glob("*/*/*/seed_*")):   # the committed sweep: all of today's settings
-        job = {"contender": d.parent.name, "dir": str(d), "env_id": rl_vs_ddp.SYSTEMS[d.parents[2].name][0]}
+        job = {"contender": d.parent.name, "dir": str(d), "env_id": rl_vs_ddp.SYSTEMS[d.parents[2].name][0],
+               "system": d.parents[2].name, "ratio": rl_vs_ddp.parse_ratio(d.parents[1].name)}
         assert rl_vs_ddp.stale_settings(job) is None, d
     run = tmp_path / "car" / "1" / "ppo" / "seed_1"
     shutil.copytree(committed / "car" / "1" / "ppo" / "seed_1", run)

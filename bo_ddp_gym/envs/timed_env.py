@@ -1,6 +1,7 @@
 """A Gymnasium environment whose action is [u..., τ]: one step is one interval of the paper's eq. (8)."""
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -50,6 +51,24 @@ class TaskEnvConfig:
         self.layouts = Layouts(task, num_envs) if self.randomize_obstacles else None
         self.render_mode = render_mode
         self._low, self._high, self._slack = batch.action_box(task)
+
+    def reward_signature(self) -> dict:
+        """What this env's rewards and transitions depend on besides the state and action, as JSON-able data:
+        the system (model class and parameters, the simulated plant's changes), the costs of eq. (9) (w_e,
+        w_t, w_f, u_ref, horizon N), the step box (τ_max, τ_min of rule 11), reward shaping, process noise and
+        the integrator. Recorded with demonstrations (planners.rollouts.collect_demonstrations) so that a
+        learner whose replay buffer they seed can check that their rewards are those of its own env."""
+        def plain(v):
+            v = np.asarray(v, dtype=float)
+            return v.tolist() if v.ndim else float(v)
+
+        t = self.task
+        params = dataclasses.asdict(self.model.params)   # a model's constants are a dataclass (models/base.py)
+        return {"model": type(self.model).__name__, "params": {k: plain(v) for k, v in sorted(params.items())},
+                "plant": {k: plain(v) for k, v in sorted(self.plant.items())}, "w_e": float(t.w_e),
+                "w_t": float(t.w_t), "w_f": float(t.w_f), "u_ref": plain(t.u_ref), "horizon": int(t.horizon),
+                "tau_max": float(t.tau_max), "tau_min": float(t.tau_min), "reward_shaping": self.reward_shaping,
+                "noise": plain(self.noise), "integrator": self.integrator, "order": int(self.order)}
 
     @property
     def planner_flow(self) -> TaylorFlow:

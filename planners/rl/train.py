@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +179,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     n_envs = int(hp.get("n_envs", 1))
     normalize = hp.get("normalize")
     venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
+    if demos is not None and algo != "ppo":   # before anything is trained or saved
+        check_demos_env(Path(demos), np.load(demos), venv)
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     state_file = out / RESUME / "state.json"
@@ -305,8 +308,43 @@ def _action_path(key: str) -> bool:
     return "value_net" not in key and not key.startswith("vf_features_extractor")
 
 
+# The fields of an env's reward_signature() that define its rewards (a mismatch is an error) and those that
+# define only its transitions (a warning: e.g. clean demonstrations seeding a learner on a noisy plant)
+REWARD_FIELDS = ("model", "w_e", "w_t", "w_f", "u_ref", "horizon", "tau_max", "tau_min", "reward_shaping")
+TRANSITION_FIELDS = ("params", "plant", "noise", "integrator", "order")
+
+
+class DemosMismatch(ValueError):
+    """Demonstrations whose rewards are not those of the env of the learner they would seed."""
+
+
+def check_demos_env(demos: Path, data, venv) -> None:
+    """Raise DemosMismatch (a ValueError) when the demonstrations' rewards are not those of the learner's env (another ratio,
+    reward shaping, horizon …: the file's env_signature against venv's reward_signature(), naming each
+    field); warn when only their dynamics differ, or when the file carries no signature to check."""
+    if "env_signature" not in data.files:
+        warnings.warn(f"{demos} records no env_signature (made before 2026-12-21 or by another tool): its rewards "
+                      "cannot be checked against this learner's env", stacklevel=3)
+        return
+    theirs = json.loads(str(data["env_signature"]))
+    ours = venv.env_method("reward_signature", indices=[0])[0]
+    ours = json.loads(json.dumps(ours))   # the same JSON round trip as the file's (tuples → lists)
+
+    def differ(fields):
+        return [f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
+                if theirs.get(k) != ours.get(k)]
+    if differ(REWARD_FIELDS):
+        raise DemosMismatch(f"the demonstrations {demos} were recorded in an env with other rewards than this "
+                            f"learner's: {'; '.join(differ(REWARD_FIELDS))}; record them in the learner's env (its "
+                            "YAML env settings and w_t/w_e; bo-ddp demos --env-kwarg KEY=VALUE)")
+    if differ(TRANSITION_FIELDS):
+        warnings.warn(f"the demonstrations {demos} come from other dynamics than this learner's env: "
+                      f"{'; '.join(differ(TRANSITION_FIELDS))}", stacklevel=3)
+
+
 def _seed_replay_buffer(model, demos: Path) -> None:
-    """Add demonstration transitions (in the agent's normalized action space) to an off-policy buffer."""
+    """Add demonstration transitions (in the agent's normalized action space) to an off-policy buffer (train()
+    has checked that they come from the learner's env: check_demos_env)."""
     data = np.load(demos)
     obs, nxt, acts, rews, dones = (data["observations"], data["next_observations"], data["actions_normalized"],
                                    data["rewards"], data["terminals"])
