@@ -190,6 +190,16 @@ def _cell_row(rows: list[dict], system: str, ratio: float, contender: str) -> di
     return next((r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, contender)), None)
 
 
+def _adopted_study(results: Path, system: str, ratio: float) -> Path:
+    """The DAgger study directory whose seeds the sweep's cell adopted (eval.json's train.adopted_from, e.g.
+    results/dagger/quadcopter-199-tube2 for a cell run with fit_tube), else the cell's plain study."""
+    name = "inf" if math.isinf(ratio) else f"{ratio:g}"
+    sources = {Path(_json(f)["train"].get("adopted_from", "")).parent.name
+               for f in (results / "compare" / system / name / "dagger").glob("seed_*/eval.json")}
+    sources.discard("")
+    return results / "dagger" / (sources.pop() if len(sources) == 1 else f"{system}-{name}")
+
+
 def _dagger_targets(rows: list[dict], results: Path) -> str:
     """Issue 18's DAgger targets checked against the sweep's headline cells (gap of the IQM J from the paper's
     start, success over the random starts), with the planner's own terminal errors where a miss is near them."""
@@ -206,7 +216,7 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                 f"**{verdict}** over {r['seeds']} seeds — J {100 * r['gap_to_bo_ddp']:+.2f} %, success "
                 f"{100 * r['success_random']:.0f} %")
         if not ok_success:
-            cell = results / "dagger" / f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
+            cell = _adopted_study(results, system, ratio)
             text += f", {100 * (success_min - r['success_random']):.0f} points short"
             if (cell / "study.json").exists():   # a seed that never succeeds, apart from the near misses
                 per_seed = _json(cell / "study.json")["success_per_seed"]
@@ -216,9 +226,11 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                              f", the others reach {100 * min(rest):.0f}-{100 * max(rest):.0f} %")
             if (cell / "reference.json").exists():
                 e = _json(cell / "reference.json")["terminal_error_random"]
+                tried = ("16 rounds instead of 8, refits, and every seed trained with fit_tube (this study: "
+                         f"{cell.name})" if "-tube" in cell.name else "16 rounds instead of 8, refits; next: `--fit-tube`")
                 text += (f"; the planner itself ends {min(e):.3f}-{max(e):.3f} from the target, so the criterion asks "
-                         "the learner to end within ~0.01 of where the planner ends (tried: 16 rounds instead of 8, "
-                         "refits; next: `--fit-tube`; the comparison page has the rest)")
+                         f"the learner to end within ~0.01 of where the planner ends (tried: {tried}; the comparison "
+                         "page has the rest)")
         parts.append(text)
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 

@@ -330,12 +330,17 @@ def _from_dagger_study(job: dict) -> dict | None:
     return record
 
 
-def _study_seed(job: dict) -> Path:
-    """Where the DAgger study keeps the job's seed for the cell's settings (experiments/dagger_study.py's
-    cell_dir under job["dagger_study"])."""
+def dagger_study_dir(study: str | Path, system: str, ratio: float) -> Path:
+    """The DAgger study directory (under `study`, e.g. results/dagger) whose seeds the cell adopts: the one of
+    the cell's DAGGER_VARIANT (experiments/dagger_study.py's cell_dir)."""
     from experiments.dagger_study import cell_dir
 
-    return cell_dir(job["dagger_study"], job["system"], job["ratio"], _dagger_settings(job)) / f"seed_{job['seed']}"
+    return cell_dir(study, system, ratio, DAGGER_VARIANT.get((system, ratio), {}))
+
+
+def _study_seed(job: dict) -> Path:
+    """Where the DAgger study keeps the job's seed for the cell's settings (under job["dagger_study"])."""
+    return dagger_study_dir(job["dagger_study"], job["system"], job["ratio"]) / f"seed_{job['seed']}"
 
 
 def _off_nominal(job: dict, out: Path) -> bool:

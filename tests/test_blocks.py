@@ -197,6 +197,7 @@ def test_the_seed_runs_table_reads_each_run_and_marks_the_unfinished(tmp_path):
 
 def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_succeeds(tmp_path):
     import json
+    import shutil
 
     from experiments.blocks import _dagger_targets
 
@@ -212,3 +213,13 @@ def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_s
     assert "car at 1 (J within 2 %, success ≥ 98 %): **met** over 10 seeds" in text
     assert "**missed** over 3 seeds — J +0.10 %, success 84 %, 11 points short" in text
     assert "1 of the 3 seeds never succeeds, the others reach 82-90 %" in text and "0.080-0.095" in text
+    assert "next: `--fit-tube`" in text
+    # a cell whose seeds the sweep adopted from a variant's study (fit_tube) is judged by that study
+    tube = tmp_path / "dagger" / "quadcopter-199-tube2"
+    shutil.copytree(cell, tube)
+    (tube / "study.json").write_text(json.dumps({"success_per_seed": [0.0, 0.96, 0.94]}))
+    run = tmp_path / "compare" / "quadcopter" / "199" / "dagger" / "seed_0"
+    run.mkdir(parents=True)
+    (run / "eval.json").write_text(json.dumps({"train": {"adopted_from": "results/dagger/quadcopter-199-tube2/seed_0"}}))
+    text = _dagger_targets(rows, tmp_path)
+    assert "the others reach 94-96 %" in text and "every seed trained with fit_tube (this study: quadcopter-199-tube2)" in text
