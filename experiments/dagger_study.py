@@ -107,7 +107,8 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
 
     s = summary
     f, r = s["score"]["fixed"], s["score"]["random"]
-    lines = [f"DAgger with BO-DDP labels, {system} at w_t/w_e = {ratio:g}, {len(s['seeds'])} training seeds "
+    which = "" if s["seeds"] == list(range(len(s["seeds"]))) else f" (seeds {', '.join(map(str, s['seeds']))})"
+    lines = [f"DAgger with BO-DDP labels, {system} at w_t/w_e = {ratio:g}, {len(s['seeds'])} training seeds{which} "
              f"(settings: {json.dumps(settings)}).", "",
              "| measure | value |", "|---|---|",
              f"| J from the paper's start: IQM over seeds (BO-DDP J*) | {s['J_fixed_iqm']:.4f} ({s['J_star_fixed']:.4f}), "
@@ -119,6 +120,7 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
              f"| success (terminal error < 0.1) over the random starts [Wilson 95 %] | {100 * s['success_random']:.1f} % "
              f"[{100 * s['success_random_wilson95'][0]:.1f}, {100 * s['success_random_wilson95'][1]:.1f}] "
              f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |",
+             f"| success per seed | {', '.join(f'{100 * x:.0f} %' for x in s['success_per_seed'])} |",
              f"| learning curve flat at the end (J within 2 % over the last 20 % of labels) | "
              f"{sum(s['flat_seeds'])} of {len(s['flat_seeds'])} seeds |"]
     if s.get("not_continued"):

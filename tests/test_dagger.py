@@ -187,8 +187,11 @@ def test_the_dagger_study_trains_only_the_seeds_asked_and_reports_all_finished(t
     first = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--only", "1"])
     out = tmp_path / "car-1"
     assert first["seeds"] == [1] and not (out / "seed_0").exists()
+    report = (out / "study.md").read_text()   # a study with a gap in its seeds names them
+    assert "1 training seeds (seeds 1)" in report and f"| success per seed | {100 * first['success_per_seed'][0]:.0f} % |" in report
     both = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--only", "0"])
     assert both["seeds"] == [0, 1] and both["J_fixed"][1] == first["J_fixed"][0]   # seed 1 reported, not retrained
+    assert "2 training seeds (settings" in (out / "study.md").read_text()
     for bad in ("2", "a,b", "-1"):
         with pytest.raises(SystemExit):
             dagger_study.main(["--quick", "--out", str(tmp_path), "--only", bad])
