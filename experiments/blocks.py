@@ -390,6 +390,26 @@ def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
     return "\n".join(lines) + "\n"
 
 
+def dagger_same_start(results: Path, a: str = "quadcopter-199", b: str = "quadcopter-199-tube2") -> str:
+    """Whether two DAgger studies' seeds began from the same round 0 (results/dagger/<a>, <b>: rounds.json).
+    Round 0 (behaviour cloning on the expert's episodes from random starts) does not depend on the variant
+    options (fit_tube keeps all of round 0's labels), so for a seed in both studies a different round 0
+    means its expert or fit changed between the two runs (another code version), not the variant."""
+    rows = []
+    for rounds_a in sorted((results / "dagger" / a).glob("seed_*/rounds.json"), key=lambda f: int(f.parent.name[5:])):
+        rounds_b = results / "dagger" / b / rounds_a.parent.name / "rounds.json"
+        if not rounds_b.exists():
+            continue
+        r0a, r0b = _json(rounds_a)[0], _json(rounds_b)[0]
+        same = r0a["J_fixed"] == r0b["J_fixed"] and r0a["final_mse"] == r0b["final_mse"]
+        rows.append(f"| {rounds_a.parent.name[5:]} | {r0a['J_fixed']:.6g} | {r0b['J_fixed']:.6g} | "
+                    f"{'yes' if same else 'no'} |")
+    if not rows:
+        return f"No seed is in both {a} and {b} yet.\n"
+    return "\n".join([f"| seed | round 0: J from the paper's start, {a} | the same, {b} | the same round 0 |",
+                      "|---:|---:|---:|---|", *rows]) + "\n"
+
+
 def learners_vs_planner(results: Path, cell: str) -> str:
     """Issue 18.6's "if a learner beats BO-DDP anywhere, say so", from a trained off-nominal table
     (results/rl_robustness/trained/<cell>/rl_robustness.json): per plant, every learner whose mean J is
@@ -525,6 +545,9 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-quad-misses": dagger_misses,
     "dagger-quad-cost": dagger_cost,
     "dagger-quad-seed7": dagger_seed_runs,
+    "dagger-quad-tube2": lambda r: _md(r / "dagger" / "quadcopter-199-tube2" / "study.md"),
+    "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
+    "dagger-quad-same-start": dagger_same_start,
     "dagger-refit": lambda r: "\n".join(_md(f) for f in sorted((r / "dagger_refit").glob("*/refit.md"))),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),
@@ -580,6 +603,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
 FIGURES = {"docs/img/dagger_car-1_rounds.png": "results/dagger/car-1/rounds.png",
            "docs/img/zoo_gaps.png": "results/zoo/gaps.png",
            "docs/img/dagger_quadcopter-199_rounds.png": "results/dagger/quadcopter-199/rounds.png",
+           "docs/img/dagger_quadcopter-199-tube2_rounds.png": "results/dagger/quadcopter-199-tube2/rounds.png",
            "docs/img/horizon.png": "results/horizon/horizon.png",
            "docs/img/obstacles.png": "results/obstacles/obstacles.png",
            "docs/img/obstacles_front.png": "results/obstacles/front.png",

@@ -223,3 +223,21 @@ def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_s
     (run / "eval.json").write_text(json.dumps({"train": {"adopted_from": "results/dagger/quadcopter-199-tube2/seed_0"}}))
     text = _dagger_targets(rows, tmp_path)
     assert "the others reach 94-96 %" in text and "every seed trained with fit_tube (this study: quadcopter-199-tube2)" in text
+
+
+def test_the_same_start_check_compares_round_0_of_the_seeds_in_both_studies(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_same_start
+
+    def study(name, seeds):
+        for s, (J, mse) in seeds.items():
+            d = tmp_path / "dagger" / name / f"seed_{s}"
+            d.mkdir(parents=True)
+            (d / "rounds.json").write_text(json.dumps([{"J_fixed": J, "final_mse": mse}, {"J_fixed": 1.0, "final_mse": 0}]))
+    study("a", {0: (5.0, 1e-3), 1: (7.0, 2e-3), 10: (9.0, 1e-3), 3: (4.0, 1e-3)})
+    study("b", {0: (5.0, 1e-3), 1: (7.5, 2e-3), 10: (9.0, 1.1e-3)})   # seed 3 only in a
+    text = dagger_same_start(tmp_path, "a", "b")
+    rows = [line.split(" | ") for line in text.splitlines()[2:]]
+    assert [(r[0].strip("| "), r[-1].strip("| ")) for r in rows] == [("0", "yes"), ("1", "no"), ("10", "no")]
+    assert "No seed is in both" in dagger_same_start(tmp_path, "a", "none")
