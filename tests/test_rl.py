@@ -218,7 +218,8 @@ def test_demonstrations_seed_a_replay_buffer_only_from_the_learners_env(tmp_path
         check_demos_env(demos, data, same)   # the env they were recorded in: silent
     for kwargs, named in (({"w_t_over_w_e": 3.0}, "w_t 1.0 (this learner's env: 3.0)"),
                           ({"reward_shaping": "potential"}, "reward_shaping None (this learner's env: 'potential')"),
-                          ({"horizon": 12}, "horizon 10 (this learner's env: 12)")):
+                          ({"horizon": 12}, "horizon 10 (this learner's env: 12)"),
+                          ({"obstacles": [(0.5, 0.5, 0.2)]}, "obstacles [] (this learner's env: ['Obstacle(center=(0.5, 0.5)")):
         with pytest.raises(DemosMismatch, match=re.escape(named)):
             check_demos_env(demos, data, make_vec_env("BODDP-Car-v0", {"horizon": 10} | kwargs, 1, 0, training=True))
     with pytest.warns(UserWarning, match=r"other dynamics.*noise"):

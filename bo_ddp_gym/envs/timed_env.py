@@ -55,9 +55,10 @@ class TaskEnvConfig:
     def reward_signature(self) -> dict:
         """What this env's rewards and transitions depend on besides the state and action, as JSON-able data:
         the system (model class and parameters, the simulated plant's changes), the costs of eq. (9) (w_e,
-        w_t, w_f, u_ref, horizon N), the step box (τ_max, τ_min of rule 11), reward shaping, process noise and
-        the integrator. Recorded with demonstrations (planners.rollouts.collect_demonstrations) so that a
-        learner whose replay buffer they seed can check that their rewards are those of its own env."""
+        w_t, w_f, u_ref, horizon N), the step box (τ_max, τ_min of rule 11), reward shaping, process noise,
+        the integrator, and the obstacles and state constraints (a collision ends an episode with a penalty).
+        Recorded with demonstrations (planners.rollouts.collect_demonstrations) so that a learner whose
+        replay buffer they seed can check that their rewards are those of its own env."""
         def plain(v):
             v = np.asarray(v, dtype=float)
             return v.tolist() if v.ndim else float(v)
@@ -68,7 +69,8 @@ class TaskEnvConfig:
                 "plant": {k: plain(v) for k, v in sorted(self.plant.items())}, "w_e": float(t.w_e),
                 "w_t": float(t.w_t), "w_f": float(t.w_f), "u_ref": plain(t.u_ref), "horizon": int(t.horizon),
                 "tau_max": float(t.tau_max), "tau_min": float(t.tau_min), "reward_shaping": self.reward_shaping,
-                "noise": plain(self.noise), "integrator": self.integrator, "order": int(self.order)}
+                "noise": plain(self.noise), "integrator": self.integrator, "order": int(self.order),
+                "obstacles": [repr(o) for o in t.obstacles], "randomize_obstacles": self.randomize_obstacles}
 
     @property
     def planner_flow(self) -> TaylorFlow:

@@ -310,7 +310,8 @@ def _action_path(key: str) -> bool:
 
 # The fields of an env's reward_signature() that define its rewards (a mismatch is an error) and those that
 # define only its transitions (a warning: e.g. clean demonstrations seeding a learner on a noisy plant)
-REWARD_FIELDS = ("model", "w_e", "w_t", "w_f", "u_ref", "horizon", "tau_max", "tau_min", "reward_shaping")
+REWARD_FIELDS = ("model", "w_e", "w_t", "w_f", "u_ref", "horizon", "tau_max", "tau_min", "reward_shaping", "obstacles",
+                 "randomize_obstacles")
 TRANSITION_FIELDS = ("params", "plant", "noise", "integrator", "order")
 
 
