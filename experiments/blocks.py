@@ -398,7 +398,7 @@ def dagger_same_start(results: Path, a: str = "quadcopter-199", b: str = "quadco
     rows = []
     for rounds_a in sorted((results / "dagger" / a).glob("seed_*/rounds.json"), key=lambda f: int(f.parent.name[5:])):
         rounds_b = results / "dagger" / b / rounds_a.parent.name / "rounds.json"
-        if not rounds_b.exists():
+        if not (rounds_b.parent / "final_eval.json").exists():   # finished seeds only (the committed ones)
             continue
         r0a, r0b = _json(rounds_a)[0], _json(rounds_b)[0]
         same = r0a["J_fixed"] == r0b["J_fixed"] and r0a["final_mse"] == r0b["final_mse"]

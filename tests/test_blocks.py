@@ -235,8 +235,10 @@ def test_the_same_start_check_compares_round_0_of_the_seeds_in_both_studies(tmp_
             d = tmp_path / "dagger" / name / f"seed_{s}"
             d.mkdir(parents=True)
             (d / "rounds.json").write_text(json.dumps([{"J_fixed": J, "final_mse": mse}, {"J_fixed": 1.0, "final_mse": 0}]))
-    study("a", {0: (5.0, 1e-3), 1: (7.0, 2e-3), 10: (9.0, 1e-3), 3: (4.0, 1e-3)})
-    study("b", {0: (5.0, 1e-3), 1: (7.5, 2e-3), 10: (9.0, 1.1e-3)})   # seed 3 only in a
+            (d / "final_eval.json").write_text("{}")
+    study("a", {0: (5.0, 1e-3), 1: (7.0, 2e-3), 10: (9.0, 1e-3), 3: (4.0, 1e-3), 4: (4.0, 1e-3)})
+    study("b", {0: (5.0, 1e-3), 1: (7.5, 2e-3), 10: (9.0, 1.1e-3), 4: (4.0, 1e-3)})   # seed 3 only in a
+    (tmp_path / "dagger" / "b" / "seed_4" / "final_eval.json").unlink()   # seed 4 still training in b
     text = dagger_same_start(tmp_path, "a", "b")
     rows = [line.split(" | ") for line in text.splitlines()[2:]]
     assert [(r[0].strip("| "), r[-1].strip("| ")) for r in rows] == [("0", "yes"), ("1", "no"), ("10", "no")]
