@@ -436,14 +436,16 @@ def _evaluated(job: dict) -> dict | None:
 
 
 def _adopted_elsewhere(job: dict) -> bool:
-    """Whether the job's eval.json was adopted from a DAgger study seed (_from_dagger_study) that is not the
-    one the cell's settings adopt now (another variant's directory, or a source trained with other settings
-    than the cell's now): such a record holds no run of its own, so the sweep adopts or trains again."""
+    """Whether the job's eval.json was adopted from a DAgger study seed (_from_dagger_study) that is not one
+    the cell's settings adopt now: another variant's study (its directory's name, wherever the studies are
+    kept), another seed, or a source trained with other settings than the cell's now. Such a record holds
+    no run of its own, so the sweep adopts or trains again."""
     path = Path(job["dir"]) / "eval.json"
     src = json.loads(path.read_text())["train"].get("adopted_from") if path.exists() else None
     if src is None:
         return False
-    if job.get("dagger_study") is not None and Path(src) != _study_seed(job):
+    want = dagger_study_dir(".", job["system"], job["ratio"]).name
+    if (Path(src).parent.name, Path(src).name) != (want, f"seed_{job['seed']}"):
         return True
     cfg = Path(src) / "config.json"
     return cfg.exists() and bool(_dagger_mismatch(job, json.loads(cfg.read_text())))

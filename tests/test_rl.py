@@ -426,6 +426,10 @@ def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_aga
     assert sorted(p.name for p in run.iterdir()) == ["eval.json"]          # nothing trained
     rec = json.loads((run / "eval.json").read_text())
     assert rec["train"]["adopted_from"] == str(study) and rec["train"]["train_cpu_s"] > 0
+    (swept_job,) = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["dagger"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path / "swept", ratios=None, dagger_study=tmp_path / "moved"))
+    assert rl_vs_ddp._done(swept_job)   # studies kept elsewhere now: the record still is the cell's seed
     assert rec["fixed_start"]["return_mean"] == -11.0 and rec["random_start"]["returns"] == [-12.0, -13.0, -14.0]
     assert rec["random_start"]["success_rate"] == pytest.approx(2 / 3)
     (row,) = [r for r in rows if r["contender"] == "dagger"]
