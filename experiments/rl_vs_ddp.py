@@ -148,8 +148,8 @@ def run_one(job: dict) -> dict:
               "(move the directory aside to train it again)", flush=True)
         return {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "stale": stale}
     if _adopted_elsewhere(job):   # adopted from a study seed of other settings than the cell's now
-        print(f"{out}: adopted from {json.loads((out / 'eval.json').read_text())['train']['adopted_from']}, "
-              "not the DAgger study seed of the cell's settings now: adopted or trained again", flush=True)
+        print(f"{out}: adopted from another DAgger study seed than the cell's settings adopt now: adopted or "
+              "trained again", flush=True)
         (out / "eval.json").unlink()
         (out / "off_nominal.json").unlink(missing_ok=True)
     if (out / "eval.json").exists():   # done, unless with another budget: a raised one continues the run

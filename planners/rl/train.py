@@ -320,9 +320,9 @@ class DemosMismatch(ValueError):
 
 
 def check_demos_env(demos: Path, data, venv) -> None:
-    """Raise DemosMismatch (a ValueError) when the demonstrations' rewards are not those of the learner's env (another ratio,
-    reward shaping, horizon …: the file's env_signature against venv's reward_signature(), naming each
-    field); warn when only their dynamics differ, or when the file carries no signature to check."""
+    """Raise DemosMismatch (a ValueError) when the demonstrations' rewards are not those of the learner's env
+    (another ratio, reward shaping, horizon …: the file's env_signature against venv's reward_signature(),
+    naming each field); warn when only their dynamics differ, or when the file carries no signature."""
     if "env_signature" not in data.files:
         warnings.warn(f"{demos} records no env_signature (made before 2026-12-21 or by another tool): its rewards "
                       "cannot be checked against this learner's env", stacklevel=3)
@@ -332,15 +332,16 @@ def check_demos_env(demos: Path, data, venv) -> None:
     ours = json.loads(json.dumps(ours))   # the same JSON round trip as the file's (tuples → lists)
 
     def differ(fields):
-        return [f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
-                if theirs.get(k) != ours.get(k)]
-    if differ(REWARD_FIELDS):
+        return "; ".join(f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
+                         if theirs.get(k) != ours.get(k))
+    rewards, dynamics = differ(REWARD_FIELDS), differ(TRANSITION_FIELDS)
+    if rewards:
         raise DemosMismatch(f"the demonstrations {demos} were recorded in an env with other rewards than this "
-                            f"learner's: {'; '.join(differ(REWARD_FIELDS))}; record them in the learner's env (its "
-                            "YAML env settings and w_t/w_e; bo-ddp demos --env-kwarg KEY=VALUE)")
-    if differ(TRANSITION_FIELDS):
-        warnings.warn(f"the demonstrations {demos} come from other dynamics than this learner's env: "
-                      f"{'; '.join(differ(TRANSITION_FIELDS))}", stacklevel=3)
+                            f"learner's: {rewards}; record them in the learner's env (its YAML env settings and "
+                            "w_t/w_e; bo-ddp demos --env-kwarg KEY=VALUE)")
+    if dynamics:
+        warnings.warn(f"the demonstrations {demos} come from other dynamics than this learner's env: {dynamics}",
+                      stacklevel=3)
 
 
 def _seed_replay_buffer(model, demos: Path) -> None:
