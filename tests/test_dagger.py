@@ -145,6 +145,36 @@ def test_demonstrations_and_dagger_data_export_as_minari_datasets(run, tmp_path,
     assert main(["minari", str(tmp_path / "none.npz"), "--id", "x/y-v0", "--env", "BODDP-Car-v0"]) == 2
 
 
+def test_a_dagger_aggregate_seeds_a_replay_buffer_with_the_actions_it_executed(run, tmp_path):
+    """A DAgger aggregate's actions are the planner's labels; its rewards and next observations come from the
+    actions executed (the learner's or, with probability β_i, the expert's). A replay buffer seeded with it
+    must get the executed ones; the aggregate carries its labelling env's signature like demonstrations do,
+    and an aggregate without normalized executed actions is refused before anything is trained."""
+    import gymnasium as gym
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    from planners.rl.train import DemosMismatch, train
+
+    data = np.load(run / "dataset.npz")
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=1.0, horizon=15).unwrapped
+    assert json.loads(str(data["env_signature"])) == json.loads(json.dumps(env.reward_signature()))
+    executed = data["executed_actions_normalized"]
+    np.testing.assert_allclose(executed, 2 * (data["executed_actions"] - env._low) / (env._high - env._low) - 1,
+                               atol=1e-6)
+    learner = data["round"] > 0
+    assert not np.allclose(executed[learner], data["actions_normalized"][learner], atol=1e-3)  # the learner's own
+    np.testing.assert_allclose(executed[~learner], data["actions_normalized"][~learner], atol=1e-6)  # round 0: expert
+    kw = {"env_kwargs": {"w_t_over_w_e": 1.0, "horizon": 15}, "hyperparams": {"learning_starts": 10_000}}
+    train("sac", "BODDP-Car-v0", tmp_path / "sac", 16, demos=run / "dataset.npz", **kw)
+    buffer = load_from_pkl(tmp_path / "sac" / "resume" / "replay_buffer.pkl")
+    np.testing.assert_allclose(buffer.actions[:90, 0], executed, atol=1e-6)
+    np.testing.assert_allclose(buffer.rewards[:90, 0], data["rewards"], rtol=1e-6)
+    np.savez(tmp_path / "old.npz", **{k: data[k] for k in data.files if k != "executed_actions_normalized"})
+    with pytest.raises(DemosMismatch, match="planner's labels"):
+        train("sac", "BODDP-Car-v0", tmp_path / "old", 16, demos=tmp_path / "old.npz", **kw)
+    assert not (tmp_path / "old" / "config.json").exists()
+
+
 def test_the_dagger_study_writes_a_report_with_intervals(tmp_path):
     from experiments import dagger_study
 
@@ -229,6 +259,9 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     with pytest.raises(KeyboardInterrupt):
         dagger("BODDP-Car-v0", tmp_path, workers=2, **settings)
     assert [r["round"] for r in json.loads((tmp_path / "rounds.json").read_text())] == [0, 1]
+    saved = tmp_path / "resume" / "dagger_data.npz"   # as a state saved before executed actions were normalized
+    old = dict(np.load(saved))
+    np.savez_compressed(saved, **{k: v for k, v in old.items() if k != "executed_actions_normalized"})
     monkeypatch.setattr(module, "_run_jobs", original)
     resumed_jobs = {"n": 0}
 
@@ -246,6 +279,8 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     wa, wb = (torch.load(d / "policy.pt") for d in (run, tmp_path))
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
     np.testing.assert_array_equal(np.load(run / "dataset.npz")["actions"], np.load(tmp_path / "dataset.npz")["actions"])
+    np.testing.assert_allclose(np.load(run / "dataset.npz")["executed_actions_normalized"],
+                               np.load(tmp_path / "dataset.npz")["executed_actions_normalized"], atol=1e-6)
 
 
 def test_a_finished_run_asked_for_more_rounds_continues_it(run, tmp_path, monkeypatch):

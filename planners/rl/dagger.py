@@ -11,8 +11,11 @@ or on Ray with backend="ray".
 The run directory has the layout of the other learners (model.zip, vecnormalize.pkl, policy.pt,
 config.json, result.json), so `planners.rl.evaluate.evaluate_run` and `bo-ddp evaluate` work on it, plus
 dataset.npz (the aggregate: observations, physical and normalized actions, the expert's J from each
-state, the float64 states, step indices and targets, the executed actions with their rewards, next
-observations and terminal flags, episode and round ids; `planners.rl.datasets.to_minari` exports it) and rounds.json (per round: labels, expert CPU seconds, evaluation).
+state, the float64 states, step indices and targets, the executed actions (physical and normalized) with
+their rewards, next observations and terminal flags, episode and round ids, and the labelling env's
+reward_signature() as env_signature; `planners.rl.datasets.to_minari` exports it, and an off-policy
+learner's replay buffer can be seeded with its executed transitions: `planners.rl.train.train(demos=)`) and
+rounds.json (per round: labels, expert CPU seconds, evaluation).
 """
 from __future__ import annotations
 
@@ -102,12 +105,14 @@ def labelled_episodes(job: dict) -> list[dict]:
         low, high = env._low, env._high
         acts = np.array([row[1].action for row in rows])
         gains = np.array([row[1].gains for row in rows])
+        executed = np.array([row[5] for row in rows])   # what was run: the learner's or the expert's action
         out.append({"observations": np.array([row[0] for row in rows], dtype=np.float32), "actions": acts,
                     "actions_normalized": (2.0 * (acts - low) / (high - low) - 1.0).astype(np.float32),
                     "gains": gains, "gains_normalized": (2.0 / (high - low))[None, :, None] * gains,
                     "expert_J": np.array([row[1].J for row in rows]), "states": np.array([row[2] for row in rows]),
                     "steps": np.array([row[3] for row in rows]), "targets": np.array([row[4] for row in rows]),
-                    "executed_actions": np.array([row[5] for row in rows]), "rewards": np.array(rewards),
+                    "executed_actions": executed, "rewards": np.array(rewards),
+                    "executed_actions_normalized": (2.0 * (executed - low) / (high - low) - 1.0).astype(np.float32),
                     "terminals": np.arange(len(rows)) == len(rows) - 1,
                     "next_observations": np.array([row[0] for row in rows[1:]] + [obs], dtype=np.float32),
                     "expert_s": float(sum(row[1].solve_time_s for row in rows)),
@@ -244,7 +249,9 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         config["gain_weight"] = float(gain_weight)
         state_jacobian = _state_jacobian(env_id, env_kwargs_eval)   # ∂ observation / ∂ x
     keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
-            "executed_actions", "rewards", "terminals", "next_observations", "gains", "gains_normalized")
+            "executed_actions", "executed_actions_normalized", "rewards", "terminals", "next_observations", "gains",
+            "gains_normalized")
+    label_env = _make_env(env_id, label_env_kwargs)   # its box and reward signature go with the aggregate
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
     history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
     first, earlier_s = 0, 0.0
@@ -255,6 +262,10 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
             if key not in data:
                 M, n, m1 = len(state["data"]["actions"]), state["data"]["states"].shape[1], state["data"]["actions"].shape[1]
                 data[key] = [np.full((M, m1, n), np.nan)]
+        if "executed_actions_normalized" not in data:   # a state saved before 2026-12-21
+            low, high = label_env._low, label_env._high
+            data["executed_actions_normalized"] = [(2.0 * (state["data"]["executed_actions"] - low) / (high - low)
+                                                    - 1.0).astype(np.float32)]
         history, expert_s, episode_id = state["history"], state["expert_s"], state["episode_id"]
         first, earlier_s = state["round"] + 1, state["elapsed_s"]
         print(f"DAgger: resuming {out} after round {state['round']} ({history[-1]['labels']} labels)", flush=True)
@@ -304,7 +315,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         print(f"DAgger round {r}: {rec['labels']} labels, J {rec['J_fixed']:.5g} from the paper's start, random starts "
               f"median J {rec['J_random_median']:.5g}, success {100 * rec['success_random']:.0f}%  "
               f"(expert {expert_s:.0f} CPU-s so far)", flush=True)
-    np.savez_compressed(out / "dataset.npz", **{k: np.concatenate(v) for k, v in data.items()})
+    np.savez_compressed(out / "dataset.npz", **{k: np.concatenate(v) for k, v in data.items()},
+                        env_signature=np.array(json.dumps(label_env.reward_signature())))
     result = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
               "labels": history[-1]["labels"], "expert_cpu_s": expert_s, "rounds": rounds,
               "train_wall_s": earlier_s + time.perf_counter() - t_start}
@@ -312,14 +324,20 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     return result
 
 
-def _state_jacobian(env_id: str, env_kwargs: dict) -> np.ndarray:
-    """∂ observation / ∂ x of the env's observations (for the gain supervision)."""
+def _make_env(env_id: str, env_kwargs: dict):
+    """The unwrapped env (its action box, reward signature, observation layout)."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
+
+    return gym.make(env_id, **env_kwargs).unwrapped
+
+
+def _state_jacobian(env_id: str, env_kwargs: dict) -> np.ndarray:
+    """∂ observation / ∂ x of the env's observations (for the gain supervision)."""
     from bo_ddp_gym.envs.batch import observation_state_jacobian
 
-    env = gym.make(env_id, **env_kwargs).unwrapped
+    env = _make_env(env_id, env_kwargs)
     L = env.layouts
     return observation_state_jacobian(env.task.n, None if L is None else L.indices,
                                       0 if L is None else len(L.nominal_radii))

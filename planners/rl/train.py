@@ -181,6 +181,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
     if demos is not None and algo != "ppo":   # before anything is trained or saved
         check_demos_env(Path(demos), np.load(demos), venv)
+        transition_actions(Path(demos), np.load(demos))
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     state_file = out / RESUME / "state.json"
@@ -344,11 +345,27 @@ def check_demos_env(demos: Path, data, venv) -> None:
                       stacklevel=3)
 
 
+def transition_actions(demos: Path, data) -> np.ndarray:
+    """The normalized actions that produced a file's rewards and next observations: a demonstrations file's
+    actions_normalized, a DAgger aggregate's executed_actions_normalized. A DAgger aggregate's
+    actions_normalized are the planner's labels at the visited states, not the actions run from them (the
+    learner's, or the expert's with probability β_i), so they cannot pair with its rewards; an aggregate
+    saved before the executed actions were normalized (2026-12-21) is refused rather than guessed at."""
+    if "executed_actions" not in data.files:
+        return data["actions_normalized"]
+    if "executed_actions_normalized" not in data.files:
+        raise DemosMismatch(f"{demos} is a DAgger aggregate without executed_actions_normalized (saved before "
+                            "2026-12-21): its actions are the planner's labels, not the actions that produced its "
+                            "rewards, so it cannot seed a replay buffer; train DAgger again or use bo-ddp demos")
+    return data["executed_actions_normalized"]
+
+
 def _seed_replay_buffer(model, demos: Path) -> None:
     """Add demonstration transitions (in the agent's normalized action space) to an off-policy buffer (train()
-    has checked that they come from the learner's env: check_demos_env)."""
+    has checked that they come from the learner's env: check_demos_env; and which actions go with the rewards:
+    transition_actions)."""
     data = np.load(demos)
-    obs, nxt, acts, rews, dones = (data["observations"], data["next_observations"], data["actions_normalized"],
+    obs, nxt, acts, rews, dones = (data["observations"], data["next_observations"], transition_actions(demos, data),
                                    data["rewards"], data["terminals"])
     for i in range(len(acts)):
         model.replay_buffer.add(obs[i:i + 1], nxt[i:i + 1], acts[i:i + 1], rews[i:i + 1], dones[i:i + 1],
