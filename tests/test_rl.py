@@ -234,6 +234,18 @@ def test_demonstrations_seed_a_replay_buffer_only_from_the_learners_env(tmp_path
     assert main(["train", "sac", "--env", "BODDP-Car-v0", "--env-kwarg", "horizon=10", "--wt-we", "3", "--demos",
                  str(demos), "--timesteps", "64", "--out", str(tmp_path / "cli")]) == 2
     assert "--demos: the demonstrations" in capsys.readouterr().err
+    # behaviour cloning learns actions, not rewards: another task is warned about and recorded, shaping is not
+    from planners.rl.train import behaviour_cloning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc", epochs=1, env_kwargs={"horizon": 10})
+        behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc_shaped", epochs=1,
+                          env_kwargs={"horizon": 10, "reward_shaping": "potential"})
+    assert json.loads((tmp_path / "bc" / "config.json").read_text())["demos_other_task"] == ""
+    with pytest.warns(UserWarning, match=re.escape("another task than this clone's env: w_t 1.0 (this learner's env: 3.0)")):
+        behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc3", epochs=1, env_kwargs={"horizon": 10, "w_t_over_w_e": 3.0})
+    assert "w_t 1.0" in json.loads((tmp_path / "bc3" / "config.json").read_text())["demos_other_task"]
 
 
 def test_compare_quick_writes_artefacts_and_restarts(tmp_path):

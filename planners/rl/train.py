@@ -320,22 +320,28 @@ class DemosMismatch(ValueError):
     """Demonstrations whose rewards are not those of the env of the learner they would seed."""
 
 
+def demos_env_differences(data, venv, fields: tuple) -> str | None:
+    """The `fields` of the file's env_signature that differ from venv's reward_signature(), as "name theirs
+    (this learner's env: ours)" joined by "; " ("" when none differ); None when the file has no signature."""
+    if "env_signature" not in data.files:
+        return None
+    theirs = json.loads(str(data["env_signature"]))
+    ours = venv.env_method("reward_signature", indices=[0])[0]
+    ours = json.loads(json.dumps(ours))   # the same JSON round trip as the file's (tuples → lists)
+    return "; ".join(f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
+                     if theirs.get(k) != ours.get(k))
+
+
 def check_demos_env(demos: Path, data, venv) -> None:
     """Raise DemosMismatch (a ValueError) when the demonstrations' rewards are not those of the learner's env
     (another ratio, reward shaping, horizon …: the file's env_signature against venv's reward_signature(),
     naming each field); warn when only their dynamics differ, or when the file carries no signature."""
-    if "env_signature" not in data.files:
+    rewards = demos_env_differences(data, venv, REWARD_FIELDS)
+    if rewards is None:
         warnings.warn(f"{demos} records no env_signature (made before 2026-12-21 or by another tool): its rewards "
                       "cannot be checked against this learner's env", stacklevel=3)
         return
-    theirs = json.loads(str(data["env_signature"]))
-    ours = venv.env_method("reward_signature", indices=[0])[0]
-    ours = json.loads(json.dumps(ours))   # the same JSON round trip as the file's (tuples → lists)
-
-    def differ(fields):
-        return "; ".join(f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
-                         if theirs.get(k) != ours.get(k))
-    rewards, dynamics = differ(REWARD_FIELDS), differ(TRANSITION_FIELDS)
+    dynamics = demos_env_differences(data, venv, TRANSITION_FIELDS)
     if rewards:
         raise DemosMismatch(f"the demonstrations {demos} were recorded in an env with other rewards than this "
                             f"learner's: {rewards}; record them in the learner's env (its YAML env settings and "
@@ -474,6 +480,13 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
     kwargs = {**env_cfg, **(env_kwargs or {})}
     venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
     data = np.load(demos)
+    # a clone learns the expert's actions, not its rewards: reward shaping does not matter, the task does
+    other_task = demos_env_differences(data, venv, tuple(f for f in REWARD_FIELDS if f != "reward_shaping")
+                                       + TRANSITION_FIELDS)
+    if other_task:
+        warnings.warn(f"the demonstrations {demos} were planned for another task than this clone's env: "
+                      f"{other_task}; the clone imitates that task's optimal actions (config.json records it)",
+                      stacklevel=2)
     obs, acts = data["observations"].astype(np.float64), data["actions_normalized"].astype(np.float32)
     model = _build_model(algo, venv, hp, seed, None)
     t0 = time.perf_counter()
@@ -488,7 +501,7 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
-              "demos": str(demos), "epochs": epochs,
+              "demos": str(demos), "epochs": epochs, "demos_other_task": other_task,
               "eval_env_kwargs": {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     result = {"algo": "bc", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
