@@ -839,3 +839,20 @@ def test_the_throughput_benchmark_builds_each_learner_from_the_yaml_and_tabulate
     assert f"| SAC | 50 | 75 | 1.50× | batch {hp['batch_size']}, {arch} |" in (tmp_path / "rl_throughput.md").read_text()
     fake["settings"]["sac"] = {**fake["settings"]["sac"], "batch_size": hp["batch_size"] + 1}
     assert rl_throughput.stale_settings(fake) == ["sac"]
+
+
+def test_training_leaves_no_directory_in_the_temp_dir(tmp_path, monkeypatch):
+    """SB3's default logger makes an empty tempdir/SB3-<date> directory on every learn() (537 of them had
+    gathered in /tmp on this machine); train() logs nowhere unless asked for TensorBoard."""
+    import tempfile
+
+    from planners.rl.train import train
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    hp = {"n_envs": 1, "n_steps": 64, "batch_size": 32, "n_epochs": 1}
+    result = train("ppo", "BODDP-Car-v0", tmp_path / "run", 128, env_kwargs={"horizon": 8}, hyperparams=hp,
+                   eval_freq=64, n_eval_episodes=1)
+    assert result["timesteps"] >= 128 and (tmp_path / "run" / "evaluations.npz").exists()
+    assert [d.name for d in temp.iterdir() if d.name.startswith("SB3-")] == []

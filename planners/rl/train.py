@@ -239,6 +239,10 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq, elapsed)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
+    if not tensorboard:   # SB3's own logger would make an empty tempdir/SB3-<date> directory on every learn()
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(total_timesteps=max(timesteps - resumed_from, 0), callback=callbacks, progress_bar=progress_bar,
                 reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
