@@ -215,8 +215,14 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
         text = (f"{system} at {_fmt_ratio(ratio)} (J within {100 * gap_max:.0f} %, success ≥ {100 * success_min:.0f} %): "
                 f"**{verdict}** over {r['seeds']} seeds — J {100 * r['gap_to_bo_ddp']:+.2f} %, success "
                 f"{100 * r['success_random']:.0f} %")
+        cell = _adopted_study(results, system, ratio)
+        ci = r.get("success_random_wilson95")
+        if ok_success and ci is not None and ci[0] < success_min:   # met by the point estimate only
+            text += (f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %: its lower end is below the target, so "
+                     f"{r['seeds']} seeds × their random starts do not tell this success rate from one just short of it]")
+        if ok_success and "-tube" in cell.name:
+            text += f" (every seed fitted inside the expert's tube: fit_tube, {cell.name})"
         if not ok_success:
-            cell = _adopted_study(results, system, ratio)
             text += f", {100 * (success_min - r['success_random']):.0f} points short"
             if (cell / "study.json").exists():   # a seed that never succeeds, apart from the near misses
                 per_seed = _json(cell / "study.json")["success_per_seed"]

@@ -52,8 +52,12 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-s
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9}
 # The DAgger variant options (experiments/dagger_study.py's VARIANTS, e.g. {"fit_tube": 2.0}) a cell's DAgger
 # runs use on top of the study's settings; every seed of the cell with the same ones, its study seeds adopted
-# from that variant's directory. Empty: the study's plain settings in every cell
-DAGGER_VARIANT: dict[tuple[str, float], dict] = {}
+# from that variant's directory. Empty: the study's plain settings in every cell.
+# The quadcopter at 199 fits inside the expert's tube of costs (fit_tube 2, results/dagger/quadcopter-199-tube2):
+# the plain study's seed 7 diverged early and never succeeded, and no refit of all its labels helped while
+# leaving out the off-tube ones did (docs/comparison.md); its ten seeds are also the cell's first trained with
+# one code version (the plain study's seeds 0-3 predate the solver's 2026-12-17/18 cold-start defaults)
+DAGGER_VARIANT: dict[tuple[str, float], dict] = {("quadcopter", 199.0): {"fit_tube": 2.0}}
 
 
 def _ratio_name(r: float) -> str:

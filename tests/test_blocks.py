@@ -223,6 +223,14 @@ def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_s
     (run / "eval.json").write_text(json.dumps({"train": {"adopted_from": "results/dagger/quadcopter-199-tube2/seed_0"}}))
     text = _dagger_targets(rows, tmp_path)
     assert "the others reach 94-96 %" in text and "every seed trained with fit_tube (this study: quadcopter-199-tube2)" in text
+    # met by the point estimate with an interval reaching below the target: said; met outright: not
+    rows[1] |= {"success_random": 0.956, "seeds": 10, "success_random_wilson95": [0.934, 0.971]}
+    rows[0]["success_random_wilson95"] = [0.99, 1.0]
+    text = _dagger_targets(rows, tmp_path)
+    assert ("quadcopter at 199 (J within 10 %, success ≥ 95 %): **met** over 10 seeds — J +0.10 %, success 96 % "
+            "[95 % interval 93.4-97.1 %: its lower end is below the target") in text
+    assert "(every seed fitted inside the expert's tube: fit_tube, quadcopter-199-tube2)" in text
+    assert text.count("lower end") == 1 and "points short" not in text
 
 
 def test_the_same_start_check_compares_round_0_of_the_seeds_in_both_studies(tmp_path):
