@@ -47,8 +47,10 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-s
                  "sbx-tqc": 51.0},
          "quadcopter": {"ppo": 700.0, "sac": 39.0, "td3": 55.0, "bc-sac": 57.0, "sbx-sac": 57.0, "sbx-td3": 74.0,
                         "sbx-tqc": 45.0}}
-# DAgger's CPU-hours per run: the mean of the headline cells' finished runs (train_cpu_s; car 1: 10 runs,
-# 0.12-0.34; quadcopter 199: 4 runs of 16 rounds with the closed-loop warm-started labels, 1.3-2.4)
+# DAgger's CPU-hours per run in a cell with no finished run (a cell with one is priced by its own,
+# measured_dagger_cpu_h). Measured: car 1, 10 runs, 0.12-0.34; quadcopter 199, the ten fit_tube seeds with one
+# seed per core, 0.61-0.84. The quadcopter's stays at 1.9 (its first 16-round runs, 1.3-2.4) because a cell's
+# labels can cost far more than the headline cell's: the car's at w_t/w_e = inf ~1.5 against 0.15 at 1
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9}
 # The DAgger variant options (experiments/dagger_study.py's VARIANTS, e.g. {"fit_tube": 2.0}) a cell's DAgger
 # runs use on top of the study's settings; every seed of the cell with the same ones, its study seeds adopted
