@@ -321,8 +321,8 @@ def shaping_quad(results: Path) -> str:
     end = max(shaped)
     best = min(shaped, key=shaped.get)
     sweep = results / "compare" / "quadcopter" / "199" / "ppo"
-    plain = {p.name: _curve(p)[end] for p in sorted(sweep.glob("seed_*"))
-             if (p / "evaluations.npz").exists() and end in _curve(p)}
+    plain = {p.name: _curve(p)[end] for p in sorted(sweep.glob("seed_*"))   # finished seeds only (eval.json):
+             if (p / "eval.json").exists() and end in _curve(p)}            # a fresh checkout's block
     text = (f"Shaped (seed 0, {end / 1e6:g}M steps): J = {_g(shaped[end])} from the paper's start at the end, best "
             f"{_g(shaped[best])} at {best / 1e6:g}M, worst evaluation {_g(max(shaped.values()))}. The sweep's unshaped "
             f"seeds after the same {end / 1e6:g}M steps (J, and the shaped run's J over it): "

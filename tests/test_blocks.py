@@ -113,9 +113,12 @@ def test_the_prose_blocks_quote_the_runs_they_compare(tmp_path):
     _curve(results / "rl_long" / "quadcopter-199" / "ppo-shaped" / "seed_0", [1000, 2000], [5e5, 4e6])
     _curve(results / "compare" / "quadcopter" / "199" / "ppo" / "seed_0", [1000, 2000, 3000], [1.0, 2e5, 3.0])
     _curve(results / "compare" / "quadcopter" / "199" / "ppo" / "seed_1", [1000, 2000], [1.0, 8e6])
+    _curve(results / "compare" / "quadcopter" / "199" / "ppo" / "seed_2", [1000, 2000], [1.0, 9e6])
+    for seed in (0, 1):
+        (results / "compare" / "quadcopter" / "199" / "ppo" / f"seed_{seed}" / "eval.json").write_text("{}")
     text = shaping_quad(results)
     assert "J = 4.0e6 from the paper's start at the end, best 5.0e5 at 0.001M" in text
-    assert "seed 0 2.0e5 (20×), seed 1 8.0e6 (0.5×)" in text
+    assert "seed 0 2.0e5 (20×), seed 1 8.0e6 (0.5×)." in text   # seed 2 is still training: not counted
 
 
 def test_the_dagger_misses_table_splits_near_misses_from_real_ones(tmp_path):
