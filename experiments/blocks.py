@@ -241,6 +241,12 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
     return "DAgger's targets (issue 18): " + "; ".join(parts) + "."
 
 
+def _finished_searches(results: Path, pattern: str = "*") -> list[Path]:
+    """results/tuning/<pattern>/search.json of the searches that have ended (experiments/tune.py records
+    `finished`; a record made before it did is of a search that was committed when it ended)."""
+    return [f for f in sorted((results / "tuning").glob(f"{pattern}/search.json")) if _json(f).get("finished", True)]
+
+
 def tuning_summary(results: Path) -> str:
     """One row per hyperparameter search (results/tuning/<algo>-<system>-<ratio>/search.json and its trials'
     config.json): trials by state, env steps per trial, the best trial's objective and J from the paper's
@@ -249,7 +255,7 @@ def tuning_summary(results: Path) -> str:
              "tuning starts | its J from the paper's start (BO-DDP J*) | best settings |",
              "|---|---|---:|---:|---:|---|---|"]
     rows = _json(results / "compare" / "comparison.json")
-    for search in sorted((results / "tuning").glob("*/search.json")):
+    for search in _finished_searches(results):
         record, name = _json(search), search.parent.name
         algo, system, ratio = name.rsplit("-", 2)   # algo may hold a dash: sbx-sac-car-1
         states = [t["state"] for t in record["trials"]]
@@ -290,7 +296,7 @@ def offpolicy_tuning(results: Path) -> str:
     side where it has none there): the comparison page's prose."""
     rows = _json(results / "compare" / "comparison.json")
     lines = []
-    for search in sorted((results / "tuning").glob("sbx-*/search.json")):
+    for search in _finished_searches(results, "sbx-*"):
         record, name = _json(search), search.parent.name
         algo, system, ratio = name.rsplit("-", 2)
         if record["best"] is None:

@@ -105,7 +105,10 @@ def objective(trial, algo: str, env_id: str, ratio: float, steps: int, out: Path
     return math.log(max(float(J.mean()), 1e-12))
 
 
-def write(study, out: Path) -> None:
+def write(study, out: Path, trials_asked: int | None = None) -> None:
+    """search.json/.csv/.png of the study so far. `trials_asked`: the search's --trials; the record says
+    whether that many have been completed or pruned (`finished`), so that the docs' generated blocks leave a
+    search that is still running out (a fresh checkout, without its record, gives the same blocks)."""
     import optuna
 
     from planners.plotting import pyplot, save_figure
@@ -116,7 +119,11 @@ def write(study, out: Path) -> None:
              "J_last_report": math.exp(t.intermediate_values[max(t.intermediate_values)]) if t.intermediate_values else None,
              **t.user_attrs, "params": t.params} for t in study.trials]
     best = min((r for r in rows if r["J"] is not None), key=lambda r: r["J"], default=None)  # None: none completed
-    (out / "search.json").write_text(json.dumps({"best": best, "trials": rows}, indent=1, default=str))
+    record = {"best": best, "trials": rows}
+    if trials_asked is not None:
+        counted = sum(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials)
+        record |= {"trials_asked": trials_asked, "finished": counted >= trials_asked}
+    (out / "search.json").write_text(json.dumps(record, indent=1, default=str))
     keys = sorted({k for r in rows for k in r["params"]})
     lines = [",".join(["number", "state", "J"] + keys)]
     lines += [",".join([str(r["number"]), r["state"], "" if r["J"] is None else f"{r['J']:.6g}"]
@@ -183,8 +190,8 @@ def main(argv=None):
     if remaining > 0:   # the record is rewritten after every trial, so a long search shows its progress
         study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick,
                                              args.random_starts),
-                       n_trials=remaining, callbacks=[lambda s, t: write(s, out)])
-    write(study, out)
+                       n_trials=remaining, callbacks=[lambda s, t: write(s, out, args.trials)])
+    write(study, out, args.trials)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if done:   # study.best_value raises while no trial has completed (every one pruned or failed so far)
         best = min(done, key=lambda t: t.value)

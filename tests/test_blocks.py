@@ -57,9 +57,16 @@ def test_the_tuning_table_names_searches_of_dashed_algorithms_and_unfinished_one
     (results / "tuning" / "sbx-td3-car-1").mkdir()
     (results / "tuning" / "sbx-td3-car-1" / "search.json").write_text(
         json.dumps({"best": None, "trials": [{"state": "PRUNED"}, {"state": "FAIL"}]}))
+    running = results / "tuning" / "sbx-sac-quadcopter-199"   # a search still running: not on the page yet
+    shutil.copytree(done, running)
+    record = json.loads((running / "search.json").read_text()) | {"trials_asked": 12, "finished": False}
+    (running / "search.json").write_text(json.dumps(record))
     table = tuning_summary(results)
     assert "| SBX-SAC, car at w_t/w_e = 1 | 19 / 21 / 0 | 300,000 | 10 | 13.78 | 11.73 (7.3352) |" in table
     assert "| SBX-TD3, car at w_t/w_e = 1 | 0 / 1 / 1 |" in table
+    assert "quadcopter" not in table
+    (running / "search.json").write_text(json.dumps(record | {"finished": True}))
+    assert "| SBX-SAC, quadcopter at w_t/w_e = 199 | 19 / 21 / 0 |" in tuning_summary(results)
 
 
 def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):

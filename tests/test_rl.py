@@ -621,6 +621,9 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
         assert t["J"] == pytest.approx((t["J_fixed"] + 2 * t["J_random_mean"]) / 3, rel=1e-9)
         assert t["J_random_mean"] != pytest.approx(t["J_fixed"], rel=1e-6)
     assert (tmp_path / "search.csv").read_text().count("\n") == 3 and (tmp_path / "search.png").exists()
+    assert record["trials_asked"] == 2 and record["finished"]
+    tune.write(study, tmp_path, 5)   # as the record reads after each trial of a longer search: not finished
+    assert json.loads((tmp_path / "search.json").read_text())["finished"] is False
     assert len(tune.main(args).trials) == 2  # restarted: the finished trials are not run again
     import optuna
 
