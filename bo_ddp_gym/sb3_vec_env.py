@@ -13,6 +13,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from bo_ddp_gym.envs.vector_env import TimedControlVectorEnv, VectorEnvSlot
+from bo_ddp_gym.wrappers import to_normalized, to_physical
 
 INFO_KEYS = ("energy", "time", "distance", "action_clipped")
 
@@ -36,13 +37,11 @@ class SB3VecEnv(VecEnv):
 
     def to_physical(self, actions: np.ndarray) -> np.ndarray:
         """[-1, 1] → the physical box, row-wise (the same map as NormalizedAction.action)."""
-        a = np.asarray(actions, dtype=np.float64)
-        return self._low + 0.5 * (a + 1.0) * (self._high - self._low)
+        return to_physical(actions, self._low, self._high)
 
     def to_normalized(self, actions: np.ndarray) -> np.ndarray:
         """The physical box → [-1, 1] (NormalizedAction.reverse_action)."""
-        a = np.asarray(actions, dtype=np.float64)
-        return 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+        return to_normalized(actions, self._low, self._high)
 
     def reset(self):
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)

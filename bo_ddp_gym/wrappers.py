@@ -9,6 +9,18 @@ from gymnasium import spaces
 from gymnasium.wrappers.utils import rescale_box
 
 
+def to_physical(actions, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """[-1, 1] → the physical box [low, high] (float64, any leading shape): the map of NormalizedAction."""
+    a = np.asarray(actions, dtype=np.float64)
+    return low + 0.5 * (a + 1.0) * (high - low)
+
+
+def to_normalized(actions, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The physical box [low, high] → [-1, 1] (float64, any leading shape): to_physical's inverse."""
+    a = np.asarray(actions, dtype=np.float64)
+    return 2.0 * (a - low) / (high - low) - 1.0
+
+
 class NormalizedAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     """Maps actions in [-1, 1]^(m+1) affinely onto the physical box [u_lower, 0] … [u_upper, τ_max].
 
@@ -27,12 +39,10 @@ class NormalizedAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.action_space = spaces.Box(-1.0, 1.0, shape=box.shape, dtype=np.float32)
 
     def action(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        return self._low + 0.5 * (a + 1.0) * (self._high - self._low)
+        return to_physical(action, self._low, self._high)
 
     def reverse_action(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        return 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+        return to_normalized(action, self._low, self._high)
 
 
 def _inverse_of(wrapper: gym.Wrapper):

@@ -8,6 +8,8 @@ import time
 
 import numpy as np
 
+from bo_ddp_gym.wrappers import to_normalized
+
 
 @dataclasses.dataclass
 class Trajectory:
@@ -82,7 +84,7 @@ def collect_demonstrations(env, policy, n_episodes: int, seed: int, path: str | 
         obs.append(traj.observations[:-1])
         nxt.append(traj.observations[1:])
         acts.append(traj.actions)
-        acts_n.append(2.0 * (traj.actions - low) / (high - low) - 1.0)
+        acts_n.append(to_normalized(traj.actions, low, high))
         t = np.zeros(traj.length, dtype=bool)
         t[-1] = True
         terms.append(t)

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bo_ddp_gym.wrappers import to_normalized, to_physical
+
 EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 50_000, 60_000
 
 
@@ -96,7 +98,7 @@ def labelled_episodes(job: dict) -> list[dict]:
                 action = label.action
             else:
                 a, _ = learner.predict(obs)
-                action = env._low + 0.5 * (np.asarray(a, dtype=np.float64) + 1.0) * (env._high - env._low)
+                action = to_physical(a, env._low, env._high)
             rows.append((obs, label, info["state"], env.k, env.x_target.copy(), action))
             obs, reward, terminated, truncated, info = env.step(action)
             rewards.append(reward)
@@ -107,12 +109,12 @@ def labelled_episodes(job: dict) -> list[dict]:
         gains = np.array([row[1].gains for row in rows])
         executed = np.array([row[5] for row in rows])   # what was run: the learner's or the expert's action
         out.append({"observations": np.array([row[0] for row in rows], dtype=np.float32), "actions": acts,
-                    "actions_normalized": (2.0 * (acts - low) / (high - low) - 1.0).astype(np.float32),
+                    "actions_normalized": to_normalized(acts, low, high).astype(np.float32),
                     "gains": gains, "gains_normalized": (2.0 / (high - low))[None, :, None] * gains,
                     "expert_J": np.array([row[1].J for row in rows]), "states": np.array([row[2] for row in rows]),
                     "steps": np.array([row[3] for row in rows]), "targets": np.array([row[4] for row in rows]),
                     "executed_actions": executed, "rewards": np.array(rewards),
-                    "executed_actions_normalized": (2.0 * (executed - low) / (high - low) - 1.0).astype(np.float32),
+                    "executed_actions_normalized": to_normalized(executed, low, high).astype(np.float32),
                     "terminals": np.arange(len(rows)) == len(rows) - 1,
                     "next_observations": np.array([row[0] for row in rows[1:]] + [obs], dtype=np.float32),
                     "expert_s": float(sum(row[1].solve_time_s for row in rows)),
@@ -263,9 +265,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                 M, n, m1 = len(state["data"]["actions"]), state["data"]["states"].shape[1], state["data"]["actions"].shape[1]
                 data[key] = [np.full((M, m1, n), np.nan)]
         if "executed_actions_normalized" not in data:   # a state saved before 2026-12-21
-            low, high = label_env._low, label_env._high
-            data["executed_actions_normalized"] = [(2.0 * (state["data"]["executed_actions"] - low) / (high - low)
-                                                    - 1.0).astype(np.float32)]
+            data["executed_actions_normalized"] = [to_normalized(state["data"]["executed_actions"], label_env._low,
+                                                                 label_env._high).astype(np.float32)]
         history, expert_s, episode_id = state["history"], state["expert_s"], state["episode_id"]
         first, earlier_s = state["round"] + 1, state["elapsed_s"]
         print(f"DAgger: resuming {out} after round {state['round']} ({history[-1]['labels']} labels)", flush=True)

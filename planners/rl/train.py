@@ -179,9 +179,11 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     n_envs = int(hp.get("n_envs", 1))
     normalize = hp.get("normalize")
     venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
+    demo_data = None
     if demos is not None and algo != "ppo":   # before anything is trained or saved
-        check_demos_env(Path(demos), np.load(demos), venv)
-        transition_actions(Path(demos), np.load(demos))
+        demo_data = np.load(demos)
+        check_demos_env(Path(demos), demo_data, venv)
+        transition_actions(Path(demos), demo_data)
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     state_file = out / RESUME / "state.json"
@@ -205,8 +207,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         model = _build_model(algo, venv, hp, seed, str(out / "tb") if tensorboard else None)
         if init_from is not None:
             _load_bc(model, algo, venv, Path(init_from), freeze_obs=freeze_obs)
-        if demos is not None and algo != "ppo":   # the off-policy learners' replay buffer
-            _seed_replay_buffer(model, Path(demos))
+        if demo_data is not None:   # the off-policy learners' replay buffer
+            _seed_replay_buffer(model, Path(demos), demo_data)
     if hp.get("actor_warmup"):   # also on a resumed model, whose run may be longer now: the warm-up's steps stay
         warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
     freq = eval_freq or max(timesteps // 10, 1000)
@@ -324,28 +326,29 @@ class DemosMismatch(ValueError):
     """Demonstrations whose rewards are not those of the env of the learner they would seed."""
 
 
-def demos_env_differences(data, venv, fields: tuple) -> str | None:
-    """The `fields` of the file's env_signature that differ from venv's reward_signature(), as "name theirs
-    (this learner's env: ours)" joined by "; " ("" when none differ); None when the file has no signature."""
+def demos_env_differences(data, venv, *field_groups: tuple) -> list[str] | None:
+    """Per group of `field_groups`, its fields of the file's env_signature that differ from venv's
+    reward_signature(), as "name theirs (this learner's env: ours)" joined by "; " ("" when none differ);
+    None when the file has no signature."""
     if "env_signature" not in data.files:
         return None
     theirs = json.loads(str(data["env_signature"]))
     ours = venv.env_method("reward_signature", indices=[0])[0]
     ours = json.loads(json.dumps(ours))   # the same JSON round trip as the file's (tuples → lists)
-    return "; ".join(f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
-                     if theirs.get(k) != ours.get(k))
+    return ["; ".join(f"{k} {theirs.get(k)!r} (this learner's env: {ours.get(k)!r})" for k in fields
+                      if theirs.get(k) != ours.get(k)) for fields in field_groups]
 
 
 def check_demos_env(demos: Path, data, venv) -> None:
     """Raise DemosMismatch (a ValueError) when the demonstrations' rewards are not those of the learner's env
     (another ratio, reward shaping, horizon …: the file's env_signature against venv's reward_signature(),
     naming each field); warn when only their dynamics differ, or when the file carries no signature."""
-    rewards = demos_env_differences(data, venv, REWARD_FIELDS)
-    if rewards is None:
+    differences = demos_env_differences(data, venv, REWARD_FIELDS, TRANSITION_FIELDS)
+    if differences is None:
         warnings.warn(f"{demos} records no env_signature (made before 2026-12-21 or by another tool): its rewards "
                       "cannot be checked against this learner's env", stacklevel=3)
         return
-    dynamics = demos_env_differences(data, venv, TRANSITION_FIELDS)
+    rewards, dynamics = differences
     if rewards:
         raise DemosMismatch(f"the demonstrations {demos} were recorded in an env with other rewards than this "
                             f"learner's: {rewards}; record them in the learner's env (its YAML env settings and "
@@ -370,11 +373,10 @@ def transition_actions(demos: Path, data) -> np.ndarray:
     return data["executed_actions_normalized"]
 
 
-def _seed_replay_buffer(model, demos: Path) -> None:
-    """Add demonstration transitions (in the agent's normalized action space) to an off-policy buffer (train()
-    has checked that they come from the learner's env: check_demos_env; and which actions go with the rewards:
-    transition_actions)."""
-    data = np.load(demos)
+def _seed_replay_buffer(model, demos: Path, data) -> None:
+    """Add the transitions of `data` (the loaded file `demos`, in the agent's normalized action space) to an
+    off-policy buffer (train() has checked that they come from the learner's env: check_demos_env; and which
+    actions go with the rewards: transition_actions)."""
     obs, nxt, acts, rews, dones = (data["observations"], data["next_observations"], transition_actions(demos, data),
                                    data["rewards"], data["terminals"])
     for i in range(len(acts)):
@@ -485,8 +487,8 @@ def behaviour_cloning(env_id: str, demos: str | Path, out: str | Path, algo: str
     venv = make_vec_env(env_id, kwargs, 1, seed, training=True)
     data = np.load(demos)
     # a clone learns the expert's actions, not its rewards: reward shaping does not matter, the task does
-    other_task = demos_env_differences(data, venv, tuple(f for f in REWARD_FIELDS if f != "reward_shaping")
-                                       + TRANSITION_FIELDS)
+    other_task, = demos_env_differences(data, venv, tuple(f for f in REWARD_FIELDS if f != "reward_shaping")
+                                        + TRANSITION_FIELDS) or [None]
     if other_task:
         warnings.warn(f"the demonstrations {demos} were planned for another task than this clone's env: "
                       f"{other_task}; the clone imitates that task's optimal actions (config.json records it)",
