@@ -92,6 +92,8 @@ def summarize(learners: dict, reference: float) -> list[dict]:
 
 
 def write(learners: dict, rows: list[dict], reference: float, mpc: float | None, out: Path) -> None:
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     from planners.plotting import pyplot, save_figure
     from planners.rl.stats import normalized_score
 
@@ -132,6 +134,9 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
         if mpc is not None:
             ax.axhline(reference / mpc, color="k", ls=":", lw=1, label="BO-DDP MPC")
         ax.set_xscale("log")
+        low, high = ax.get_xlim()   # matplotlib labels every minor tick of a span under two decades, and they
+        ax.xaxis.set_minor_formatter(FuncFormatter(_minor_label) if math.log10(high / low) < 1.5   # overlap
+                                     else NullFormatter())
         ax.set_ylim(0, 1.1)
         ax.set_xlabel(xlabel)
         ax.set_ylabel("normalized score J*/J (paper's start)")
@@ -140,6 +145,14 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
     axes[0].set_title("sample efficiency: median over runs, interquartile band")
     axes[1].set_title("compute efficiency")
     save_figure(fig, out / "efficiency.png")
+
+
+def _minor_label(value: float, _pos: int) -> str:
+    """A log axis' minor tick label at 2 and 5 times a power of ten (``"200"``, ``"5e+04"``), none elsewhere."""
+    if value <= 0:
+        return ""
+    mantissa = value / 10.0 ** math.floor(math.log10(value))
+    return f"{value:g}" if round(mantissa) in (2, 5) and abs(mantissa - round(mantissa)) < 1e-6 else ""
 
 
 def main(argv=None) -> list[dict]:

@@ -803,6 +803,13 @@ def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(
     assert every[0]["runs"] == len(finals) and every[0]["finished"] == len(finals) - 1
 
 
+def test_the_efficiency_figure_labels_minor_ticks_at_2_and_5_only():
+    from experiments.sample_efficiency import _minor_label
+
+    assert [_minor_label(v, 0) for v in (200.0, 500.0, 2000.0, 5e4)] == ["200", "500", "2000", "50000"]
+    assert [_minor_label(v, 0) for v in (300.0, 400.0, 700.0, 900.0, 0.0)] == [""] * 5
+
+
 def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
     from experiments import long_runs
 
