@@ -268,8 +268,11 @@ def tuning_summary(results: Path) -> str:
         plan = _cell_row(rows, system, float(ratio), "bo-ddp-open_loop")
         J_star = f" ({plan['J_fixed_iqm']:.5g})" if plan else ""
         settings = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in best["params"].items())
+        repeats = sum("repeat_of" in t for t in record["trials"])   # re-ran earlier settings: not counted
         lines.append(f"| {algo.upper()}, {system} at w_t/w_e = {ratio} | {states.count('COMPLETE')} / "
-                     f"{states.count('PRUNED')} / {states.count('FAIL')} | {config['timesteps']:,} | {best['number']} | "
+                     f"{states.count('PRUNED')} / {states.count('FAIL')}"
+                     + (f" ({repeats} repeat{'s' * (repeats == 1)} earlier settings)" if repeats else "")
+                     + f" | {config['timesteps']:,} | {best['number']} | "
                      f"{best['J']:.4g} | {best['J_fixed']:.4g}{J_star} | {settings} |")
     return "\n".join(lines) + "\n"
 

@@ -9,6 +9,8 @@ the median pruner can stop weak trials early. A completed trial's objective is l
 paper's start and --random-starts random starts drawn from TUNING_SEED (never the comparison's evaluation
 seeds 60000+, experiments/rl_vs_ddp.py), so that the search does not fit the one fixed start; J spans orders
 of magnitude, hence the log. The study is restartable through its storage (a finished trial is never re-run).
+--trials counts different settings: a trial that repeats an earlier one's (training is deterministic) is
+recorded as `repeat_of` and not counted.
 Writes search.json and search.csv (every trial: parameters, J, state) and search.png (J per trial, best so
 far); the best parameters are printed in the YAML format of planners/rl/hyperparams/*.yml.
 Off-policy learners (SAC, TD3, their sbx twins) search learning rate, batch, warm-up, target update τ, width,
@@ -114,15 +116,16 @@ def write(study, out: Path, trials_asked: int | None = None) -> None:
     from planners.plotting import pyplot, save_figure
 
     complete = optuna.trial.TrialState.COMPLETE  # (Optuna gives a pruned trial its last report as its value)
+    repeats = repeated_trials(study)
     rows = [{"number": t.number, "state": t.state.name,
              "J": math.exp(t.value) if t.value is not None and t.state == complete else None,
              "J_last_report": math.exp(t.intermediate_values[max(t.intermediate_values)]) if t.intermediate_values else None,
-             **t.user_attrs, "params": t.params} for t in study.trials]
+             **t.user_attrs, "params": t.params,
+             **({"repeat_of": repeats[t.number]} if t.number in repeats else {})} for t in study.trials]
     best = min((r for r in rows if r["J"] is not None), key=lambda r: r["J"], default=None)  # None: none completed
     record = {"best": best, "trials": rows}
     if trials_asked is not None:
-        counted = sum(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials)
-        record |= {"trials_asked": trials_asked, "finished": counted >= trials_asked}
+        record |= {"trials_asked": trials_asked, "finished": distinct_settings(study) >= trials_asked}
     (out / "search.json").write_text(json.dumps(record, indent=1, default=str))
     keys = sorted({k for r in rows for k in r["params"]})
     lines = [",".join(["number", "state", "J"] + keys)]
@@ -143,6 +146,34 @@ def write(study, out: Path, trials_asked: int | None = None) -> None:
     ax.set_title(f"{out.name}: {len(done)} completed, {len(pruned)} pruned of {len(rows)} trials")
     ax.legend()
     save_figure(fig, out / "search.png")
+
+
+def _counted(study) -> list:
+    """The completed and pruned trials: the ones --trials counts (a FAIL trial was interrupted)."""
+    import optuna
+
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    return [t for t in study.trials if t.state in states]
+
+
+def repeated_trials(study) -> dict[int, int]:
+    """Counted trials whose settings an earlier counted trial already ran: trial number → that earlier
+    trial's. Training is deterministic, so a repeat measures nothing new (up to session 20 a restarted search
+    re-seeded its sampler with the same seed and re-proposed the settings of its first trials)."""
+    first: dict[str, int] = {}
+    repeats = {}
+    for t in _counted(study):
+        key = json.dumps(t.params, sort_keys=True)
+        if key in first:
+            repeats[t.number] = first[key]
+        else:
+            first[key] = t.number
+    return repeats
+
+
+def distinct_settings(study) -> int:
+    """How many different settings the counted trials ran: what --trials asks for."""
+    return len(_counted(study)) - len(repeated_trials(study))
 
 
 def close_stale_trials(study) -> list[int]:
@@ -180,14 +211,17 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"sqlite:///{out / 'study.db'}"
     study = optuna.create_study(study_name=out.name, storage=storage, load_if_exists=True, direction="minimize",
-                                sampler=optuna.samplers.TPESampler(seed=0),
                                 pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=1))
     stale = close_stale_trials(study)
     if stale:
         print(f"trials {stale} were left running by a killed search: marked FAIL (not counted, not re-run)")
-    remaining = args.trials - len([t for t in study.trials if t.state in (optuna.trial.TrialState.COMPLETE,
-                                                                          optuna.trial.TrialState.PRUNED)])
-    if remaining > 0:   # the record is rewritten after every trial, so a long search shows its progress
+    # A restart must not replay the sampler's stream from its start (the same seed re-proposes the settings of
+    # the first trials): seed it with the number of trials so far, so an uninterrupted search is unchanged.
+    study.sampler = optuna.samplers.TPESampler(seed=len(study.trials))
+    for _ in range(3):   # --trials different settings; TPE may re-propose a setting of a small space
+        remaining = args.trials - distinct_settings(study)
+        if remaining <= 0:
+            break   # the record is rewritten after every trial, so a long search shows its progress
         study.optimize(lambda t: objective(t, args.algo, args.env, args.ratio, args.steps, out, args.quick,
                                              args.random_starts),
                        n_trials=remaining, callbacks=[lambda s, t: write(s, out, args.trials)])

@@ -67,6 +67,9 @@ def test_the_tuning_table_names_searches_of_dashed_algorithms_and_unfinished_one
     assert "quadcopter" not in table
     (running / "search.json").write_text(json.dumps(record | {"finished": True}))
     assert "| SBX-SAC, quadcopter at w_t/w_e = 199 | 19 / 21 / 0 |" in tuning_summary(results)
+    record["trials"][3]["repeat_of"] = 0   # a restart re-ran trial 0's settings: the row says so
+    (running / "search.json").write_text(json.dumps(record | {"finished": True}))
+    assert "| 19 / 21 / 0 (1 repeats earlier settings) |" in tuning_summary(results)
 
 
 def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):

@@ -630,9 +630,32 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     killed = optuna.load_study(study_name=tmp_path.name, storage=f"sqlite:///{tmp_path / 'study.db'}")
     killed.ask()   # a trial a killed search left RUNNING
     args[args.index("--trials") + 1] = "3"
-    states = [t.state.name for t in tune.main(args).trials]
+    trials = tune.main(args).trials
+    states = [t.state.name for t in trials]
     assert states[2] == "FAIL" and len(states) == 4 and states[3] in ("COMPLETE", "PRUNED")
     assert [t["state"] for t in json.loads((tmp_path / "search.json").read_text())["trials"]] == states
+    assert trials[3].params not in (trials[0].params, trials[1].params)   # the restart samples afresh
+
+
+def test_a_search_counts_different_settings_and_records_repeats(tmp_path):
+    """Training is deterministic, so a trial that re-runs an earlier trial's settings measures nothing new: it
+    is recorded as a repeat and --trials asks for that many different settings."""
+    pytest.importorskip("optuna", reason="optuna is not installed")
+    import optuna
+
+    from experiments import tune
+
+    study = optuna.create_study(study_name="s", storage=f"sqlite:///{tmp_path / 'study.db'}")
+    for params, value in (({"lr": 1e-3}, 1.0), ({"lr": 2e-3}, 0.5), ({"lr": 1e-3}, 1.0)):
+        study.enqueue_trial(params)
+        trial = study.ask()
+        trial.suggest_float("lr", 1e-4, 1e-2, log=True)
+        study.tell(trial, value)
+    assert tune.repeated_trials(study) == {2: 0} and tune.distinct_settings(study) == 2
+    tune.write(study, tmp_path, 3)
+    record = json.loads((tmp_path / "search.json").read_text())
+    assert record["finished"] is False and record["trials"][2]["repeat_of"] == 0
+    assert "repeat_of" not in record["trials"][0]
 
 
 def test_a_search_with_no_completed_trial_reports_so_instead_of_raising(tmp_path, capsys):
