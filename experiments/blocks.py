@@ -200,6 +200,17 @@ def _adopted_study(results: Path, system: str, ratio: float) -> Path:
     return results / "dagger" / (sources.pop() if len(sources) == 1 else f"{system}-{name}")
 
 
+def _fresh_starts(check: dict, target: float) -> str:
+    """A success check on fresh starts (results/success_check/<study>/check.json) against a success target:
+    the pooled rate, its Wilson interval, the bootstrap over seeds, and which of the two clear the target."""
+    (wl, wh), (bl, bh) = check["success_wilson95"], check["success_seed_bootstrap95"]
+    verdict = ("both intervals clear the target" if min(wl, bl) >= target else
+               "the seed-to-seed spread still reaches below the target" if wl >= target else
+               "both intervals reach below the target")
+    return (f"on {check['episodes_per_seed']} fresh starts per seed {100 * check['success_pooled']:.1f} %, Wilson "
+            f"{100 * wl:.1f}-{100 * wh:.1f} %, over seeds {100 * bl:.1f}-{100 * bh:.1f} %: {verdict}")
+
+
 def _dagger_targets(rows: list[dict], results: Path) -> str:
     """Issue 18's DAgger targets checked against the sweep's headline cells (gap of the IQM J from the paper's
     start, success over the random starts), with the planner's own terminal errors where a miss is near them."""
@@ -217,7 +228,10 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                 f"{100 * r['success_random']:.0f} %")
         cell = _adopted_study(results, system, ratio)
         ci = r.get("success_random_wilson95")
-        if ok_success and ci is not None and ci[0] < success_min:   # met by the point estimate only
+        check = results / "success_check" / cell.name / "check.json"   # experiments/success_check.py
+        if ok_success and ci is not None and ci[0] < success_min and check.exists():
+            text += f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %; {_fresh_starts(_json(check), success_min)}]"
+        elif ok_success and ci is not None and ci[0] < success_min:   # met by the point estimate only
             text += (f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %: its lower end is below the target, so "
                      f"{r['seeds']} seeds × their random starts do not tell this success rate from one just short of it]")
         if ok_success and "-tube" in cell.name:
@@ -563,6 +577,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-quad-tube2": lambda r: _md(r / "dagger" / "quadcopter-199-tube2" / "study.md"),
     "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
     "dagger-quad-same-start": dagger_same_start,
+    "dagger-quad-fresh-starts": lambda r: _md(r / "success_check" / "quadcopter-199-tube2" / "check.md"),
     "dagger-refit": lambda r: "\n".join(_md(f) for f in sorted((r / "dagger_refit").glob("*/refit.md"))),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),

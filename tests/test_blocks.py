@@ -244,6 +244,18 @@ def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_s
             "[95 % interval 93.4-97.1 %: its lower end is below the target") in text
     assert "(every seed fitted inside the expert's tube: fit_tube, quadcopter-199-tube2)" in text
     assert text.count("lower end") == 1 and "points short" not in text
+    # a check on fresh starts (experiments/success_check.py) of the adopted study: its intervals and verdict
+    check = tmp_path / "success_check" / "quadcopter-199-tube2"
+    check.mkdir(parents=True)
+    for wilson, boot, verdict in (([0.953, 0.97], [0.941, 0.98], "the seed-to-seed spread still reaches below"),
+                                  ([0.951, 0.97], [0.952, 0.98], "both intervals clear the target"),
+                                  ([0.94, 0.97], [0.93, 0.98], "both intervals reach below the target")):
+        (check / "check.json").write_text(json.dumps({"episodes_per_seed": 200, "success_pooled": 0.962,
+                                                      "success_wilson95": wilson, "success_seed_bootstrap95": boot}))
+        text = _dagger_targets(rows, tmp_path)
+        assert ("[95 % interval 93.4-97.1 %; on 200 fresh starts per seed 96.2 %, Wilson "
+                f"{100 * wilson[0]:.1f}-97.0 %, over seeds {100 * boot[0]:.1f}-98.0 %: {verdict}") in text
+        assert "lower end" not in text
 
 
 def test_the_same_start_check_compares_round_0_of_the_seeds_in_both_studies(tmp_path):

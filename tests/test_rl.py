@@ -833,6 +833,49 @@ def test_the_efficiency_figure_labels_minor_ticks_at_2_and_5_only():
     assert [_minor_label(v, 0) for v in (300.0, 400.0, 700.0, 900.0, 0.0)] == [""] * 5
 
 
+def test_the_success_check_evaluates_every_finished_seed_on_fresh_starts(tmp_path):
+    from experiments import success_check
+    from planners.rl.evaluate import evaluate_run
+    from planners.rl.train import train
+
+    learner = tmp_path / "learner"
+    for seed in (0, 1):
+        train("ppo", "BODDP-Car-v0", learner / f"seed_{seed}", 32, seed=seed, env_kwargs={"horizon": 20},
+              eval_freq=10_000, hyperparams={"n_steps": 32, "batch_size": 32})
+        (learner / f"seed_{seed}" / "final_eval.json").write_text("{}")
+    (learner / "seed_2").mkdir()   # still training: not checked
+    record = success_check.main([str(learner), "--episodes", "3", "--out", str(tmp_path / "out")])
+    assert [s["seed"] for s in record["seeds"]] == ["seed_0", "seed_1"]
+    direct = evaluate_run(learner / "seed_1", episodes=3, seed=success_check.SEED, randomize_start=True)
+    assert record["seeds"][1]["J_iqm"] == pytest.approx(direct["J_iqm"], rel=1e-12)   # env seeds 80000+
+    assert record["seeds"][1]["success_rate"] == direct["success_rate"]
+    rates = [s["success_rate"] for s in record["seeds"]]
+    assert record["success_pooled"] == pytest.approx(np.mean(rates))
+    lo, hi = record["success_wilson95"]
+    assert lo <= record["success_pooled"] <= hi
+    assert (tmp_path / "out" / "check.md").read_text().count("| seed_") == 2
+    planned = success_check.main([str(learner), "--episodes", "2", "--planner", "--out", str(tmp_path / "p")])
+    import gymnasium as gym
+
+    from planners.policy import BODDPPolicy
+    from planners.rollouts import rollout
+
+    env = gym.make("BODDP-Car-v0", horizon=20)   # the learner's evaluation env: the plan from the same start
+    first = rollout(env, BODDPPolicy(env, mode="open_loop"), seed=success_check.SEED, options={"randomize_start": True})
+    ref = json.loads((tmp_path / "p" / "planner.json").read_text())
+    assert ref["J"][0] == pytest.approx(-first.episode_return, rel=1e-9)
+    assert planned["seeds"][0]["J_iqm_gap"] == pytest.approx(planned["seeds"][0]["J_iqm"] / np.mean(ref["J"]) - 1)
+    assert "BO-DDP's plan from the same starts" in (tmp_path / "p" / "check.md").read_text()
+    assert success_check.seed_bootstrap(np.array([0.9, 0.9, 0.9])) == pytest.approx((0.9, 0.9))
+    lo, hi = success_check.seed_bootstrap(np.array([0.0, 1.0] * 5))
+    assert 0.1 < lo < 0.5 < hi < 0.9
+    (learner / "seed_0" / "model.zip").unlink()   # the weights are gone: said by name, not skipped
+    with pytest.raises(SystemExit):
+        success_check.main([str(learner), "--episodes", "3", "--out", str(tmp_path / "out")])
+    with pytest.raises(ValueError, match="seed_0 have no model.zip"):
+        success_check.finished_seeds(learner)
+
+
 def test_the_long_runs_summary_reads_every_run_and_checks_the_plateau(tmp_path):
     from experiments import long_runs
 
