@@ -127,7 +127,8 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
             grid = np.geomspace(finite.min(), finite.max(), 200)
             ys = [normalized_score(r["J"], reference) for r in runs]
             med, lo, hi = _band(xs, ys, grid)
-            line, = ax.plot(grid, med, label=f"{name} ({len(runs)} runs)")
+            final = next(r["final_score_median"] for r in rows if r["learner"] == name)   # a score near 0 is
+            line, = ax.plot(grid, med, label=f"{name} ({len(runs)} runs; final score {final:.3g})")   # on the axis
             ax.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.2)
     for ax, xlabel in zip(axes, ("env steps (DAgger: labels)", "CPU-seconds (DAgger: planner labels + fits)")):
         ax.axhline(1.0, color="k", ls="--", lw=1, label="BO-DDP plan (J*)")
