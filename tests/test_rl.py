@@ -755,7 +755,15 @@ def test_an_interrupted_training_run_resumes_where_it_stopped(tmp_path, algo):
     assert second["train_wall_known"] and second["train_wall_s"] == pytest.approx(
         state["train_wall_s"] + second["segment_wall_s"], rel=1e-12)
     assert state["train_wall_s"] == pytest.approx(first["train_wall_s"], rel=1e-12)
+    # and so does the process CPU time (immune to pauses): the first segment's, then more
+    assert state["train_cpu_s"] == pytest.approx(first["train_cpu_s"], rel=1e-12) and first["train_cpu_s"] > 0
+    assert second["train_cpu_known"] and second["segment_cpu_s"] > 0
+    assert second["train_cpu_s"] == pytest.approx(state["train_cpu_s"] + second["segment_cpu_s"], rel=1e-12)
+    ended = json.loads((tmp_path / "resume" / "state.json").read_text())
+    assert ended["train_cpu_s"] == pytest.approx(second["train_cpu_s"], rel=1e-12)
+    (tmp_path / "resume" / "state.json").write_text(json.dumps({k: v for k, v in ended.items() if k != "train_cpu_s"}))
     third = train(algo, "BODDP-Car-v0", tmp_path, 2048, resume=True, **kw)
+    assert third["train_wall_known"] and not third["train_cpu_known"]   # a state saved before it was recorded
     assert third["train_wall_s"] == pytest.approx(second["train_wall_s"] + third["segment_wall_s"], rel=1e-12)
     assert third["segment_wall_s"] < 0.5 * second["segment_wall_s"]
     after = np.load(tmp_path / "evaluations.npz")["timesteps"].tolist()

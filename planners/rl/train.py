@@ -105,11 +105,11 @@ def warm_up_critic(model, algo: str, steps: int, total: int) -> None:
 RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
 
 
-def _resume_callback(out: Path, venv, freq: int, wall=None):
+def _resume_callback(out: Path, venv, freq: int, wall=None, cpu=None):
     """An SB3 callback that saves everything a run needs to continue (model.zip with its optimizer,
-    vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count and `wall()`, the
-    training seconds so far over all segments) into out/resume every `freq` env steps, each file written to
-    a temporary name and renamed, state.json last."""
+    vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count, `wall()` and `cpu()`, the
+    training wall and process-CPU seconds so far over all segments) into out/resume every `freq` env steps,
+    each file written to a temporary name and renamed, state.json last."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ResumeCheckpoint(BaseCallback):
@@ -120,15 +120,18 @@ def _resume_callback(out: Path, venv, freq: int, wall=None):
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last >= freq:
                 self.last = self.num_timesteps
-                save_resume_state(self.model, venv, out, None if wall is None else wall())
+                save_resume_state(self.model, venv, out, None if wall is None else wall(),
+                                  None if cpu is None else cpu())
             return True
 
     return ResumeCheckpoint()
 
 
-def save_resume_state(model, venv, out: Path, train_wall_s: float | None = None) -> None:
+def save_resume_state(model, venv, out: Path, train_wall_s: float | None = None,
+                      train_cpu_s: float | None = None) -> None:
     """Write out/resume atomically enough that an interrupted write leaves the previous state usable;
-    train_wall_s (the training seconds of every segment so far) goes into state.json beside the step count."""
+    train_wall_s and train_cpu_s (the training wall and process-CPU seconds of every segment so far) go into
+    state.json beside the step count."""
     import os
 
     d = out / RESUME
@@ -144,6 +147,8 @@ def save_resume_state(model, venv, out: Path, train_wall_s: float | None = None)
     state = {"num_timesteps": int(model.num_timesteps)}
     if train_wall_s is not None:
         state["train_wall_s"] = float(train_wall_s)
+    if train_cpu_s is not None:
+        state["train_cpu_s"] = float(train_cpu_s)
     (d / "state.tmp.json").write_text(json.dumps(state))
     os.replace(d / "state.tmp.json", d / "state.json")
 
@@ -187,11 +192,11 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
     state_file = out / RESUME / "state.json"
-    resumed_from, wall_before = 0, 0.0   # wall_before: training seconds of the earlier segments (None: unknown)
+    resumed_from, wall_before, cpu_before = 0, 0.0, 0.0   # the earlier segments' seconds (None: unknown)
     if resume and state_file.exists():
         state = json.loads(state_file.read_text())
         resumed_from = int(state["num_timesteps"])
-        wall_before = state.get("train_wall_s")
+        wall_before, cpu_before = state.get("train_wall_s"), state.get("train_cpu_s")
         previous = out / "result.json"
         if wall_before is None and previous.exists():   # a state saved before the time was recorded there
             done = json.loads(previous.read_text())
@@ -233,12 +238,15 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_length.append(list(lengths))
         np.savez(out / "evaluations.npz", timesteps=evaluation.evaluations_timesteps,
                  results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
 
     def elapsed() -> float:   # training seconds over every segment so far
         return (wall_before or 0.0) + time.perf_counter() - t0
 
-    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq, elapsed)]
+    def elapsed_cpu() -> float:   # the process's CPU seconds (every thread) over every segment so far: unlike
+        return (cpu_before or 0.0) + time.process_time() - c0   # wall time, immune to pauses and other load
+
+    callbacks = [evaluation, _resume_callback(out, venv, checkpoint_freq or freq, elapsed, elapsed_cpu)]
     if checkpoint_freq:
         callbacks.append(CheckpointCallback(max(checkpoint_freq // n_envs, 1), str(out / "checkpoints")))
     if not tensorboard:   # SB3's own logger would make an empty tempdir/SB3-<date> directory on every learn()
@@ -248,8 +256,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     model.learn(total_timesteps=max(timesteps - resumed_from, 0), callback=callbacks, progress_bar=progress_bar,
                 reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
-    total = (wall_before or 0.0) + wall   # elapsed() at the end of training
-    save_resume_state(model, venv, out, total)
+    total, total_cpu = (wall_before or 0.0) + wall, elapsed_cpu()   # at the end of training
+    save_resume_state(model, venv, out, total, total_cpu)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
@@ -258,9 +266,12 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
               "obs_stats": "frozen at the BC run's" if freeze_obs else "running"}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
-    # is lost); train_wall_known is False when a segment's time was never recorded (older runs)
+    # is lost); train_wall_known is False when a segment's time was never recorded (older runs); the same for
+    # train_cpu_s, the process CPU time (recorded since session 20: runs resumed from older states lack it)
     result = {"algo": algo, "env_id": env_id, "seed": seed, "timesteps": int(model.num_timesteps),
               "train_wall_s": total, "train_wall_known": wall_before is not None,
+              "train_cpu_s": total_cpu, "train_cpu_known": cpu_before is not None,
+              "segment_cpu_s": total_cpu - (cpu_before or 0.0),
               "segment_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
               "resumed_from": resumed_from}
     (out / "result.json").write_text(json.dumps(result, indent=2))
