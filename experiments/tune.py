@@ -113,8 +113,6 @@ def write(study, out: Path, trials_asked: int | None = None) -> None:
     search that is still running out (a fresh checkout, without its record, gives the same blocks)."""
     import optuna
 
-    from planners.plotting import pyplot, save_figure
-
     complete = optuna.trial.TrialState.COMPLETE  # (Optuna gives a pruned trial its last report as its value)
     repeats = repeated_trials(study)
     rows = [{"number": t.number, "state": t.state.name,
@@ -132,8 +130,16 @@ def write(study, out: Path, trials_asked: int | None = None) -> None:
     lines += [",".join([str(r["number"]), r["state"], "" if r["J"] is None else f"{r['J']:.6g}"]
                        + [str(r["params"].get(k, "")) for k in keys]) for r in rows]
     (out / "search.csv").write_text("\n".join(lines) + "\n")
+    plot(rows, out)
+
+
+def plot(rows: list[dict], out: Path) -> None:
+    """search.png from the record's trial rows: J per completed trial, pruned trials at their last report,
+    the best so far; the legend below the axes, where it hides no trial."""
+    from planners.plotting import pyplot, save_figure
+
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.6))
     done = [r for r in rows if r["J"] is not None]
     ax.semilogy([r["number"] for r in done], [r["J"] for r in done], "o", label="completed trial")
     pruned = [r for r in rows if r["state"] == "PRUNED" and r["J_last_report"] is not None]
@@ -144,7 +150,8 @@ def write(study, out: Path, trials_asked: int | None = None) -> None:
     ax.set_xlabel("trial")
     ax.set_ylabel("mean J over the tuning starts")
     ax.set_title(f"{out.name}: {len(done)} completed, {len(pruned)} pruned of {len(rows)} trials")
-    ax.legend()
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8)
+    fig.tight_layout()
     save_figure(fig, out / "search.png")
 
 

@@ -637,6 +637,27 @@ def test_tuning_quick_is_restartable_and_writes_its_record(tmp_path):
     assert trials[3].params not in (trials[0].params, trials[1].params)   # the restart samples afresh
 
 
+def test_the_off_policy_yaml_entries_are_their_finished_searches_best_trials():
+    """planners/rl/hyperparams/*.yml's off-policy entries say they are a search's best trial: every setting the
+    best trial trained with (its config.json) is the entry's, shaping included, for each finished sbx search
+    committed in results/tuning (a search still running is not yet in the YAML)."""
+    from planners.rl.setup import load_hyperparams
+
+    searches = [f for f in sorted((ROOT / "results" / "tuning").glob("sbx-*/search.json"))
+                if json.loads(f.read_text()).get("finished", True)]
+    assert len(searches) >= 3
+    for f in searches:
+        algo, system, _ = f.parent.name.rsplit("-", 2)
+        best = json.loads(f.read_text())["best"]["number"]
+        trial = json.loads((f.parent / "trials" / f"trial_{best}" / "config.json").read_text())
+        hp, env = load_hyperparams({"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}[system], algo)
+        for key, value in trial["hyperparams"].items():
+            if key == "policy_kwargs":   # older trial records also hold what the model added (use_sde)
+                value = {k: v for k, v in value.items() if k != "use_sde"}
+            assert hp.get(key) == value, f"{f.parent.name}: {key} is {hp.get(key)!r} in the YAML, {value!r} in trial {best}"
+        assert env["reward_shaping"] == trial["env_kwargs"]["reward_shaping"], f.parent.name
+
+
 def test_a_search_counts_different_settings_and_records_repeats(tmp_path):
     """Training is deterministic, so a trial that re-runs an earlier trial's settings measures nothing new: it
     is recorded as a repeat and --trials asks for that many different settings."""

@@ -41,15 +41,24 @@ sac: &sac
   batch_size: 256
   policy_kwargs: {net_arch: [256, 256]}
 td3: &td3
+  # Searched 2026-12-21 (experiments/tune.py --algo sbx-td3, results/tuning/sbx-td3-quadcopter-199: Optuna TPE +
+  # median pruning, 12 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e =
+  # 199; 8 completed, 4 pruned). Best: trial 1 (no shaping, no reward clip, 128x128, warm-up 100, tau 0.02,
+  # action noise 0.2), mean J 8.84e4 over the tuning starts (8.76e4 from the paper's start; BO-DDP 1679.8).
+  # The Pendulum-derived entry before (lr 1e-3, batch 256, 256x256, warm-up 1000, tau 0.005, noise 0.1,
+  # shaping on, reward clip 10) has no run to compare with. Searched with sbx's TD3; SB3's TD3 shares it.
+  env_kwargs: {reward_shaping: null}
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 1.0e-3
+  learning_rate: 0.002188061139858237
   gamma: 1.0
   buffer_size: 200000
-  learning_starts: 1000
-  batch_size: 256
-  action_noise_std: 0.1
-  policy_kwargs: {net_arch: [256, 256]}
+  learning_starts: 100
+  batch_size: 128
+  tau: 0.02
+  action_noise_std: 0.2
+  normalize: {clip_reward: 1.0e+9}
+  policy_kwargs: {net_arch: [128, 128]}
 # The same settings for the JAX implementations (sbx, planners.rl.setup.JAX_ALGOS; TQC as SAC with sbx's
 # default quantiles): not tuned on their own
 sbx-sac: *sac
