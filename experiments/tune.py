@@ -149,7 +149,9 @@ def plot(rows: list[dict], out: Path) -> None:
     ax.semilogy([r["number"] for r in done], best, "-", label="best so far")
     ax.set_xlabel("trial")
     ax.set_ylabel("mean J over the tuning starts")
-    ax.set_title(f"{out.name}: {len(done)} completed, {len(pruned)} pruned of {len(rows)} trials")
+    repeats = sum("repeat_of" in r for r in rows)
+    ax.set_title(f"{out.name}: {len(done)} completed, {len(pruned)} pruned of {len(rows)} trials"
+                 + (f" ({repeats} repeat earlier settings)" if repeats else ""), fontsize=10)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8)
     fig.tight_layout()
     save_figure(fig, out / "search.png")

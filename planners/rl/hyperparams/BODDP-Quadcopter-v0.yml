@@ -32,14 +32,25 @@ ppo:
   normalize: {clip_reward: 10.0}
   policy_kwargs: {net_arch: {pi: [64, 64], vf: [128, 128]}}
 sac: &sac
+  # Searched 2026-12-21 (experiments/tune.py --algo sbx-sac, results/tuning/sbx-sac-quadcopter-199: Optuna TPE +
+  # median pruning, 12 different settings x 50k env steps at one gradient step per env step, training seed 0,
+  # w_t/w_e = 199; 18 trials, of which 4 repeated earlier settings after a restart (the sampler's seeding,
+  # fixed since) and 2 were interrupted). Best: trial 17 (no shaping, reward clip 10, 64x64, warm-up 1000,
+  # tau 0.005, entropy weight from 1), mean J 7.33e5 over the tuning starts (7.45e5 from the paper's start;
+  # BO-DDP 1679.8). The Pendulum-derived entry before (lr 1e-3, batch 256, 256x256, potential shaping) has no
+  # run to compare with. Searched with sbx's SAC; SB3's SAC, sbx's SAC/TQC and the BC-seeded SAC share it.
+  env_kwargs: {reward_shaping: null}
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 1.0e-3
+  learning_rate: 8.416237535859788e-05
   gamma: 1.0
   buffer_size: 200000
   learning_starts: 1000
-  batch_size: 256
-  policy_kwargs: {net_arch: [256, 256]}
+  batch_size: 128
+  tau: 0.005
+  ent_coef: auto
+  normalize: {clip_reward: 10.0}
+  policy_kwargs: {net_arch: [64, 64]}
 td3: &td3
   # Searched 2026-12-21 (experiments/tune.py --algo sbx-td3, results/tuning/sbx-td3-quadcopter-199: Optuna TPE +
   # median pruning, 12 trials x 50k env steps at one gradient step per env step, training seed 0, w_t/w_e =

@@ -22,15 +22,18 @@ BODDP-Quadcopter-v0:
   n_timesteps: 200000.0
   n_envs: 1
   policy: MlpPolicy
-  learning_rate: 0.001
+  learning_rate: 8.416237535859788e-05
   gamma: 1.0
   buffer_size: 200000
   learning_starts: 1000
-  batch_size: 256
-  policy_kwargs: '{''net_arch'': [256, 256]}'
-  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0}'
+  batch_size: 128
+  tau: 0.005
+  ent_coef: auto
+  policy_kwargs: '{''net_arch'': [64, 64]}'
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 1.0, ''clip_reward'':
+    10.0}'
   env_wrapper:
   - bo_ddp_gym.wrappers.NormalizedAction
   env_kwargs:
-    reward_shaping: potential
+    reward_shaping: null
     randomize_start: true
