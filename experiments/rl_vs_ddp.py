@@ -360,7 +360,7 @@ def _off_nominal(job: dict, out: Path) -> bool:
 def _demos(env_id, env_kwargs, episodes, seed, path, algo: str = "ppo"):
     """BO-DDP feedback episodes from random starts on `algo`'s training env (its YAML env settings): the
     rewards that go into an off-policy learner's replay buffer must be the ones its own env pays (the
-    quadcopter's SAC entry shapes its rewards, PPO's does not)."""
+    car's TD3 entry shapes its rewards, its SAC and PPO entries do not)."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401

@@ -86,24 +86,28 @@ def test_bc_learns_the_demonstrations(tmp_path):
 
 
 def test_the_sweep_s_demonstrations_pay_the_rewards_of_the_learner_they_seed(tmp_path):
-    """A BC-seeded SAC's replay buffer gets the planner's episodes with the rewards SAC's own training env
-    pays: on the quadcopter SAC's YAML entry shapes them and PPO's does not, so the two files differ, and
-    SAC's equal a replay of its actions on SAC's env."""
+    """A BC-seeded learner's replay buffer gets the planner's episodes with the rewards that learner's own
+    training env pays: of two YAML entries that shape differently the two files differ, and each equals a
+    replay of its actions on its learner's env."""
     import gymnasium as gym
 
     from experiments.rl_vs_ddp import _demos
     from planners.rl.setup import load_hyperparams
 
-    kw = {"horizon": 8, "w_t_over_w_e": 199.0}
-    _demos("BODDP-Quadcopter-v0", kw, 1, 5, tmp_path / "sac.npz", algo="sbx-sac")
-    _demos("BODDP-Quadcopter-v0", kw, 1, 5, tmp_path / "ppo.npz", algo="ppo")
-    sac, ppo = np.load(tmp_path / "sac.npz"), np.load(tmp_path / "ppo.npz")
-    np.testing.assert_allclose(sac["actions"], ppo["actions"])   # the same planner episodes
-    assert not np.allclose(sac["rewards"], ppo["rewards"])       # paid differently
-    env = gym.make("BODDP-Quadcopter-v0", **{**load_hyperparams("BODDP-Quadcopter-v0", "sbx-sac")[1], **kw})
-    env.reset(seed=5, options={"randomize_start": True})
-    replay = [env.step(a)[1] for a in sac["actions"]]
-    np.testing.assert_allclose(sac["rewards"], replay, rtol=1e-12)
+    env_id, kw = "BODDP-Car-v0", {"horizon": 8, "w_t_over_w_e": 1.0}
+    shaping = {a: load_hyperparams(env_id, a)[1].get("reward_shaping") for a in ("sbx-sac", "sbx-td3", "ppo")}
+    shaped = next(a for a, v in shaping.items() if v)
+    plain = next(a for a, v in shaping.items() if not v)   # (StopIteration: the YAML no longer has such a pair)
+    _demos(env_id, kw, 1, 5, tmp_path / "shaped.npz", algo=shaped)
+    _demos(env_id, kw, 1, 5, tmp_path / "plain.npz", algo=plain)
+    a, b = np.load(tmp_path / "shaped.npz"), np.load(tmp_path / "plain.npz")
+    np.testing.assert_allclose(a["actions"], b["actions"])   # the same planner episodes
+    assert not np.allclose(a["rewards"], b["rewards"])       # paid differently
+    for algo, data in ((shaped, a), (plain, b)):
+        env = gym.make(env_id, **{**load_hyperparams(env_id, algo)[1], **kw})
+        env.reset(seed=5, options={"randomize_start": True})
+        replay = [env.step(u)[1] for u in data["actions"]]
+        np.testing.assert_allclose(data["rewards"], replay, rtol=1e-12)
 
 
 def test_the_critic_warm_up_holds_the_actor_still_then_lets_it_learn(tmp_path):
