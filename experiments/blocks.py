@@ -229,11 +229,11 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
         cell = _adopted_study(results, system, ratio)
         ci = r.get("success_random_wilson95")
         check = results / "success_check" / cell.name / "check.json"   # experiments/success_check.py
-        if ok_success and ci is not None and ci[0] < success_min and check.exists():
-            text += f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %; {_fresh_starts(_json(check), success_min)}]"
-        elif ok_success and ci is not None and ci[0] < success_min:   # met by the point estimate only
-            text += (f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %: its lower end is below the target, so "
-                     f"{r['seeds']} seeds × their random starts do not tell this success rate from one just short of it]")
+        if ok_success and ci is not None and ci[0] < success_min:   # met by the point estimate only
+            text += (f" [95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %"
+                     + (f"; {_fresh_starts(_json(check), success_min)}]" if check.exists() else
+                        f": its lower end is below the target, so {r['seeds']} seeds × their random starts do not "
+                        "tell this success rate from one just short of it]"))
         if ok_success and "-tube" in cell.name:
             text += f" (every seed fitted inside the expert's tube: fit_tube, {cell.name})"
         if not ok_success:

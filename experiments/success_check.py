@@ -88,14 +88,14 @@ def check(learner: Path, episodes: int, tol: float = 0.1, planner_out: Path | No
 
     seeds = finished_seeds(learner)
     ref = planner_reference(seeds[0], episodes, planner_out, tol) if planner_out is not None else None
+    ref_iqm = iqm(ref["J"]) if ref is not None else None
     per_seed = []
     for d in seeds:
         r = evaluate_run(d, episodes=episodes, seed=SEED, randomize_start=True, tol=tol)
-        errors = np.asarray(r["terminal_errors"])
-        per_seed.append({"seed": d.name, "success_rate": float(np.mean(errors < tol)),
-                         "terminal_error_median": float(np.median(errors)), "J_iqm": r["J_iqm"]})
+        per_seed.append({"seed": d.name, "success_rate": r["success_rate"],
+                         "terminal_error_median": float(np.median(r["terminal_errors"])), "J_iqm": r["J_iqm"]})
         if ref is not None:
-            per_seed[-1]["J_iqm_gap"] = r["J_iqm"] / iqm(ref["J"]) - 1
+            per_seed[-1]["J_iqm_gap"] = r["J_iqm"] / ref_iqm - 1
         print(f"{d.name}: success {100 * per_seed[-1]['success_rate']:.1f} % over {episodes} starts", flush=True)
     rates = np.array([s["success_rate"] for s in per_seed])
     n = episodes * len(per_seed)
@@ -104,7 +104,7 @@ def check(learner: Path, episodes: int, tol: float = 0.1, planner_out: Path | No
             "tol": tol, "seeds": per_seed, "success_pooled": successes / n,
             "success_wilson95": list(wilson_interval(successes, n)),
             "success_seed_bootstrap95": list(seed_bootstrap(rates)),
-            **({"planner": {"success_rate": ref["success_rate"], "J_iqm": iqm(ref["J"]),
+            **({"planner": {"success_rate": ref["success_rate"], "J_iqm": ref_iqm,
                             "terminal_error_range": [min(ref["terminal_errors"]), max(ref["terminal_errors"])]}}
                if ref is not None else {})}
 
