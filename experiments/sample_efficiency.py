@@ -6,8 +6,9 @@ CPU-seconds, per learner, with BO-DDP as the reference line; the plateau criteri
 
 Each argument is a learner directory holding seed_* run directories (or one run directory). An SB3 run
 (PPO/SAC/TD3: evaluations.npz and result.json of planners.rl.train) gives J from the paper's start at every
-evaluation, the env steps of each, and CPU-seconds = its training wall time (one thread) attributed to the
-evaluations in proportion to their steps; a DAgger run (rounds.json) gives J after every round against the
+evaluation, the env steps of each, and CPU-seconds = its training process CPU time (`train_cpu_s`, recorded by
+runs trained since 2026-12-21; else its training wall time, one thread, which a loaded machine inflates)
+attributed to the evaluations in proportion to their steps; a DAgger run (rounds.json) gives J after every round against the
 labels so far (each label is one visited env step) and CPU-seconds = the planner's label CPU-seconds plus
 the fits so far. The normalized score is J*/J with J* = --reference (BO-DDP's J from the paper's start; 1 at
 the planner's optimum). Per learner the figure shows the median over seeds with the interquartile band;
@@ -34,20 +35,33 @@ def read_run(run: Path) -> dict:
         J = np.array([r["J_fixed"] for r in rounds], dtype=np.float64)
         cpu = np.array([r["expert_cpu_s"] for r in rounds]) + np.cumsum([r.get("fit_s", 0.0) for r in rounds])
         return {"run": str(run), "algo": "dagger", "seed": result.get("seed"), "steps": steps, "J": J, "cpu_s": cpu,
-                "cpu_total_s": float(cpu[-1]), "finished": bool(result)}
+                "cpu_total_s": float(cpu[-1]), "timed_by": "labels", "finished": bool(result)}
     if not (run / "evaluations.npz").exists():
         raise ValueError(f"{run} has neither rounds.json (DAgger) nor evaluations.npz (an SB3 run)")
     with np.load(run / "evaluations.npz") as ev:
         steps = ev["timesteps"].astype(np.float64)
         J = -ev["results"].mean(axis=1)
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
-    total_steps, wall = result.get("timesteps"), result.get("train_wall_s")
-    if total_steps and wall:
-        cpu = wall * steps / total_steps
-    else:   # an unfinished run: no wall time yet
+    total_steps, seconds, timed_by = result.get("timesteps"), *training_seconds(result)
+    if total_steps and seconds:
+        cpu = seconds * steps / total_steps
+    else:   # an unfinished run: no training time yet
         cpu = np.full_like(steps, np.nan)
     return {"run": str(run), "algo": config.get("algo", run.parent.name), "seed": config.get("seed"), "steps": steps,
-            "J": J, "cpu_s": cpu, "cpu_total_s": float(wall) if wall else math.nan, "finished": bool(result)}
+            "J": J, "cpu_s": cpu, "cpu_total_s": float(seconds) if seconds else math.nan, "timed_by": timed_by,
+            "finished": bool(result)}
+
+
+def training_seconds(result: dict) -> tuple[float | None, str | None]:
+    """The CPU-seconds of an SB3 run's training from its result.json and how they were timed: the process CPU
+    time of every segment ("process"; train_cpu_known) where the run recorded it, else its training wall time
+    ("wall": a one-thread run's CPU time plus whatever a loaded machine or a pause added); (None, None) when
+    the run has not finished."""
+    if result.get("train_cpu_known") and result.get("train_cpu_s"):
+        return float(result["train_cpu_s"]), "process"
+    if result.get("train_wall_s"):
+        return float(result["train_wall_s"]), "wall"
+    return None, None
 
 
 def read_learner(path: Path, finished_only: bool = False) -> list[dict]:
@@ -87,8 +101,17 @@ def summarize(learners: dict, reference: float) -> list[dict]:
                      "final_score_median": float(np.median(finals)), "final_score_min": float(np.min(finals)),
                      "final_score_max": float(np.max(finals)), "flat": int(sum(flats)),
                      "steps_max": float(max(r["steps"][-1] for r in runs)),
-                     "cpu_hours": float(np.nansum(cpu) / 3600), "cpu_known": int(np.sum(np.isfinite(cpu)))})
+                     "cpu_hours": float(np.nansum(cpu) / 3600), "cpu_known": int(np.sum(np.isfinite(cpu))),
+                     "timed_by": {k: sum(r["timed_by"] == k for r in runs)
+                                  for k in ("process", "wall", "labels") if any(r["timed_by"] == k for r in runs)}})
     return rows
+
+
+def _timed_by(counts: dict, runs: int) -> str:
+    """'process' when every run was timed so, else the counts ('process 2, wall 3')."""
+    if len(counts) == 1 and sum(counts.values()) == runs:
+        return next(iter(counts))
+    return ", ".join(f"{k} {n}" for k, n in counts.items()) or "-"
 
 
 def write(learners: dict, rows: list[dict], reference: float, mpc: float | None, out: Path) -> None:
@@ -104,15 +127,17 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
     (out / "efficiency.json").write_text(json.dumps(record, indent=1, default=float))
     lines = [f"Normalized score J*/J from the paper's start (J* = {reference:.6g}, BO-DDP's plan), per learner over its "
              "runs: the final score (median, range), how many runs pass the plateau criterion (every evaluation of "
-             "the last 20 % of training within 2 % of the final one), the env steps and the CPU-hours spent "
-             "(training wall time of one-thread runs; DAgger: the planner's label CPU-seconds plus the fits).", "",
-             "| learner | runs (finished) | final score: median [min, max] | flat | env steps | CPU-hours |",
-             "|---|---:|---:|---:|---:|---:|"]
+             "the last 20 % of training within 2 % of the final one), the env steps and the CPU-hours spent, "
+             "and how they were timed: *process*, the training's process CPU time (runs trained since "
+             "2026-12-21); *wall*, the training wall time of a one-thread run (a loaded machine inflates it); "
+             "*labels*, DAgger's planner label CPU-seconds plus the fits.", "",
+             "| learner | runs (finished) | final score: median [min, max] | flat | env steps | CPU-hours | timed by |",
+             "|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         cpu = f"{r['cpu_hours']:.2f}" + ("" if r["cpu_known"] == r["runs"] else f" ({r['cpu_known']} runs known)")
         lines.append(f"| {r['learner']} | {r['runs']} ({r['finished']}) | {r['final_score_median']:.3f} "
                      f"[{r['final_score_min']:.3f}, {r['final_score_max']:.3f}] | {r['flat']} of {r['runs']} | "
-                     f"{r['steps_max']:.3g} | {cpu} |")
+                     f"{r['steps_max']:.3g} | {cpu} | {_timed_by(r['timed_by'], r['runs'])} |")
     total = sum(r["cpu_hours"] for r in rows)
     lines += ["", f"CPU-hours in these runs: {total:.2f}."]
     (out / "efficiency.md").write_text("\n".join(lines) + "\n")

@@ -859,6 +859,31 @@ def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(
     assert every[0]["runs"] == len(finals) and every[0]["finished"] == len(finals) - 1
 
 
+def test_sample_efficiency_counts_process_cpu_time_where_a_run_recorded_it(tmp_path):
+    import shutil
+
+    from experiments import sample_efficiency
+
+    src = Path(__file__).resolve().parents[1] / "results" / "rl" / "car" / "1" / "ppo"
+    learner = tmp_path / "ppo"
+    shutil.copytree(src, learner)
+    seeds = sorted(learner.glob("seed_*"))
+    walls = [json.loads((d / "result.json").read_text())["train_wall_s"] for d in seeds]
+    result = json.loads((seeds[0] / "result.json").read_text())   # one run recorded its CPU time, below its wall
+    result.update(train_cpu_s=0.5 * walls[0], train_cpu_known=True)
+    (seeds[0] / "result.json").write_text(json.dumps(result))
+    unknown = json.loads((seeds[1] / "result.json").read_text())  # a CPU time not known for every segment
+    unknown.update(train_cpu_s=1.0, train_cpu_known=False)
+    (seeds[1] / "result.json").write_text(json.dumps(unknown))
+    rows = sample_efficiency.main([str(learner), "--reference", "7.33517", "--out", str(tmp_path / "out")])
+    assert rows[0]["cpu_hours"] == pytest.approx((0.5 * walls[0] + sum(walls[1:])) / 3600, rel=1e-12)
+    assert rows[0]["timed_by"] == {"process": 1, "wall": len(seeds) - 1}
+    assert f"| process 1, wall {len(seeds) - 1} |" in (tmp_path / "out" / "efficiency.md").read_text()
+    run = sample_efficiency.read_run(seeds[0])
+    assert run["cpu_s"][-1] == pytest.approx(0.5 * walls[0] * run["steps"][-1] / result["timesteps"])
+    assert sample_efficiency._timed_by({"wall": len(seeds)}, len(seeds)) == "wall"
+
+
 def test_the_efficiency_figure_labels_minor_ticks_at_2_and_5_only():
     from experiments.sample_efficiency import _minor_label
 
