@@ -158,13 +158,13 @@ def headline_rl(results: Path) -> str:
     the paper's start (IQM over seeds, gap to the plan), the normalized score over the common random starts
     and success, with what training each learner had and whether its curves are flat at the end."""
     rows = _json(results / "compare" / "comparison.json")
-    names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger (BO-DDP labels)",
-             "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC",
-             "bc": "BC (BO-DDP demonstrations)"}
+    names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger",
+             "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC", "bc": "BC"}
     lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
              "starts (IQM [95 % CI]) | success [95 %] | training | flat at the end |",
              "|---|---|---:|---|---|---|---|---|"]
     for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
+        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"   # named on the cell's first row only (the README's size)
         for name, label in names.items():
             r = _cell_row(rows, system, ratio, name)
             if r is None:
@@ -174,13 +174,14 @@ def headline_rl(results: Path) -> str:
             blocked = r.get("raise_blocked", 0)   # runs that were to be raised but whose saved state is gone
             g = r["gap_to_bo_ddp"]
             gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
-            training = (f"{r['env_steps']:,} env steps" if r["env_steps"] else
-                        "BO-DDP labels" if name == "dagger" else "-" if name.startswith("bo-ddp") else "demonstrations")
-            lines.append(f"| {system}, w_t/w_e = {_fmt_ratio(ratio)} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
+            training = (f"{r['env_steps']:,} env steps" if r["env_steps"] else "BO-DDP labels" if name == "dagger"
+                        else "-" if name.startswith("bo-ddp") else "BO-DDP demonstrations")
+            lines.append(f"| {cell} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
                          f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
                          f"{f'{fl[0]} of {fl[1]}' if fl else '-'}{f', {raised} raised' if raised else ''}"
                          f"{f', {blocked} not raisable' if blocked else ''} |")
+            cell = ""
     lines += ["", _dagger_targets(rows, results)]
     return "\n".join(lines) + "\n"
 

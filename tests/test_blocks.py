@@ -85,7 +85,11 @@ def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):
     ppo = next(r for r in rows if (r["system"], r["ratio"], r["contender"]) == ("car", 1.0, "ppo"))
     ppo.update(flat_at_end=[2, 5], raised=1, raise_blocked=2)
     (results / "compare" / "comparison.json").write_text(json.dumps(rows))
-    line = next(x for x in headline_rl(results).splitlines() if x.startswith("| car, w_t/w_e = 1 | PPO |"))
+    table = [x for x in headline_rl(results).splitlines() if x.startswith("| ")]
+    quad = next(i for i, x in enumerate(table) if x.startswith("| quadcopter, w_t/w_e = 199 |"))
+    assert table[1].startswith("| car, w_t/w_e = 1 |")   # each cell is named on its first row only
+    assert all(x.startswith("|  |") for x in table[2:quad] + table[quad + 1:])
+    line = next(x for x in table[1:quad] if x.split(" | ")[1] == "PPO")
     assert line.endswith("| 2 of 5, 1 raised, 2 not raisable |")
 
 
