@@ -10,7 +10,8 @@ pooled. Writes rl_robustness.json/.md and rl_robustness.png into --out.
 python experiments/rl_robustness.py [--quick] [--system car] [--ratio 1] [--seeds 5] [--out results/rl_robustness]
 python experiments/rl_robustness.py --runs results/compare [--dagger-runs results/dagger] --system car --ratio 1
 
---runs DIR evaluates the learners the comparison sweep trained (DIR/<system>/<ratio>/<learner>/seed_*, the
+--runs DIR evaluates the learners the comparison sweep trained (DIR/<system>/<ratio>/<learner>/seed_*, every
+learner the sweep trains in the cell, the off-policy ones of the headline cells included: `sweep_learners`; the
 finished runs only: eval.json, and the weights present or every evaluation already in the run's
 off_nominal.json, which the sweep writes when a run finishes since weights are not kept in git) instead
 of training short ones; --dagger-runs DIR
@@ -37,7 +38,7 @@ import numpy as np  # noqa: E402
 from experiments import robustness, rl_vs_ddp  # noqa: E402
 
 PLANNERS = ("bo-ddp-open_loop", "bo-ddp-feedback", "bo-ddp-mpc")
-LEARNERS = ("bc", "ppo", "dagger")
+LEARNERS = ("bc", "ppo", "dagger")   # what the study trains itself (without --runs)
 EVAL_SEED = 70_000  # disjoint from the training and the sweep's evaluation seeds
 EPISODES, QUICK_EPISODES = 10, 2   # evaluation episodes per policy and plant
 
@@ -59,6 +60,16 @@ def train_jobs(args) -> list[dict]:
     return jobs
 
 
+def sweep_learners(system: str, ratio: float) -> tuple[str, ...]:
+    """The learners the comparison sweep trains in a cell by default (rl_vs_ddp.jobs_for): its default
+    contenders but the planner's, the off-policy ones (SAC, TD3, BC-seeded SAC) in the headline cells only;
+    BC first, as in the study's own order (LEARNERS)."""
+    headline = (system, ratio) in rl_vs_ddp.HEADLINE
+    learners = [c for c in rl_vs_ddp.DEFAULT_CONTENDERS
+                if not c.startswith("bo-ddp") and (headline or c not in rl_vs_ddp.OFF_POLICY)]
+    return tuple(sorted(learners, key=lambda c: c != "bc"))
+
+
 def trained_runs(args) -> dict[str, list[str]]:
     """learner → the finished run directories of --runs (and --dagger-runs) for the cell (module docstring)
     that can be evaluated on every plant: their weights are here, or their OFF_NOMINAL file holds every
@@ -66,7 +77,7 @@ def trained_runs(args) -> dict[str, list[str]]:
     ratio = rl_vs_ddp._ratio_name(args.ratio)
     todo, seeds = plants(args.quick, args.system), _eval_seeds(args.episodes)
     found, args.unevaluable = {}, {}
-    for name in LEARNERS:
+    for name in sweep_learners(args.system, args.ratio):
         cell = args.runs / args.system / ratio / name
         finished = [rl_vs_ddp.run_source(d) for d in sorted(cell.glob("seed_*")) if (d / "eval.json").exists()]
         if not finished and name == "dagger" and args.dagger_runs is not None:
@@ -179,7 +190,7 @@ def run(args) -> list[dict]:
     from planners.rollouts import progress
 
     if args.runs is not None:
-        runs = trained_runs(args)
+        runs = trained_runs(args)   # learner → run directories, in the sweep's order
         print("trained runs: " + ", ".join(f"{name} {len(dirs)}" for name, dirs in runs.items()))
     else:
         jobs = train_jobs(args)
@@ -191,7 +202,8 @@ def run(args) -> list[dict]:
             for j in jobs:
                 rl_vs_ddp.run_one(j)
         runs = {name: [j["dir"] for j in jobs if j["contender"] == name] for name in LEARNERS}
-    learners = tuple(name for name in LEARNERS if runs[name])
+    args.learners = tuple(runs)
+    learners = tuple(name for name in runs if runs[name])
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
     seeds = _eval_seeds(args.episodes)
@@ -224,7 +236,8 @@ def write(rows: list[dict], args) -> None:
                      f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
     skipped = getattr(args, "unevaluable", {})
-    missing = [name for name in LEARNERS if name not in {r["contender"] for r in rows} and name not in skipped]
+    missing = [name for name in getattr(args, "learners", LEARNERS)
+               if name not in {r["contender"] for r in rows} and name not in skipped]
     if missing:
         lines += ["", "No finished trained run yet, so not in the table: " + ", ".join(missing) + "."]
     if skipped:

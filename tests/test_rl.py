@@ -554,12 +554,19 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     (study / "final_eval.json").write_text("{}")
     shutil.rmtree(cell / "dagger")
     (cell / "bc" / "seed_0" / "eval.json").unlink()
+    # every learner the sweep trains in the cell is taken, the off-policy ones of a headline cell too (here a
+    # copy of the PPO run stands in for a finished SAC run)
+    assert {"sbx-sac", "sbx-td3", "bc-sac"} <= set(rl_robustness.sweep_learners("car", 1.0))
+    assert not {"sbx-sac", "sbx-td3", "bc-sac"} & set(rl_robustness.sweep_learners("car", 0.0))
+    shutil.copytree(cell / "ppo" / "seed_0", cell / "sbx-sac" / "seed_0")
     again = rl_robustness.main(["--quick", "--out", str(tmp_path / "again"), "--runs", str(tmp_path),
                                 "--dagger-runs", str(tmp_path / "study")])
-    assert {r["contender"] for r in again} == set(rl_robustness.PLANNERS) | {"ppo", "dagger"}
+    assert {r["contender"] for r in again} == set(rl_robustness.PLANNERS) | {"ppo", "sbx-sac", "dagger"}
     before = {(r["plant"], r["contender"]): r["return_mean"] for r in rows}
+    before.update({(p, "sbx-sac"): J for (p, c), J in before.items() if c == "ppo"})
     assert all(r["return_mean"] == pytest.approx(before[r["plant"], r["contender"]], rel=1e-9) for r in again)
-    assert "not in the table: bc." in (tmp_path / "again" / "rl_robustness.md").read_text()
+    assert "not in the table: bc, sbx-td3, bc-sac." in (tmp_path / "again" / "rl_robustness.md").read_text()
+    shutil.rmtree(cell / "sbx-sac")
     direct = rl_robustness.main(["--quick", "--out", str(tmp_path / "direct"), "--runs", str(tmp_path),
                                  "--dagger-runs", str(tmp_path / "study" / "car-1")])   # a study's own directory
     assert [r["return_mean"] for r in direct if r["contender"] == "dagger"] == \
