@@ -186,6 +186,35 @@ def headline_rl(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+STAY_PUT_TOL = 0.05   # a seed's J within 5 % of the episode that never moves
+
+
+def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
+    """Which learners of the headline cells learned not to move: per cell the cost of the episode that never
+    moves (every τ = 0: J = w_f‖x₀ − x_target‖², planners.rl.evaluate.null_episode_cost) and, per learner of
+    the sweep (results/compare/<system>/<ratio>/<learner>/seed_*/eval.json, finished runs), how many seeds
+    end from the paper's start within `tol` of it, with every seed's J."""
+    from planners.rl.evaluate import null_episode_cost
+
+    envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
+    lines = [f"| cell | J of the episode that never moves | learner | seeds at it (J within {100 * tol:.0f} %) | "
+             "J per seed from the paper's start |", "|---|---:|---|---:|---|"]
+    for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
+        null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
+        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
+        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac", "bc"):
+            runs = sorted((results / "compare" / system / f"{ratio:g}" / learner).glob("seed_*/eval.json"),
+                          key=lambda f: int(f.parent.name.split("_")[1]))
+            if not runs:
+                continue
+            J = [-_json(f)["fixed_start"]["return_mean"] for f in runs]
+            at = sum(abs(j / null - 1.0) <= tol for j in J)
+            lines.append(f"| {cell} | {null:,.0f} | {learner} | {at} of {len(J)} | "
+                         + ", ".join(f"{j:.3g}" for j in J) + " |")
+            cell = ""
+    return "\n".join(lines) + "\n"
+
+
 def _cell_row(rows: list[dict], system: str, ratio: float, contender: str) -> dict | None:
     """The sweep table's row of one contender in one cell, or None."""
     return next((r for r in rows if (r["system"], r["ratio"], r["contender"]) == (system, ratio, contender)), None)
@@ -625,6 +654,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-optimality": headline_optimality,
     "headline-speed": headline_speed,
     "headline-rl": headline_rl,
+    "stay-put": stay_put,
     "tuning": tuning_summary,
     "compare-plan-summary": plan_summary,
 }

@@ -891,6 +891,26 @@ def test_sample_efficiency_counts_process_cpu_time_where_a_run_recorded_it(tmp_p
     assert sample_efficiency._timed_by({"wall": len(seeds)}, len(seeds)) == "wall"
 
 
+@pytest.mark.parametrize("env_id, ratio", [("BODDP-Car-v0", 1.0), ("BODDP-Quadcopter-v0", 199.0)])
+def test_the_episode_that_never_moves_costs_the_terminal_penalty_of_its_start(env_id, ratio):
+    import gymnasium as gym
+
+    from planners.rl.evaluate import null_episode_cost
+
+    env = gym.make(env_id, w_t_over_w_e=ratio).unwrapped
+    _, info = env.reset(seed=50_000)
+    d = info["state"] - env.x_target
+    expected = env.task.w_f * float(d @ d)
+    assert null_episode_cost(env_id, {"w_t_over_w_e": ratio}) == pytest.approx(expected, rel=1e-12)
+    # the unshaped J whatever the caller's shaping; another start, another penalty
+    assert null_episode_cost(env_id, {"w_t_over_w_e": ratio, "reward_shaping": "potential"}) == \
+        pytest.approx(expected, rel=1e-12)
+    _, info = env.reset(seed=7, options={"randomize_start": True})
+    d = info["state"] - env.x_target
+    assert null_episode_cost(env_id, {"w_t_over_w_e": ratio, "randomize_start": True}, seed=7) == \
+        pytest.approx(env.task.w_f * float(d @ d), rel=1e-12)
+
+
 def test_the_efficiency_figure_labels_minor_ticks_at_2_and_5_only():
     from experiments.sample_efficiency import _minor_label
 

@@ -58,6 +58,28 @@ def evaluate_run(run_dir: str | Path, episodes: int = 10, seed: int = 20_000, ra
     return summarize(trajs, tol) | {"eval_wall_s": wall}
 
 
+def null_episode_cost(env_id: str, env_kwargs: dict | None = None, seed: int = 50_000) -> float:
+    """J (= −return) of the episode that never moves: every step's duration τ = 0 (the controls at the
+    middle of their box, which a zero-length step does not apply), so the running cost of eq. (9) is 0 and
+    J = w_f·‖x₀ − x_target‖² of the start that reset(seed) gives. The cost a learner reaches by shrinking
+    every step to nothing instead of flying: a trained policy whose J sits at it has learned to stay put.
+    Shaping is switched off (the return is −J)."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    env = gym.make(env_id, **{**(env_kwargs or {}), "reward_shaping": None}).unwrapped
+    env.reset(seed=seed)
+    action = 0.5 * (env._low + env._high)
+    action[-1] = 0.0
+    total, done = 0.0, False
+    while not done:
+        _, reward, terminated, truncated, _ = env.step(action)
+        total += reward
+        done = terminated or truncated
+    return -float(total)
+
+
 def summarize(trajs: list, tol: float = 0.1) -> dict:
     """Mean/std of return, J's median and interquartile mean (J = −return), energy, time, terminal error,
     success rate (terminal error < tol) and inference time per step over the episodes."""
