@@ -174,7 +174,7 @@ def headline_rl(results: Path) -> str:
             blocked = r.get("raise_blocked", 0)   # runs that were to be raised but whose saved state is gone
             g = r["gap_to_bo_ddp"]
             gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
-            training = (f"{r['env_steps']:,} env steps" if r["env_steps"] else "BO-DDP labels" if name == "dagger"
+            training = (f"{_steps(r['env_steps'])} env steps" if r["env_steps"] else "BO-DDP labels" if name == "dagger"
                         else "-" if name.startswith("bo-ddp") else "BO-DDP demonstrations")
             lines.append(f"| {cell} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
@@ -213,6 +213,11 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
                          + ", ".join(f"{j:.3g}" for j in J) + " |")
             cell = ""
     return "\n".join(lines) + "\n"
+
+
+def _steps(n: float) -> str:
+    """Env steps as the README's table shows them: 5.5M, 200k, 900."""
+    return f"{n / 1e6:.3g}M" if n >= 1e6 else f"{n / 1e3:.3g}k" if n >= 1e3 else f"{n:.0f}"
 
 
 def _cell_row(rows: list[dict], system: str, ratio: float, contender: str) -> dict | None:

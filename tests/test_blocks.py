@@ -111,6 +111,13 @@ def test_the_stay_put_block_counts_the_seeds_at_the_cost_of_the_episode_that_nev
     assert lines[2].endswith(f"| {1.01 * null:.3g}, {0.97 * null:.3g}, {1.2 * null:.3g}, 1.68e+03 |")
 
 
+def test_the_headline_table_writes_env_steps_shortly():
+    from experiments.blocks import _steps
+
+    assert [_steps(n) for n in (5_500_359, 5_013_504, 200_000, 50_000, 1_500, 900)] == \
+        ["5.5M", "5.01M", "200k", "50k", "1.5k", "900"]
+
+
 def _curve(run, steps, J):
     import numpy as np
 
