@@ -21,6 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 BLOCK = re.compile(r"(<!-- (?P<name>[\w-]+):start -->\n)(?P<body>.*?)(<!-- (?P=name):end -->)", re.S)
 
 
+HEADLINE_CELLS = (("car", 1.0), ("quadcopter", 199.0))   # issue 18's headline cells, as the README lists them
+
+
 def _md(path: Path, drop_title: bool = False) -> str:
     """A committed Markdown table, without a leading bold title line."""
     lines = path.read_text().strip("\n").splitlines()
@@ -163,7 +166,7 @@ def headline_rl(results: Path) -> str:
     lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
              "starts (IQM [95 % CI]) | success [95 %] | training | flat at the end |",
              "|---|---|---:|---|---|---|---|---|"]
-    for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
+    for system, ratio in HEADLINE_CELLS:
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"   # named on the cell's first row only (the README's size)
         for name, label in names.items():
             r = _cell_row(rows, system, ratio, name)
@@ -199,7 +202,7 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
     envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
     lines = [f"| cell | J of the episode that never moves | learner | seeds at it (J within {100 * tol:.0f} %) | "
              "J per seed from the paper's start |", "|---|---:|---|---:|---|"]
-    for system, ratio in (("car", 1.0), ("quadcopter", 199.0)):
+    for system, ratio in HEADLINE_CELLS:
         null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
         for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac", "bc"):

@@ -64,9 +64,7 @@ def sweep_learners(system: str, ratio: float) -> tuple[str, ...]:
     """The learners the comparison sweep trains in a cell by default (rl_vs_ddp.jobs_for): its default
     contenders but the planner's, the off-policy ones (SAC, TD3, BC-seeded SAC) in the headline cells only;
     BC first, as in the study's own order (LEARNERS)."""
-    headline = (system, ratio) in rl_vs_ddp.HEADLINE
-    learners = [c for c in rl_vs_ddp.DEFAULT_CONTENDERS
-                if not c.startswith("bo-ddp") and (headline or c not in rl_vs_ddp.OFF_POLICY)]
+    learners = [c for c in rl_vs_ddp.default_contenders(system, ratio) if not c.startswith("bo-ddp")]
     return tuple(sorted(learners, key=lambda c: c != "bc"))
 
 

@@ -374,6 +374,13 @@ def _demos(env_id, env_kwargs, episodes, seed, path, algo: str = "ppo"):
                            options={"randomize_start": True})
 
 
+def default_contenders(system: str, ratio: float, quick: bool = False) -> list[str]:
+    """The contenders a sweep runs in a cell unless --contenders names others: DEFAULT_CONTENDERS, the
+    off-policy learners in the headline cells (and --quick) only."""
+    headline = (system, ratio) in HEADLINE
+    return [c for c in DEFAULT_CONTENDERS if headline or quick or c not in OFF_POLICY]
+
+
 def jobs_for(args) -> list[dict]:
     """Every (system, ratio, contender, seed) run of the sweep: outside the headline cells the off-policy
     learners only when --contenders names them (issue 18.3: "only if the budget allows")."""
@@ -389,8 +396,7 @@ def jobs_for(args) -> list[dict]:
                 continue
             headline = (system, ratio) in HEADLINE
             b = budgets(args.quick, args.ppo_steps, args.off_policy_steps, headline)
-            contenders = args.contenders if named else [c for c in DEFAULT_CONTENDERS
-                                                        if headline or args.quick or c not in OFF_POLICY]
+            contenders = args.contenders if named else default_contenders(system, ratio, args.quick)
             for contender in contenders:
                 for i in range(seeds_for(system, ratio, contender, args.seeds)):
                     seed = TRAIN_SEEDS0 + i

@@ -102,8 +102,8 @@ def summarize(learners: dict, reference: float) -> list[dict]:
                      "final_score_max": float(np.max(finals)), "flat": int(sum(flats)),
                      "steps_max": float(max(r["steps"][-1] for r in runs)),
                      "cpu_hours": float(np.nansum(cpu) / 3600), "cpu_known": int(np.sum(np.isfinite(cpu))),
-                     "timed_by": {k: sum(r["timed_by"] == k for r in runs)
-                                  for k in ("process", "wall", "labels") if any(r["timed_by"] == k for r in runs)}})
+                     "timed_by": {k: n for k in ("process", "wall", "labels")
+                                  if (n := sum(r["timed_by"] == k for r in runs))}})
     return rows
 
 
