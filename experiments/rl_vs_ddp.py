@@ -220,6 +220,9 @@ def run_one(job: dict) -> dict:
     return record
 
 
+RAISE_STAGE = "raise"   # under a run's resume/: a budget raise's records until the continued run is evaluated
+
+
 def raise_target(job: dict, done: dict) -> int | None:
     """Issue 18.3: a learner whose curve is not flat at the end must have its budget raised. With the sweep's
     --raise-budget F, a PPO/SAC/TD3/BC-SAC run finished at its cell's budget B whose curve fails the plateau
@@ -249,9 +252,18 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     cache is of the old weights, so it is rebuilt). The learning-rate schedule sees the longer run (SB3's
     progress runs over all `target` steps): a linear schedule that had decayed to 0 at B resumes at
     (1 − B/target) of its initial rate. Without the resume state (it is not in git) the run cannot be
-    continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it."""
+    continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it.
+
+    The continuation's records (its curve, config.json, result.json) are staged in out/resume/raise
+    (RAISE_STAGE, out of git like the rest of the resume state) and moved over the finished run's only once
+    the continued weights have been evaluated, just before eval.json is rewritten: a raise takes hours, and
+    until it ends the run directory must keep describing the run that eval.json describes (a raise that
+    rewrote evaluations.npz in place once got its half-raised curve committed beside the old eval.json).
+    An interrupted raise resumes from the staged curve."""
+    import os
+
     from planners.rl.evaluate import evaluate_run
-    from planners.rl.train import train as train_rl
+    from planners.rl.train import RESUME, train as train_rl
 
     out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
     if not (out / "resume" / "state.json").exists():
@@ -259,16 +271,19 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
         return done
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    stage = out / RESUME / RAISE_STAGE
     train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
-                     env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000))
+                     env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage)
     train["raised_from"] = int(done["train"].get("timesteps", budget))
-    (out / "off_nominal.json").unlink(missing_ok=True)
     n_eval = job["budgets"]["eval"]
     done.pop("raise_blocked", None)
     record = {**done, "train": train, "raise": {"to": target, "from": train["raised_from"]},
               "fixed_start": evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED),
               "random_start": evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)}
+    (out / "off_nominal.json").unlink(missing_ok=True)   # the old weights' cache
     _off_nominal(job, out)
+    for f in ("evaluations.npz", "config.json", "result.json"):   # the continued run's records, then its eval.json
+        os.replace(stage / f, out / f)
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     return record
 

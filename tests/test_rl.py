@@ -396,11 +396,48 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     for v in stale.values():
         v["return_mean"] = 123.0
     (run / "off_nominal.json").write_text(json.dumps(stale))
-    rows = rl_vs_ddp.main(args + ["--raise-budget", "2"])
-    record = json.loads((run / "eval.json").read_text())
+    # a raise killed after its first evaluation: the finished run's records are as they were (a raise takes
+    # hours; a half-raised curve beside the old eval.json must not be there to commit), the curve is staged
+    from planners.rl import train as train_module
+
+    records = ("evaluations.npz", "config.json", "result.json", "eval.json", "off_nominal.json")
+    committed = {f: (run / f).read_bytes() for f in records}
+
+    def changed() -> list[str]:
+        return [f for f in records if (run / f).read_bytes() != committed[f]]
+
+    real_train = train_module.train
+
+    class Killed(Exception):
+        pass
+
+    def killed_after_one_evaluation(*a, **kw):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Kill(BaseCallback):
+            def _on_step(self) -> bool:
+                assert changed() == []
+                raise Killed
+
+        return real_train(*a, **kw, after_eval=Kill())
+
+    train_module.train = killed_after_one_evaluation
+    try:
+        with pytest.raises(Killed):
+            rl_vs_ddp.main(args + ["--raise-budget", "2"])
+    finally:
+        train_module.train = real_train
+    assert changed() == []
+    staged = run / "resume" / rl_vs_ddp.RAISE_STAGE / "evaluations.npz"
+    assert np.load(staged)["timesteps"][:6].tolist() == t.tolist() and np.load(staged)["timesteps"][-1] > steps
     target = 2 * rl_vs_ddp.budgets(True)["ppo"]
+    saved = json.loads((run / "resume" / "state.json").read_text())["num_timesteps"]   # where it continues
+    assert steps <= saved < target
+    rows = rl_vs_ddp.main(args + ["--raise-budget", "2"])   # the raise again, from its saved state, to the end
+    assert not staged.exists() and not (run / "resume" / rl_vs_ddp.RAISE_STAGE / "result.json").exists()
+    record = json.loads((run / "eval.json").read_text())
     assert record["raise"] == {"to": target, "from": steps} and record["train"]["timesteps"] >= target
-    assert json.loads((run / "result.json").read_text())["resumed_from"] == steps
+    assert json.loads((run / "result.json").read_text())["resumed_from"] == saved   # the killed raise's state
     curve = np.load(run / "evaluations.npz")["timesteps"]
     assert curve[:6].tolist() == t.tolist() and curve[-1] > steps   # the planted curve, continued
     rebuilt = json.loads((run / "off_nominal.json").read_text())   # for the continued weights

@@ -157,7 +157,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
           eval_freq: int | None = None, n_eval_episodes: int = 5, init_from: str | Path | None = None,
           demos: str | Path | None = None, progress_bar: bool = False, tensorboard: bool = False,
           checkpoint_freq: int | None = None, hyperparams: dict | None = None, after_eval=None,
-          resume: bool = False) -> dict:
+          resume: bool = False, records_dir: str | Path | None = None) -> dict:
     """Train `algo` for `timesteps` env steps; `init_from` a BC run seeds the policy (and, for SAC/TD3,
     `demos` seeds the replay buffer; the seeded policy is evaluated before training, at step 0 of the curve); `hyperparams` override the YAML's entries (e.g. {"n_envs": 8,
     "learning_rate": "lin_3e-4", "normalize": {"clip_reward": 1e9}}). Returns the result dict also
@@ -169,7 +169,13 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     count). With `resume=True` a run whose out/resume exists continues from there to `timesteps` in all
     (the learning-rate schedules see the whole run; evaluations.npz keeps the earlier evaluations),
     so a sweep killed at any point loses at most one checkpoint interval. The continuation is not
-    bit-identical to an uninterrupted run (the envs restart from fresh episodes)."""
+    bit-identical to an uninterrupted run (the envs restart from fresh episodes).
+
+    `records_dir`: where the run's records (evaluations.npz, config.json, result.json) are written instead
+    of `out` (the weights still go to `out`). A budget raise stages them there (experiments/rl_vs_ddp.py's
+    _raise), so that the finished run's committed records stay as they were until the continued run has been
+    evaluated, instead of a curve rewritten at every evaluation for hours beside an eval.json that does not
+    describe it. On resume the earlier curve is read from records_dir where it has one, else from `out`."""
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -177,6 +183,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         raise ValueError(f"algo must be one of {TRAINABLE}, got {algo!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    records = Path(records_dir) if records_dir is not None else out
+    records.mkdir(parents=True, exist_ok=True)
     hp, env_cfg = load_hyperparams(env_id, algo)
     hp.update(hyperparams or {})
     kwargs = {**env_cfg, **(env_kwargs or {})}
@@ -218,10 +226,12 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         warm_up_critic(model, algo, int(hp["actor_warmup"]), timesteps)
     freq = eval_freq or max(timesteps // 10, 1000)
     evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(freq // n_envs, 1),
-                              log_path=str(out), best_model_save_path=None, deterministic=True, verbose=0,
+                              log_path=str(records), best_model_save_path=None, deterministic=True, verbose=0,
                               callback_after_eval=after_eval)
-    if resumed_from and (out / "evaluations.npz").exists():   # keep the curve of the earlier segment(s)
-        earlier = np.load(out / "evaluations.npz")
+    curve = records / "evaluations.npz"
+    earlier_curve = curve if curve.exists() else out / "evaluations.npz"
+    if resumed_from and earlier_curve.exists():   # keep the curve of the earlier segment(s)
+        earlier = np.load(earlier_curve)
         keep = earlier["timesteps"] <= resumed_from
         evaluation.evaluations_timesteps = earlier["timesteps"][keep].tolist()
         evaluation.evaluations_results = earlier["results"][keep].tolist()
@@ -236,7 +246,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_timesteps.append(0)
         evaluation.evaluations_results.append(list(returns))
         evaluation.evaluations_length.append(list(lengths))
-        np.savez(out / "evaluations.npz", timesteps=evaluation.evaluations_timesteps,
+        np.savez(curve, timesteps=evaluation.evaluations_timesteps,
                  results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
     t0, c0 = time.perf_counter(), time.process_time()
 
@@ -258,13 +268,16 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     wall = time.perf_counter() - t0
     total, total_cpu = (wall_before or 0.0) + wall, elapsed_cpu()   # at the end of training
     save_resume_state(model, venv, out, total, total_cpu)
+    if evaluation.evaluations_timesteps:   # also when this segment evaluated nothing (a 0-step continuation)
+        np.savez(curve, timesteps=evaluation.evaluations_timesteps,
+                 results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
               "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
               "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None,
               "obs_stats": "frozen at the BC run's" if freeze_obs else "running"}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    (records / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
     # is lost); train_wall_known is False when a segment's time was never recorded (older runs); the same for
     # train_cpu_s, the process CPU time (recorded since session 20: runs resumed from older states lack it)
@@ -274,7 +287,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
               "segment_cpu_s": total_cpu - (cpu_before or 0.0),
               "segment_wall_s": wall, "steps_per_s": (model.num_timesteps - resumed_from) / max(wall, 1e-9),
               "resumed_from": resumed_from}
-    (out / "result.json").write_text(json.dumps(result, indent=2))
+    (records / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
 
