@@ -195,22 +195,23 @@ STAY_PUT_TOL = 0.05   # a seed's J within 5 % of the episode that never moves
 def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
     """Which learners of the headline cells learned not to move: per cell the cost of the episode that never
     moves (every τ = 0: J = w_f‖x₀ − x_target‖², planners.rl.evaluate.null_episode_cost) and, per learner of
-    the sweep (results/compare/<system>/<ratio>/<learner>/seed_*/eval.json, finished runs), how many seeds
-    end from the paper's start within `tol` of it, with every seed's J."""
+    the sweep, how many seeds end from the paper's start within `tol` of it, with every seed's J. The seeds
+    are the sweep table's (results/compare/comparison.json, J_fixed_by_seed): the runs it pools, so a run
+    trained with stale settings, or not finished, is left out here as it is there."""
     from planners.rl.evaluate import null_episode_cost
 
     envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
+    rows = _json(results / "compare" / "comparison.json")
     lines = [f"| cell | J of the episode that never moves | learner | seeds at it (J within {100 * tol:.0f} %) | "
              "J per seed from the paper's start |", "|---|---:|---|---:|---|"]
     for system, ratio in HEADLINE_CELLS:
         null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
         for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac", "bc"):
-            runs = sorted((results / "compare" / system / f"{ratio:g}" / learner).glob("seed_*/eval.json"),
-                          key=lambda f: int(f.parent.name.split("_")[1]))
-            if not runs:
+            row = _cell_row(rows, system, ratio, learner)
+            if row is None:
                 continue
-            J = [-_json(f)["fixed_start"]["return_mean"] for f in runs]
+            J = [J for _, J in sorted(row["J_fixed_by_seed"].items(), key=lambda s: int(s[0]))]
             at = sum(abs(j / null - 1.0) <= tol for j in J)
             lines.append(f"| {cell} | {null:,.0f} | {learner} | {at} of {len(J)} | "
                          + ", ".join(f"{j:.3g}" for j in J) + " |")

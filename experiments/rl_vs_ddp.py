@@ -668,6 +668,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         row = {"system": system, "ratio": ratio, "contender": contender, "seeds": len(rs),
                "return_fixed": R, "return_fixed_std": Rs, "J_fixed_iqm": iqm(J_fixed),
                "J_fixed_range": [float(J_fixed.min()), float(J_fixed.max())],
+               "J_fixed_by_seed": {str(x["seed"]): float(j) for x, j in sorted(zip(rs, J_fixed), key=lambda p: p[0]["seed"])},
                "gap_to_bo_ddp": iqm(J_fixed) / (-ddp_R) - 1 if ddp else None,
                "return_random": stat("random_start", "return_mean")[0],
                "return_random_std": stat("random_start", "return_mean")[1],

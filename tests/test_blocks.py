@@ -100,13 +100,16 @@ def test_the_stay_put_block_counts_the_seeds_at_the_cost_of_the_episode_that_nev
     from planners.rl.evaluate import null_episode_cost
 
     null = null_episode_cost("BODDP-Quadcopter-v0", {"w_t_over_w_e": 199.0})
-    for seed, J in enumerate((1.01 * null, 0.97 * null, 1.2 * null, 1680.0)):
-        d = tmp_path / "compare" / "quadcopter" / "199" / "sbx-td3" / f"seed_{seed}"
-        d.mkdir(parents=True)
-        (d / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -J}}))
-    (tmp_path / "compare" / "quadcopter" / "199" / "ppo" / "seed_0").mkdir(parents=True)   # not finished
+    seeds = {"10": 1680.0, "0": 1.01 * null, "1": 0.97 * null, "2": 1.2 * null}   # by seed, as the sweep's table
+    rows = [{"system": "quadcopter", "ratio": 199.0, "contender": "sbx-td3", "J_fixed_by_seed": seeds},
+            {"system": "quadcopter", "ratio": 199.0, "contender": "bo-ddp-open_loop", "J_fixed_by_seed": {"0": 1680.0}}]
+    (tmp_path / "compare").mkdir()
+    (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
+    stale = tmp_path / "compare" / "quadcopter" / "199" / "sbx-td3" / "seed_3"   # on disk, not in the table
+    stale.mkdir(parents=True)
+    (stale / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -null}}))
     lines = stay_put(tmp_path).splitlines()
-    assert len(lines) == 3   # header, rule, one learner: the unfinished PPO and the empty car cell are left out
+    assert len(lines) == 3   # header, rule, one learner: the planner and the empty car cell are left out
     assert lines[2].startswith(f"| quadcopter, w_t/w_e = 199 | {null:,.0f} | sbx-td3 | 2 of 4 | ")
     assert lines[2].endswith(f"| {1.01 * null:.3g}, {0.97 * null:.3g}, {1.2 * null:.3g}, 1.68e+03 |")
 

@@ -443,6 +443,7 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     rebuilt = json.loads((run / "off_nominal.json").read_text())   # for the continued weights
     assert rebuilt.keys() == stale.keys() and all(v["return_mean"] != 123.0 for v in rebuilt.values())
     ppo = next(r for r in rows if r["contender"] == "ppo")
+    assert ppo["J_fixed_by_seed"] == {"0": -record["fixed_start"]["return_mean"]}   # the raised run's, by seed
     assert ppo["raised"] == 1 and ppo["env_steps_range"][1] >= target and "1 raised" in (tmp_path / "comparison.md").read_text()
     stamp = (run / "eval.json").stat().st_mtime
     rl_vs_ddp.main(args + ["--raise-budget", "2"])   # trained to 2x: not raised again, flat or not
