@@ -159,8 +159,13 @@ def headline_speed(results: Path) -> str:
 def headline_rl(results: Path) -> str:
     """The sweep's two headline cells (results/compare/comparison.json): per contender the seeds, J from
     the paper's start (IQM over seeds, gap to the plan), the normalized score over the common random starts
-    and success, with what training each learner had and whether its curves are flat at the end."""
+    and success, with what training each learner had and whether its curves are flat at the end (and how many
+    of its seeds never move: J within STAY_PUT_TOL of the episode of τ = 0 steps, the stay-put block's count,
+    whose flat curve is no plateau of learning)."""
+    from planners.rl.evaluate import null_episode_cost
+
     rows = _json(results / "compare" / "comparison.json")
+    envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
     names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger",
              "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC", "bc": "BC"}
     lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
@@ -168,6 +173,7 @@ def headline_rl(results: Path) -> str:
              "|---|---|---:|---|---|---|---|---|"]
     for system, ratio in HEADLINE_CELLS:
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"   # named on the cell's first row only (the README's size)
+        null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
         for name, label in names.items():
             r = _cell_row(rows, system, ratio, name)
             if r is None:
@@ -183,7 +189,7 @@ def headline_rl(results: Path) -> str:
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
                          f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
                          f"{f'{fl[0]} of {fl[1]}' if fl else '-'}{f', {raised} raised' if raised else ''}"
-                         f"{f', {blocked} not raisable' if blocked else ''} |")
+                         f"{f', {blocked} not raisable' if blocked else ''}{_never_move(r, null, name)} |")
             cell = ""
     lines += ["", _dagger_targets(rows, results)]
     return "\n".join(lines) + "\n"
@@ -212,11 +218,25 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
             if row is None:
                 continue
             J = [J for _, J in sorted(row["J_fixed_by_seed"].items(), key=lambda s: int(s[0]))]
-            at = sum(abs(j / null - 1.0) <= tol for j in J)
+            at = _at_null(row, null, tol)
             lines.append(f"| {cell} | {null:,.0f} | {learner} | {at} of {len(J)} | "
                          + ", ".join(f"{j:.3g}" for j in J) + " |")
             cell = ""
     return "\n".join(lines) + "\n"
+
+
+def _at_null(row: dict, null: float, tol: float = STAY_PUT_TOL) -> int:
+    """How many of a table row's seeds end from the paper's start within `tol` of `null`, the cost of the
+    episode that never moves (J_fixed_by_seed)."""
+    return sum(abs(J / null - 1.0) <= tol for J in row["J_fixed_by_seed"].values())
+
+
+def _never_move(row: dict, null: float, name: str) -> str:
+    """The headline table's note on a learner row whose seeds learned not to move ("; 4 never move")."""
+    if name.startswith("bo-ddp"):
+        return ""
+    k = _at_null(row, null)
+    return f"; {k} never move{'s' if k == 1 else ''}" if k else ""
 
 
 def _steps(n: float) -> str:
@@ -274,7 +294,7 @@ def _dagger_targets(rows: list[dict], results: Path) -> str:
                         f": its lower end is below the target, so {r['seeds']} seeds × their random starts do not "
                         "tell this success rate from one just short of it]"))
         if ok_success and "-tube" in cell.name:
-            text += f" (every seed fitted inside the expert's tube: fit_tube, {cell.name})"
+            text += " (every seed fit inside the expert's tube)"
         if not ok_success:
             text += f", {100 * (success_min - r['success_random']):.0f} points short"
             if (cell / "study.json").exists():   # a seed that never succeeds, apart from the near misses

@@ -114,6 +114,36 @@ def test_the_stay_put_block_counts_the_seeds_at_the_cost_of_the_episode_that_nev
     assert lines[2].endswith(f"| {1.01 * null:.3g}, {0.97 * null:.3g}, {1.2 * null:.3g}, 1.68e+03 |")
 
 
+def test_the_headline_table_says_how_many_seeds_never_move_as_the_stay_put_block_counts_them():
+    import re
+
+    from experiments.blocks import _never_move, headline_rl, stay_put
+
+    assert _never_move({"J_fixed_by_seed": {"0": 100.0, "1": 104.0, "2": 50.0}}, 100.0, "sbx-td3") == "; 2 never move"
+    assert _never_move({"J_fixed_by_seed": {"0": 96.0, "1": 50.0}}, 100.0, "ppo") == "; 1 never moves"
+    assert _never_move({"J_fixed_by_seed": {"0": 50.0}}, 100.0, "ppo") == ""
+    assert _never_move({"J_fixed_by_seed": {"0": 100.0}}, 100.0, "bo-ddp-mpc") == ""   # not a learner
+    results = Path(__file__).resolve().parents[1] / "results"
+    counts = {}   # the stay-put block's count per (cell, learner)
+    cell = None
+    for line in stay_put(results).splitlines()[2:]:
+        f = [x.strip() for x in line.strip("|").split("|")]
+        cell = f[0] or cell
+        counts[(cell, f[2])] = int(f[3].split(" of ")[0])
+    labels = {"PPO": "ppo", "SAC (sbx)": "sbx-sac", "TD3 (sbx)": "sbx-td3", "BC-seeded SAC": "bc-sac", "BC": "bc"}
+    cell, seen = None, 0
+    for line in headline_rl(results).splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        f = [x.strip() for x in line.strip("|").split("|")]
+        cell = f[0] or cell
+        if f[1] in labels:
+            m = re.search(r"; (\d+) never moves?$", f[-1])
+            assert (int(m.group(1)) if m else 0) == counts[(cell, labels[f[1]])], line
+            seen += 1
+    assert seen == len(counts)
+
+
 def test_the_headline_table_writes_env_steps_shortly():
     from experiments.blocks import _steps
 
@@ -274,7 +304,7 @@ def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_s
     text = _dagger_targets(rows, tmp_path)
     assert ("quadcopter at 199 (J within 10 %, success ≥ 95 %): **met** over 10 seeds — J +0.10 %, success 96 % "
             "[95 % interval 93.4-97.1 %: its lower end is below the target") in text
-    assert "(every seed fitted inside the expert's tube: fit_tube, quadcopter-199-tube2)" in text
+    assert "(every seed fit inside the expert's tube)" in text
     assert text.count("lower end") == 1 and "points short" not in text
     # a check on fresh starts (experiments/success_check.py) of the adopted study: its intervals and verdict
     check = tmp_path / "success_check" / "quadcopter-199-tube2"
