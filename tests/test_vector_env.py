@@ -166,6 +166,9 @@ def test_ppo_and_sac_learn_on_the_native_vector_env(algo, tmp_path):
         model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
     else:
         model = SAC("MlpPolicy", venv, learning_starts=50, batch_size=32, seed=0, device="cpu")
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))   # SB3's default makes an empty /tmp/SB3-<date> per learn()
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=400)
     assert model.num_timesteps >= 400
