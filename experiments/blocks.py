@@ -225,6 +225,42 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
     return "\n".join(lines) + "\n"
 
 
+def raises(results: Path) -> str:
+    """What the budget raises of the headline cells did (issue 18.3: a run not flat at the end of its budget
+    is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
+    raised, each one's J from the paper's start at the last evaluation of its budget (its curve,
+    evaluations.npz, at or before raise.from) and after the raise (eval.json), how many ended lower, and how
+    many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end)."""
+    from experiments.rl_vs_ddp import flat_at_end
+
+    rows = _json(results / "compare" / "comparison.json")
+    lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
+             "lower after | flat after |", "|---|---|---:|---|---|---:|---:|"]
+    for system, ratio in HEADLINE_CELLS:
+        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
+        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
+            row = _cell_row(rows, system, ratio, learner)
+            if row is None:
+                continue
+            done = []
+            for seed in sorted(row["J_fixed_by_seed"], key=int):
+                run = results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}"
+                record = _json(run / "eval.json")
+                if "from" not in record.get("raise", {}):
+                    continue
+                before = [J for t, J in _curve(run).items() if t <= record["raise"]["from"]]
+                done.append((seed, before[-1], -record["fixed_start"]["return_mean"], record["raise"],
+                             flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
+            if not done:
+                continue
+            spans = sorted({f"{_steps(round(r['from'], -5))} → {_steps(r['to'])}" for *_, r, _ in done})   # the budget
+            lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
+                         + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
+                         + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")
+            cell = ""
+    return "\n".join(lines) + "\n"
+
+
 def _at_null(row: dict, null: float, tol: float = STAY_PUT_TOL) -> int:
     """How many of a table row's seeds end from the paper's start within `tol` of `null`, the cost of the
     episode that never moves (J_fixed_by_seed)."""
@@ -684,6 +720,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-speed": headline_speed,
     "headline-rl": headline_rl,
     "stay-put": stay_put,
+    "raises": raises,
     "tuning": tuning_summary,
     "compare-plan-summary": plan_summary,
 }
