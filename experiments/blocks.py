@@ -162,10 +162,7 @@ def headline_rl(results: Path) -> str:
     and success, with what training each learner had and whether its curves are flat at the end (and how many
     of its seeds never move: J within STAY_PUT_TOL of the episode of τ = 0 steps, the stay-put block's count,
     whose flat curve is no plateau of learning)."""
-    from planners.rl.evaluate import null_episode_cost
-
     rows = _json(results / "compare" / "comparison.json")
-    envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
     names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger",
              "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC", "bc": "BC"}
     lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
@@ -173,7 +170,7 @@ def headline_rl(results: Path) -> str:
              "|---|---|---:|---|---|---|---|---|"]
     for system, ratio in HEADLINE_CELLS:
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"   # named on the cell's first row only (the README's size)
-        null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
+        null = _null_cost(system, ratio)
         for name, label in names.items():
             r = _cell_row(rows, system, ratio, name)
             if r is None:
@@ -204,14 +201,11 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
     the sweep, how many seeds end from the paper's start within `tol` of it, with every seed's J. The seeds
     are the sweep table's (results/compare/comparison.json, J_fixed_by_seed): the runs it pools, so a run
     trained with stale settings, or not finished, is left out here as it is there."""
-    from planners.rl.evaluate import null_episode_cost
-
-    envs = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}
     rows = _json(results / "compare" / "comparison.json")
     lines = [f"| cell | J of the episode that never moves | learner | seeds at it (J within {100 * tol:.0f} %) | "
              "J per seed from the paper's start |", "|---|---:|---|---:|---|"]
     for system, ratio in HEADLINE_CELLS:
-        null = null_episode_cost(envs[system], {"w_t_over_w_e": ratio})
+        null = _null_cost(system, ratio)
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
         for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac", "bc"):
             row = _cell_row(rows, system, ratio, learner)
@@ -259,6 +253,14 @@ def raises(results: Path) -> str:
                          + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")
             cell = ""
     return "\n".join(lines) + "\n"
+
+
+def _null_cost(system: str, ratio: float) -> float:
+    """J of the episode that never moves in a headline cell (planners.rl.evaluate.null_episode_cost)."""
+    from planners.rl.evaluate import null_episode_cost
+
+    env_id = {"car": "BODDP-Car-v0", "quadcopter": "BODDP-Quadcopter-v0"}[system]
+    return null_episode_cost(env_id, {"w_t_over_w_e": ratio})
 
 
 def _at_null(row: dict, null: float, tol: float = STAY_PUT_TOL) -> int:

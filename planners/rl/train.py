@@ -229,6 +229,11 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
                               log_path=str(records), best_model_save_path=None, deterministic=True, verbose=0,
                               callback_after_eval=after_eval)
     curve = records / "evaluations.npz"
+
+    def save_curve() -> None:   # the evaluations so far, in EvalCallback's layout
+        np.savez(curve, timesteps=evaluation.evaluations_timesteps,
+                 results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+
     earlier_curve = curve if curve.exists() else out / "evaluations.npz"
     if resumed_from and earlier_curve.exists():   # keep the curve of the earlier segment(s)
         earlier = np.load(earlier_curve)
@@ -246,8 +251,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_timesteps.append(0)
         evaluation.evaluations_results.append(list(returns))
         evaluation.evaluations_length.append(list(lengths))
-        np.savez(curve, timesteps=evaluation.evaluations_timesteps,
-                 results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+        save_curve()
     t0, c0 = time.perf_counter(), time.process_time()
 
     def elapsed() -> float:   # training seconds over every segment so far
@@ -269,8 +273,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     total, total_cpu = (wall_before or 0.0) + wall, elapsed_cpu()   # at the end of training
     save_resume_state(model, venv, out, total, total_cpu)
     if evaluation.evaluations_timesteps:   # also when this segment evaluated nothing (a 0-step continuation)
-        np.savez(curve, timesteps=evaluation.evaluations_timesteps,
-                 results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+        save_curve()
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
