@@ -338,9 +338,11 @@ def _from_dagger_study(job: dict) -> dict | None:
     ms = ev["inference_ms_per_step"]
     train = json.loads(paths["result"].read_text()) | {"adopted_from": str(src)}
     rounds = json.loads((src / "rounds.json").read_text())
-    # CPU time: the wall time with the labelling's wall time replaced by its CPU time (the study may label
-    # with several worker processes)
-    train["train_cpu_s"] = train["train_wall_s"] - sum(r["label_wall_s"] for r in rounds) + train["expert_cpu_s"]
+    # CPU time: the run's own process CPU time where it recorded it (train_cpu_known, since 2026-12-22), else
+    # the wall time with the labelling's wall time replaced by the labels' seconds (the study may label with
+    # several worker processes)
+    if not train.get("train_cpu_known"):
+        train["train_cpu_s"] = train["train_wall_s"] - sum(r["label_wall_s"] for r in rounds) + train["expert_cpu_s"]
     record = {**{k: job[k] for k in ("system", "ratio", "contender", "seed")}, "budget": None, "train": train,
               "fixed_start": summary_of([-ev["J_fixed"]], [ev["terminal_error_fixed"]], ms),
               "random_start": summary_of([-J for J in ev["J_random"]], ev["terminal_error_random"], ms)}

@@ -9,8 +9,9 @@ Each argument is a learner directory holding seed_* run directories (or one run 
 evaluation, the env steps of each, and CPU-seconds = its training process CPU time (`train_cpu_s`, recorded by
 runs trained since 2026-12-21; else its training wall time, one thread, which a loaded machine inflates)
 attributed to the evaluations in proportion to their steps; a DAgger run (rounds.json) gives J after every round against the
-labels so far (each label is one visited env step) and CPU-seconds = the planner's label CPU-seconds plus
-the fits so far. The normalized score is J*/J with J* = --reference (BO-DDP's J from the paper's start; 1 at
+labels so far (each label is one visited env step) and CPU-seconds = the planner's label seconds plus the
+fits so far (their process CPU time where the run recorded it, since 2026-12-22; else the solver's own clock
+and the fits' wall time, one thread). The normalized score is J*/J with J* = --reference (BO-DDP's J from the paper's start; 1 at
 the planner's optimum). Per learner the figure shows the median over seeds with the interquartile band;
 the table lists the runs, the final score (median and range), the plateau criterion of
 planners.rl.stats.plateau on each run's J curve, and the CPU-hours. Writes efficiency.json, efficiency.md
@@ -33,9 +34,14 @@ def read_run(run: Path) -> dict:
         rounds = json.loads((run / "rounds.json").read_text())
         steps = np.array([r["labels"] for r in rounds], dtype=np.float64)
         J = np.array([r["J_fixed"] for r in rounds], dtype=np.float64)
-        cpu = np.array([r["expert_cpu_s"] for r in rounds]) + np.cumsum([r.get("fit_s", 0.0) for r in rounds])
+        process = all("expert_process_cpu_s" in r and "fit_cpu_s" in r for r in rounds)
+        if process:   # the labels' and fits' process CPU time (runs started since 2026-12-22)
+            cpu = np.array([r["expert_process_cpu_s"] for r in rounds]) + np.cumsum([r["fit_cpu_s"] for r in rounds])
+        else:
+            cpu = np.array([r["expert_cpu_s"] for r in rounds]) + np.cumsum([r.get("fit_s", 0.0) for r in rounds])
         return {"run": str(run), "algo": "dagger", "seed": result.get("seed"), "steps": steps, "J": J, "cpu_s": cpu,
-                "cpu_total_s": float(cpu[-1]), "timed_by": "labels", "finished": bool(result)}
+                "cpu_total_s": float(cpu[-1]), "timed_by": "process" if process else "labels",
+                "finished": bool(result)}
     if not (run / "evaluations.npz").exists():
         raise ValueError(f"{run} has neither rounds.json (DAgger) nor evaluations.npz (an SB3 run)")
     with np.load(run / "evaluations.npz") as ev:
@@ -128,9 +134,10 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
     lines = [f"Normalized score J*/J from the paper's start (J* = {reference:.6g}, BO-DDP's plan), per learner over its "
              "runs: the final score (median, range), how many runs pass the plateau criterion (every evaluation of "
              "the last 20 % of training within 2 % of the final one), the env steps and the CPU-hours spent, "
-             "and how they were timed: *process*, the training's process CPU time (runs trained since "
-             "2026-12-21); *wall*, the training wall time of a one-thread run (a loaded machine inflates it); "
-             "*labels*, DAgger's planner label CPU-seconds plus the fits.", "",
+             "and how they were timed: *process*, the training's process CPU time (SB3 runs trained since "
+             "2026-12-21; DAgger's labels and fits in runs started since 2026-12-22); *wall*, the training wall "
+             "time of a one-thread run (a loaded machine inflates it); *labels*, DAgger's label seconds by the "
+             "solver's own clock plus the fits' (one-thread wall time too).", "",
              "| learner | runs (finished) | final score: median [min, max] | flat | env steps | CPU-hours | timed by |",
              "|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:

@@ -262,6 +262,10 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     saved = tmp_path / "resume" / "dagger_data.npz"   # as a state saved before executed actions were normalized
     old = dict(np.load(saved))
     np.savez_compressed(saved, **{k: v for k, v in old.items() if k != "executed_actions_normalized"})
+    state_file = tmp_path / "resume" / "dagger_state.json"   # and before the CPU time was recorded
+    state = json.loads(state_file.read_text())
+    assert state["cpu_s"] > 0 and state["expert_process_s"] > 0
+    state_file.write_text(json.dumps({k: v for k, v in state.items() if k not in ("cpu_s", "expert_process_s")}))
     monkeypatch.setattr(module, "_run_jobs", original)
     resumed_jobs = {"n": 0}
 
@@ -272,6 +276,8 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     monkeypatch.setattr(module, "_run_jobs", counting)
     result = dagger("BODDP-Car-v0", tmp_path, workers=2, **settings)
     assert resumed_jobs["n"] == 1 and result["labels"] == 90            # only round 2 was labelled again
+    assert result["train_cpu_known"] is False and "train_cpu_s" not in result    # rounds 0-1's CPU time unknown
+    assert "expert_process_cpu_s" not in json.loads((tmp_path / "rounds.json").read_text())[-1]
     a, b = (json.loads((d / "rounds.json").read_text()) for d in (run, tmp_path))
     for x, y in zip(a, b):
         for key in ("labels", "J_fixed", "J_random_median", "final_mse"):
@@ -281,6 +287,32 @@ def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_u
     np.testing.assert_array_equal(np.load(run / "dataset.npz")["actions"], np.load(tmp_path / "dataset.npz")["actions"])
     np.testing.assert_allclose(np.load(run / "dataset.npz")["executed_actions_normalized"],
                                np.load(tmp_path / "dataset.npz")["executed_actions_normalized"], atol=1e-6)
+
+
+def test_a_runs_cpu_time_counts_the_labels_in_worker_processes_once(run, tmp_path, monkeypatch):
+    """train_cpu_s is this process's CPU time plus the labels' that ran in other processes: a label's CPU
+    seconds are added where its episode came from another pid and not where it was labelled in-process."""
+    import os
+
+    import planners.rl.dagger as module
+
+    rounds = json.loads((run / "rounds.json").read_text())   # workers=2: labelled in loky worker processes
+    result = json.loads((run / "result.json").read_text())
+    assert result["train_cpu_known"] and all(r["expert_process_cpu_s"] > 0 and r["fit_cpu_s"] > 0 for r in rounds)
+    assert all(b["expert_process_cpu_s"] > a["expert_process_cpu_s"] for a, b in zip(rounds, rounds[1:]))
+    assert result["train_cpu_s"] >= result["expert_process_cpu_s"] + sum(r["fit_cpu_s"] for r in rounds)
+    original, extra = module.labelled_episodes, 1000.0
+    settings = dict(rounds=0, episodes_per_round=1, seed=0, env_kwargs={"w_t_over_w_e": 1.0, "horizon": 5}, epochs=2,
+                    eval_episodes=1, workers=1, resume=False)
+    for pid, counted in ((os.getpid() + 1, True), (os.getpid(), False)):
+        def labelled(job, pid=pid):
+            eps = original(job)
+            return [ep | {"expert_process_s": ep["expert_process_s"] + extra, "pid": pid} for ep in eps]
+
+        monkeypatch.setattr(module, "labelled_episodes", labelled)
+        res = dagger("BODDP-Car-v0", tmp_path / str(counted), **settings)
+        assert res["expert_process_cpu_s"] > extra
+        assert (res["train_cpu_s"] > extra) is counted, (pid, res)
 
 
 def test_a_finished_run_asked_for_more_rounds_continues_it(run, tmp_path, monkeypatch):

@@ -929,6 +929,30 @@ def test_sample_efficiency_counts_process_cpu_time_where_a_run_recorded_it(tmp_p
     assert sample_efficiency._timed_by({"wall": len(seeds)}, len(seeds)) == "wall"
 
 
+def test_sample_efficiency_times_a_dagger_run_by_process_cpu_where_every_round_recorded_it(tmp_path):
+    import shutil
+
+    from experiments import sample_efficiency
+
+    src = Path(__file__).resolve().parents[1] / "results" / "dagger" / "car-1" / "seed_0"
+    run = tmp_path / "seed_0"
+    shutil.copytree(src, run, ignore=shutil.ignore_patterns("resume", "*.npz", "*.zip", "*.pt", "*.pkl"))
+    rounds = json.loads((run / "rounds.json").read_text())
+    labels_s = rounds[-1]["expert_cpu_s"] + sum(r.get("fit_s", 0.0) for r in rounds)
+    assert sample_efficiency.read_run(run)["cpu_total_s"] == pytest.approx(labels_s, rel=1e-12)
+    for i, r in enumerate(rounds):   # process CPU time below the solver's clock, as on a loaded machine
+        r.update(expert_process_cpu_s=0.5 * r["expert_cpu_s"], fit_cpu_s=0.25 * r.get("fit_s", 0.0) + i)
+    (run / "rounds.json").write_text(json.dumps(rounds))
+    got = sample_efficiency.read_run(run)
+    assert got["timed_by"] == "process"
+    np.testing.assert_allclose(got["cpu_s"], [0.5 * r["expert_cpu_s"] for r in rounds]
+                               + np.cumsum([r["fit_cpu_s"] for r in rounds]), rtol=1e-12)
+    del rounds[0]["fit_cpu_s"]   # a round without it (a run resumed from an older state): the solver's clock
+    (run / "rounds.json").write_text(json.dumps(rounds))
+    got = sample_efficiency.read_run(run)
+    assert got["timed_by"] == "labels" and got["cpu_total_s"] == pytest.approx(labels_s, rel=1e-12)
+
+
 @pytest.mark.parametrize("env_id, ratio", [("BODDP-Car-v0", 1.0), ("BODDP-Quadcopter-v0", 199.0)])
 def test_the_episode_that_never_moves_costs_the_terminal_penalty_of_its_start(env_id, ratio):
     import gymnasium as gym

@@ -15,13 +15,18 @@ state, the float64 states, step indices and targets, the executed actions (physi
 their rewards, next observations and terminal flags, episode and round ids, and the labelling env's
 reward_signature() as env_signature; `planners.rl.datasets.to_minari` exports it, and an off-policy
 learner's replay buffer can be seeded with its executed transitions: `planners.rl.train.train(demos=)`) and
-rounds.json (per round: labels, expert CPU seconds, evaluation).
+rounds.json (per round: labels, the expert's seconds, evaluation). The expert's seconds are the solver's
+own clock summed over the labels (expert_cpu_s: a one-thread solve's wall time, which a loaded machine
+inflates) and, in runs started since 2026-12-22, the labels' and fits' process CPU time (expert_process_cpu_s,
+fit_cpu_s); result.json then has the run's train_cpu_s (this process's CPU time plus the labels' in worker
+processes) with train_cpu_known.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -41,6 +46,7 @@ class Label:
     solve_time_s: float
     converged: bool
     gains: np.ndarray | None = None   # ∂[u, τ]/∂x (m+1, n): the plan's first DDP gain, 0 where the action is clipped
+    cpu_s: float = math.nan   # process CPU seconds of the whole label (warm start, kernel loading, solve)
 
 
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
@@ -55,6 +61,7 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     from planners.problem import Problem
     from planners.realtime import warm_start_nominal
 
+    c0 = time.process_time()
     task = env.task
     remaining = task.horizon - k
     sub = task.remaining(remaining, x, target, getattr(env, "obstacles", None))  # the episode's layout
@@ -73,7 +80,8 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     action = np.clip(raw, env._low, env._high)
     at_bound = (action <= env._low) | (action >= env._high)   # clipped or on the bound: the action does not move
     gains = np.where(at_bound[:, None], 0.0, plan.K[0])
-    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged, gains), plan
+    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged, gains,
+                 time.process_time() - c0), plan
 
 
 def labelled_episodes(job: dict) -> list[dict]:
@@ -118,6 +126,7 @@ def labelled_episodes(job: dict) -> list[dict]:
                     "terminals": np.arange(len(rows)) == len(rows) - 1,
                     "next_observations": np.array([row[0] for row in rows[1:]] + [obs], dtype=np.float32),
                     "expert_s": float(sum(row[1].solve_time_s for row in rows)),
+                    "expert_process_s": float(sum(row[1].cpu_s for row in rows)), "pid": os.getpid(),
                     "converged": float(np.mean([row[1].converged for row in rows]))})
     return out
 
@@ -127,8 +136,6 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
         import ray
 
         if not ray.is_initialized():  # a local instance unless RAY_ADDRESS points at a cluster
-            import os
-
             ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else max(workers, 1), include_dashboard=False,
                      log_to_driver=False)
         remote = ray.remote(labelled_episodes)
@@ -255,8 +262,11 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
             "gains_normalized")
     label_env = _make_env(env_id, label_env_kwargs)   # its box and reward signature go with the aggregate
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
-    history, expert_s, episode_id, t_start = [], 0.0, 0, time.perf_counter()
+    history, expert_s, episode_id, t_start, c_start = [], 0.0, 0, time.perf_counter(), time.process_time()
     first, earlier_s = 0, 0.0
+    # process CPU seconds: the labels' (wherever they ran) and this process's own plus the labels run in other
+    # processes (workers > 1, Ray); None once a segment did not record them (a state saved before 2026-12-22)
+    expert_cpu, earlier_cpu, elsewhere_cpu = 0.0, 0.0, 0.0
     state = _load_round_state(out, config, model) if resume else None
     if state is not None:
         data = {k: [v] for k, v in state["data"].items()}
@@ -269,6 +279,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                                                                  label_env._high).astype(np.float32)]
         history, expert_s, episode_id = state["history"], state["expert_s"], state["episode_id"]
         first, earlier_s = state["round"] + 1, state["elapsed_s"]
+        expert_cpu, earlier_cpu = state.get("expert_process_s"), state.get("cpu_s")
         print(f"DAgger: resuming {out} after round {state['round']} ({history[-1]['labels']} labels)", flush=True)
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     seed_base = 1000 * (seed + 1)  # training episode seeds, disjoint from the evaluation seeds
@@ -287,6 +298,10 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
             data["round"].append(np.full(len(ep["actions"]), r))
             episode_id += 1
             expert_s += ep["expert_s"]
+            if expert_cpu is not None:
+                expert_cpu += ep["expert_process_s"]
+            if ep["pid"] != os.getpid():   # its CPU time is not in this process's
+                elsewhere_cpu += ep["expert_process_s"]
         obs = np.concatenate(data["observations"]).astype(np.float64)
         acts = np.concatenate(data["actions_normalized"])
         fit = tube_mask(np.concatenate(data["expert_J"]), np.concatenate(data["round"]), fit_tube) if fit_tube \
@@ -295,9 +310,9 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         if gain_weight:
             sobolev = {"gains": np.concatenate(data["gains_normalized"])[fit], "state_jacobian": state_jacobian,
                        "gain_weight": float(gain_weight)}
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         net, losses = fit_policy(model, algo, venv, obs[fit], acts[fit], epochs, lr, seed + r, **sobolev)
-        fit_s = time.perf_counter() - t0
+        fit_s, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
         model.save(out / "model.zip")
         venv.save(str(out / "vecnormalize.pkl"))
         torch.save(net.state_dict(), out / "policy.pt")
@@ -309,10 +324,13 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                "J_random_median": float(np.median(-np.array(rand["returns"]))),
                "success_random": rand["success_rate"],
                "labels_converged": float(np.mean([e["converged"] for e in episodes]))}
+        if expert_cpu is not None:   # process CPU time (expert_cpu_s: the solver's own clock, wall time)
+            rec |= {"expert_process_cpu_s": expert_cpu, "fit_cpu_s": fit_cpu}
+        cpu_so_far = None if earlier_cpu is None else earlier_cpu + time.process_time() - c_start + elsewhere_cpu
         history.append(rec)
         (out / "rounds.json").write_text(json.dumps(history, indent=1))
         _save_round_state(out, config, model, data, history, r, expert_s, episode_id,
-                          earlier_s + time.perf_counter() - t_start)
+                          earlier_s + time.perf_counter() - t_start, expert_cpu, cpu_so_far)
         print(f"DAgger round {r}: {rec['labels']} labels, J {rec['J_fixed']:.5g} from the paper's start, random starts "
               f"median J {rec['J_random_median']:.5g}, success {100 * rec['success_random']:.0f}%  "
               f"(expert {expert_s:.0f} CPU-s so far)", flush=True)
@@ -321,6 +339,11 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     result = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
               "labels": history[-1]["labels"], "expert_cpu_s": expert_s, "rounds": rounds,
               "train_wall_s": earlier_s + time.perf_counter() - t_start}
+    if earlier_cpu is not None and expert_cpu is not None:
+        result |= {"train_cpu_s": earlier_cpu + time.process_time() - c_start + elsewhere_cpu,
+                   "train_cpu_known": True, "expert_process_cpu_s": expert_cpu}
+    else:
+        result["train_cpu_known"] = False
     (out / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -345,9 +368,11 @@ def _state_jacobian(env_id: str, env_kwargs: dict) -> np.ndarray:
 
 
 def _save_round_state(out: Path, config: dict, model, data: dict, history: list, r: int, expert_s: float,
-                      episode_id: int, elapsed_s: float) -> None:
+                      episode_id: int, elapsed_s: float, expert_process_s: float | None = None,
+                      cpu_s: float | None = None) -> None:
     """out/resume after round r: the aggregate, the policy's weights, the counters (written to temporary
-    names first, the state file last, so that a run killed while saving resumes from the round before)."""
+    names first, the state file last, so that a run killed while saving resumes from the round before);
+    expert_process_s and cpu_s, the labels' and the run's process CPU seconds so far (None: unknown)."""
     import torch
 
     from planners.rl.train import RESUME
@@ -359,6 +384,7 @@ def _save_round_state(out: Path, config: dict, model, data: dict, history: list,
     (folder / "dagger_data.tmp.npz").replace(folder / "dagger_data.npz")
     (folder / "dagger_policy.tmp.pt").replace(folder / "dagger_policy.pt")
     state = {"round": r, "expert_s": expert_s, "episode_id": episode_id, "elapsed_s": elapsed_s,
+             "expert_process_s": expert_process_s, "cpu_s": cpu_s,
              "config": json.loads(json.dumps(config, default=str)), "history": history}
     (folder / "dagger_state.tmp.json").write_text(json.dumps(state, indent=1))
     (folder / "dagger_state.tmp.json").replace(folder / "dagger_state.json")
