@@ -1,11 +1,12 @@
 """DAgger with BO-DDP as the expert (issue 18.4): the aggregate grows, every label is the planner's action
 from its state (and matches a cold solve), the run directory evaluates like any other learner."""
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
-from planners.rl.dagger import dagger, expert_label
+from planners.rl.dagger import WarmCheck, dagger, expert_label
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,8 @@ def test_the_aggregate_grows_every_round_and_the_run_directory_is_complete(run):
     assert [r["round"] for r in rounds] == [0, 1, 2] and [r["beta"] for r in rounds] == [1.0, 0.5, 0.25]
     assert [r["labels"] for r in rounds] == [30, 60, 90]  # 2 episodes × 15 steps per round
     assert all(b["expert_cpu_s"] > a["expert_cpu_s"] for a, b in zip(rounds, rounds[1:]))
+    assert all(0 <= r["labels_cold_replaced"] <= r["labels_cold_checked"] <= r["new_labels"] for r in rounds)
+    assert json.loads((run / "config.json").read_text())["check"] == dataclasses.asdict(WarmCheck())
     for name in ("model.zip", "vecnormalize.pkl", "policy.pt", "config.json", "result.json", "dataset.npz"):
         assert (run / name).exists(), name
     data = np.load(run / "dataset.npz")
@@ -505,10 +508,47 @@ def test_a_label_after_a_learner_step_is_warm_started_and_matches_a_cold_solve()
     rng = np.random.default_rng(1)
     learner = np.clip(label.action * (1 + 0.01 * rng.normal(size=label.action.shape)), env._low, env._high)
     env.step(learner)                                   # a step off the planned one
-    warm, warm_plan = expert_label(env, env.state, env.k, env.x_target, plan)
+    # the warm start alone (without the check, which may also run a cold solve)
+    warm, warm_plan = expert_label(env, env.state, env.k, env.x_target, plan, check=None)
     cold, cold_plan = expert_label(env, env.state, env.k, env.x_target)
     assert warm.J == pytest.approx(cold.J, rel=1e-3)
     assert warm_plan.iterations < cold_plan.iterations
+
+
+def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve():
+    """A warm start can trap a label in a converged plan that misses the target (car, w_t/w_e = ∞, a state of a
+    noisy expert rollout, tests/data/car_inf_trapped_label.npz: the previous label's plan, the stage cost paid
+    and the state one step later): unchecked, its J is ~16× the cold solve's; checked (the default), the label
+    is the cold plan's, while the next label warm-started from that plan is not re-solved."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    case = np.load(Path(__file__).parent / "data" / "car_inf_trapped_label.npz")
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=float("inf")).unwrapped
+    previous = SimpleNamespace(X=case["X"], U=case["U"], T=case["T"], K=case["K"], problem=None,
+                               cost=float(case["cost"]), terminal_error=float(case["terminal_error"]))
+    x, k, target, paid = case["x"], int(case["k"]), case["target"], float(case["paid"])
+    cold, _ = expert_label(env, x, k, target)
+    trapped, plan = expert_label(env, x, k, target, previous, check=None, paid=paid)
+    assert trapped.J > 5 * cold.J and plan.terminal_error > 0.05 and not trapped.checked   # the trap
+    for only in ({"terminal_error": 1e9}, {"cost_rise": 1e9}):   # each of the two signals flags it alone
+        label, _ = expert_label(env, x, k, target, previous, check=WarmCheck(**only), paid=paid)
+        assert label.checked and label.replaced and label.J == pytest.approx(cold.J, rel=1e-9), only
+    label, plan = expert_label(env, x, k, target, previous, paid=paid)
+    assert label.checked and label.replaced and label.J == pytest.approx(cold.J, rel=1e-9)
+    np.testing.assert_allclose(label.action, cold.action, rtol=1e-9, atol=1e-12)
+    step = float(env.task.stage_cost(label.action[:-1], label.action[-1]))
+    x_next = plan.X[1]   # the planned step taken: the next label, from the cold plan, needs no check
+    on_plan, _ = expert_label(env, x_next, k + 1, target, plan, paid=step)
+    assert not on_plan.checked and on_plan.J == pytest.approx(cold.J - step, rel=1e-3)
+    with pytest.raises(ValueError, match="WarmCheck.cost_rise must be a finite number > 0, got -1"):
+        WarmCheck(cost_rise=-1)
+    with pytest.raises(ValueError, match="check must be a WarmCheck or None"):
+        dagger("BODDP-Car-v0", "unused", check=1e-3)
 
 
 def test_rollout_noise_labels_the_states_a_noisy_plant_visits(tmp_path):

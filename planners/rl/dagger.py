@@ -46,17 +46,61 @@ class Label:
     solve_time_s: float
     converged: bool
     gains: np.ndarray | None = None   # ∂[u, τ]/∂x (m+1, n): the plan's first DDP gain, 0 where the action is clipped
-    cpu_s: float = math.nan   # process CPU seconds of the whole label (warm start, kernel loading, solve)
+    cpu_s: float = math.nan   # process CPU seconds of the whole label (warm start, kernel loading, solves)
+    checked: bool = False     # WarmCheck flagged the warm-started plan, so a cold solve was run too
+    replaced: bool = False    # … and its plan was the better one: the warm start had been trapped
 
 
-def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000):
+@dataclasses.dataclass(frozen=True)
+class WarmCheck:
+    """When a warm-started label is checked against a cold solve from its state (expert_label): its plan's J
+    rose above the cost-to-go the previous label's plan predicted (its J less the stage cost paid since) by
+    more than `cost_rise` (relative), or its terminal error ‖x_N − x_target‖ exceeds both `terminal_error`
+    and `terminal_growth` × the previous plan's. Either is what a warm start trapped in a worse local
+    minimum looks like; the cold plan is kept when its J is lower.
+
+    Measured (noisy expert rollouts, every other step perturbed by 0.3 of the action range as a poor learner
+    would; warm labels without the check, each beside a cold solve): on the car at w_t/w_e = ∞ (w_e = 0,
+    bang-bang controls), 500 states, 58 warm labels ended more than 1e-3 above the cold J, up to 16×, in 4
+    traps that a chain of warm starts kept step after step; these defaults fire at the first state of all 4,
+    on 5-7 % of the labels (+4 % and +21 % label CPU). On the car at 1 (300 states) and the quadcopter at
+    199 (100) no label was trapped, and they fire on 4 % and 15 % of the labels (+22 %, +41 % label CPU).
+    An absolute terminal-error test alone does not do: the quadcopter's plans at 199 end ~0.1 from the
+    target, so it would check every label there (+900 %)."""
+
+    cost_rise: float = 0.1
+    terminal_error: float = 1e-3
+    terminal_growth: float = 10.0
+
+    def __post_init__(self):
+        for name in ("cost_rise", "terminal_error", "terminal_growth"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"WarmCheck.{name} must be a finite number > 0, got {value!r}")
+
+    def fires(self, plan, previous, paid: float) -> bool:
+        """Whether `plan` (warm-started from `previous`, after paying stage cost `paid`) is to be checked."""
+        predicted = max(previous.cost - paid, 0.0)
+        return bool(plan.cost > (1.0 + self.cost_rise) * predicted
+                    or plan.terminal_error > max(self.terminal_error, self.terminal_growth * previous.terminal_error))
+
+
+def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000,
+                 check: WarmCheck | None = WarmCheck(), paid: float | None = None):
     """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
     warm-started from `previous` (the plan of the label at step k − 1) when given: that plan shifted by one
     step and rolled out from x closed loop with its gains (planners.realtime.warm_start_nominal), so a
     state the learner moved off the planned path starts from the plan's own correction. Measured on 180
     learner-visited quadcopter states (w_t/w_e = 199): never above a cold solve's J by more than 1e-8
     (relative; 3 labels 0.1 % below it), 0.04 CPU-s per label against ~0.5-1 s cold; replaying the shifted
-    controls open loop instead left 19 of them above the cold J by more than 1e-3, one by 1,300×."""
+    controls open loop instead left 19 of them above the cold J by more than 1e-3, one by 1,300×.
+
+    A warm start can also trap the label: at w_t/w_e = ∞ (w_e = 0, bang-bang controls) a warm-started solve
+    converged to a plan that misses the target (J up to 16× a cold solve's). So a warm-started plan that
+    `check` flags (WarmCheck: its J rose above the previous plan's prediction, or it ends much farther from
+    the target; None: never) is checked against a cold solve from x, and the plan of lower J is the label
+    (Label.checked, Label.replaced). `paid`: the stage cost paid on the step from the previous label's
+    state to x (the env's −reward; default the previous plan's own first step's)."""
     from planners.constrained import carried_multipliers, solve_constrained
     from planners.problem import Problem
     from planners.realtime import warm_start_nominal
@@ -66,22 +110,33 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     remaining = task.horizon - k
     sub = task.remaining(remaining, x, target, getattr(env, "obstacles", None))  # the episode's layout
     problem = Problem(sub, env.planner_flow)
-    U0 = T0 = None
-    if previous is not None and len(previous.T) == remaining + 1:
-        _, U0, T0 = warm_start_nominal(problem, previous, 1)
-    else:
+    if previous is not None and len(previous.T) != remaining + 1:
         previous = None
-    warm = env.model.name == "quadcopter" and previous is None
-    barrier = "auto" if previous is None else "off"
-    more = carried_multipliers(previous, 1)   # {} without a previous constrained plan
-    plan = solve_constrained(problem, U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
-                             **more)   # solve() itself when the task has no obstacles
+
+    def solve_from(previous):
+        U0 = T0 = None
+        if previous is not None:
+            _, U0, T0 = warm_start_nominal(problem, previous, 1)
+        warm = env.model.name == "quadcopter" and previous is None
+        barrier = "auto" if previous is None else "off"
+        more = carried_multipliers(previous, 1)   # {} without a previous constrained plan
+        return solve_constrained(problem, U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
+                                 **more)   # solve() itself when the task has no obstacles
+
+    plan = solve_from(previous)
+    seconds, checked, replaced = plan.solve_time_s + plan.load_time_s, False, False
+    if previous is not None and paid is None:
+        paid = float(task.stage_cost(previous.U[0], previous.T[0]))
+    if previous is not None and check is not None and check.fires(plan, previous, paid):
+        cold = solve_from(None)
+        seconds, checked = seconds + cold.solve_time_s + cold.load_time_s, True
+        if cold.cost < plan.cost:
+            plan, replaced = cold, True
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
     at_bound = (action <= env._low) | (action >= env._high)   # clipped or on the bound: the action does not move
     gains = np.where(at_bound[:, None], 0.0, plan.K[0])
-    return Label(action, plan.cost, plan.solve_time_s + plan.load_time_s, plan.converged, gains,
-                 time.process_time() - c0), plan
+    return Label(action, plan.cost, seconds, plan.converged, gains, time.process_time() - c0, checked, replaced), plan
 
 
 def labelled_episodes(job: dict) -> list[dict]:
@@ -95,12 +150,14 @@ def labelled_episodes(job: dict) -> list[dict]:
     env = gym.make(job["env_id"], **job["env_kwargs"]).unwrapped
     learner = SB3Agent(job["run_dir"]) if job["run_dir"] else None
     rng = np.random.default_rng(job["seed0"] + 7919)
+    check = None if job.get("check") is None else WarmCheck(**job["check"])
     out = []
     for e in range(job["episodes"]):
         obs, info = env.reset(seed=job["seed0"] + e, options={"randomize_start": True})
         previous, rows, rewards, done = None, [], [], False
         while not done:
-            label, previous = expert_label(env, info["state"], env.k, env.x_target, previous)
+            label, previous = expert_label(env, info["state"], env.k, env.x_target, previous, check=check,
+                                           paid=-rewards[-1] if rewards else None)
             use_expert = learner is None or rng.random() < job["beta"]
             if use_expert:
                 action = label.action
@@ -127,6 +184,8 @@ def labelled_episodes(job: dict) -> list[dict]:
                     "next_observations": np.array([row[0] for row in rows[1:]] + [obs], dtype=np.float32),
                     "expert_s": float(sum(row[1].solve_time_s for row in rows)),
                     "expert_process_s": float(sum(row[1].cpu_s for row in rows)), "pid": os.getpid(),
+                    "cold_checks": int(sum(row[1].checked for row in rows)),
+                    "cold_replaced": int(sum(row[1].replaced for row in rows)),
                     "converged": float(np.mean([row[1].converged for row in rows]))})
     return out
 
@@ -196,7 +255,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
            env_kwargs: dict | None = None, initial_episodes: int | None = None, beta: float = 0.5,
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
            eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
-           gain_weight: float = 0.0, rollout_noise: float = 0.0, fit_tube: float = 0.0) -> dict:
+           gain_weight: float = 0.0, rollout_noise: float = 0.0, fit_tube: float = 0.0,
+           check: WarmCheck | None = WarmCheck()) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
@@ -221,6 +281,10 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     diverged: refitting its aggregate without the 8.5 % of labels outside 2× the expert's costs raised its
     success from 2 to 42 %, experiments/dagger_refit.py). 0: every label.
 
+    check: when a warm-started label is checked against a cold solve (WarmCheck, expert_label; None: never).
+    Runs started before 2026-12-22 had no check (their config.json has no "check" key); rounds.json counts
+    the checked labels and those whose cold plan was better.
+
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
     continues after its last finished round, and ends with the result an uninterrupted run gives (the
@@ -234,6 +298,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     from planners.rl.train import fit_policy
 
     check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube)
+    if check is not None and not isinstance(check, WarmCheck):
+        raise ValueError(f"check must be a WarmCheck or None, got {check!r}")
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     out = Path(out)
@@ -246,7 +312,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     config = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "env_kwargs": kwargs, "seed": seed,
               "eval_env_kwargs": env_kwargs_eval, "rounds": rounds, "episodes_per_round": episodes_per_round,
               "initial_episodes": initial_episodes or episodes_per_round, "beta": beta, "epochs": epochs, "lr": lr,
-              "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend}
+              "net_arch": hp.get("policy_kwargs", {}).get("net_arch"), "workers": workers, "backend": backend,
+              "check": None if check is None else dataclasses.asdict(check)}
     label_env_kwargs = dict(env_kwargs_eval)
     if rollout_noise:
         config["rollout_noise"] = float(rollout_noise)
@@ -287,7 +354,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         n_episodes = (initial_episodes or episodes_per_round) if r == 0 else episodes_per_round
         chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
         jobs = [{"env_id": env_id, "env_kwargs": label_env_kwargs, "run_dir": str(out) if r > 0 else None,
-                 "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c)} for c in chunks if len(c)]
+                 "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c),
+                 "check": config["check"]} for c in chunks if len(c)]
         t0 = time.perf_counter()
         episodes = _run_jobs(jobs, backend, workers)
         label_wall = time.perf_counter() - t0
@@ -323,7 +391,11 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                "J_fixed": -fixed["return_mean"], "terminal_error_fixed": fixed["terminal_error_mean"],
                "J_random_median": float(np.median(-np.array(rand["returns"]))),
                "success_random": rand["success_rate"],
-               "labels_converged": float(np.mean([e["converged"] for e in episodes]))}
+               "labels_converged": float(np.mean([e["converged"] for e in episodes])),
+               # the new labels checked against a cold solve (their warm plan missed the target), and of those
+               # the ones whose cold plan was better (expert_label)
+               "labels_cold_checked": int(sum(e["cold_checks"] for e in episodes)),
+               "labels_cold_replaced": int(sum(e["cold_replaced"] for e in episodes))}
         if expert_cpu is not None:   # process CPU time (expert_cpu_s: the solver's own clock, wall time)
             rec |= {"expert_process_cpu_s": expert_cpu, "fit_cpu_s": fit_cpu}
         cpu_so_far = None if earlier_cpu is None else earlier_cpu + time.process_time() - c_start + elsewhere_cpu
