@@ -51,7 +51,8 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-s
 # measured_dagger_cpu_h). Measured: car 1, 10 runs, 0.12-0.34; quadcopter 199, the ten fit_tube seeds with one
 # seed per core, 0.61-0.84. The quadcopter's stays at 1.9 (its first 16-round runs, 1.3-2.4) because a cell's
 # labels can cost far more than the headline cell's: the car's at w_t/w_e = inf ~1.5 against 0.15 at 1
-DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9}
+DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9,
+                ("car", math.inf): 1.5}   # a cell's own where known (its unchecked seed: results/dagger/car-inf-unchecked)
 # The DAgger variant options (experiments/dagger_study.py's VARIANTS, e.g. {"fit_tube": 2.0}) a cell's DAgger
 # runs use on top of the study's settings; every seed of the cell with the same ones, its study seeds adopted
 # from that variant's directory. Empty: the study's plain settings in every cell.
@@ -130,7 +131,8 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     if name.startswith("bo-ddp") or name == "bc":
         return 0.02 if name != "bo-ddp-mpc" else 0.05
     if name == "dagger":   # measured in the cell where it can be (the labels' cost differs by cell)
-        return measured_dagger_cpu_h(Path(job["dir"]).parents[3], system, job["ratio"]) or DAGGER_CPU_H[system]
+        return (measured_dagger_cpu_h(Path(job["dir"]).parents[3], system, job["ratio"])
+                or DAGGER_CPU_H.get((system, job["ratio"]), DAGGER_CPU_H[system]))
     steps_per_s = rate(job)
     base = b[name] / steps_per_s / 3600 + 0.02
     done = _evaluated(job)

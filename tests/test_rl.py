@@ -320,11 +320,12 @@ def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
     dagger = [j for j in rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
         systems=["car"], contenders=["dagger"], seeds=None, quick=False, ppo_steps=None, off_policy_steps=None,
         out=tmp_path, ratios=[1.0, math.inf]))]
-    assert rl_vs_ddp.cpu_hours(dagger[-1]) == rl_vs_ddp.DAGGER_CPU_H["car"]
+    assert rl_vs_ddp.cpu_hours(dagger[-1]) == rl_vs_ddp.DAGGER_CPU_H[("car", math.inf)]   # the cell's own
+    assert rl_vs_ddp.cpu_hours(dagger[0]) == rl_vs_ddp.DAGGER_CPU_H["car"] != rl_vs_ddp.DAGGER_CPU_H[("car", math.inf)]
     d = tmp_path / "car" / "inf" / "dagger" / "seed_0"
     d.mkdir(parents=True)
-    (d / "eval.json").write_text(json.dumps({"train": {"train_wall_s": 5400.0}}))
-    assert rl_vs_ddp.cpu_hours(dagger[-1]) == pytest.approx(1.5)                      # that cell's measurement
+    (d / "eval.json").write_text(json.dumps({"train": {"train_wall_s": 7200.0}}))
+    assert rl_vs_ddp.cpu_hours(dagger[-1]) == pytest.approx(2.0)                      # that cell's measurement
     assert rl_vs_ddp.cpu_hours(dagger[0]) == rl_vs_ddp.DAGGER_CPU_H["car"]            # not another cell's
 
 
