@@ -130,7 +130,8 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     if previous is not None and check is not None and check.fires(plan, previous, paid):
         cold = solve_from(None)
         seconds, checked = seconds + cold.solve_time_s + cold.load_time_s, True
-        if cold.cost < plan.cost:
+        feasible = [not (getattr(p, "violation", math.nan) > 1e-6) for p in (cold, plan)]   # NaN: no obstacles
+        if cold.cost < plan.cost and (feasible[0] or not feasible[1]):   # never an infeasible plan for a feasible one
             plan, replaced = cold, True
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
