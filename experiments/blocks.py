@@ -675,6 +675,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
     "dagger-quad-same-start": dagger_same_start,
     "dagger-quad-fresh-starts": lambda r: _md(r / "success_check" / "quadcopter-199-tube2" / "check.md"),
+    "dagger-label-check": lambda r: _md(r / "dagger" / "label_check" / "label_check.md"),
+    "dagger-label-audit": lambda r: _md(r / "dagger" / "label_check" / "audit_quadcopter-199-tube2.md"),
     "dagger-refit": lambda r: "\n".join(_md(f) for f in sorted((r / "dagger_refit").glob("*/refit.md"))),
     "learners-vs-planner-car": lambda r: learners_vs_planner(r, "car-1"),
     "learners-vs-planner-quad": lambda r: learners_vs_planner(r, "quadcopter-199"),

@@ -625,3 +625,65 @@ def test_fit_tube_fits_only_the_labels_inside_the_expert_s_costs(tmp_path, monke
         np.testing.assert_array_equal(obs, data["observations"][mask].astype(np.float64))
         assert rounds[r]["labels_fitted"] == mask.sum()
     assert json.loads((out / "config.json").read_text())["fit_tube"] == 1.0
+
+
+def test_the_label_check_counts_traps_by_episode_and_scores_the_check(tmp_path):
+    """experiments/label_check.py's summary: trapped labels, traps (a run of trapped labels, restarting at an
+    episode's start), and the WarmCheck flags computed by WarmCheck.fires itself, from a case file on disk."""
+    from experiments import label_check
+
+    def row(episode, J_warm, J_cold, J_previous, te=1e-5, te_previous=1e-5, paid=0.0):
+        return {"episode": episode, "k": 0, "J_warm": J_warm, "J_cold": J_cold, "converged_warm": True,
+                "terminal_error_warm": te, "terminal_error_cold": 1e-5, "cpu_warm_s": 1.0, "cpu_cold_s": 2.0,
+                "paid": paid, "J_previous": J_previous, "terminal_error_previous": te_previous}
+
+    rows = [row(0, 2.0, 2.0, None), row(0, 1.9, 1.9, 2.0, paid=0.1),
+            row(0, 9.0, 1.8, 1.9, paid=0.1),              # a trap's onset: J 9 against 1.8 predicted → fires
+            row(0, 8.9, 1.7, 9.0, paid=0.1),              # still trapped, J as the trapped plan predicted: silent
+            row(1, 5.0, 1.0, None),                       # a new episode's first label, trapped: a second trap
+            row(1, 4.9, 0.9, 5.0, paid=0.1, te=0.5),      # terminal error up from 1e-5: fires, not an onset
+            row(1, 1.0, 1.0, 4.9, paid=0.1)]
+    (tmp_path / "car-inf.json").write_text(json.dumps({"episodes": 2, "rows": rows}))
+    summary = label_check.main(["--cases", "car-inf", "--episodes", "2", "--out", str(tmp_path)])
+    s = summary["cases"]["car-inf"]
+    assert (s["states"], s["trapped"], s["traps"]) == (7, 4, 2)
+    assert s["check_fires"] == pytest.approx(2 / 7) and s["check_catches_onsets"] == 1
+    assert s["check_catches_trapped"] == 2 and s["check_added_cpu"] == pytest.approx(2 * 2.0 / 7.0)
+    assert s["worst_ratio"] == pytest.approx(4.9 / 0.9) and s["cold_above_warm"] == 0
+    assert "| car-inf | 7 | 4 | 2 | 5.44 | 0 | 28.6 % | 1 of 2 | 57 % |" in (tmp_path / "label_check.md").read_text()
+    with pytest.raises(SystemExit):
+        label_check.main(["--cases", "boat-1", "--out", str(tmp_path)])
+
+
+def test_the_label_audit_finds_a_planted_trapped_label_in_a_runs_aggregate(run, tmp_path):
+    """label_check.py --audit: WarmCheck's cost signal computed from an aggregate flags a label whose J jumped
+    above its predecessor's prediction (here one planted ×10), and the cold solve beside it calls it trapped;
+    the run's real labels (car at 1) are not."""
+    import shutil
+
+    from experiments import label_check
+
+    seed = tmp_path / "study" / "seed_0"
+    seed.mkdir(parents=True)
+    shutil.copy(run / "config.json", seed / "config.json")
+    tiny = {"expert_J": np.array([10.0, 9.95, 99.0]), "episode": np.array([0, 0, 1]), "rewards": np.full(3, -1.0)}
+    # 9.95 after paying 1 from 10 is above 1.1 × 9; a new episode's first label is never flagged
+    assert label_check.flag_from_costs(tiny).tolist() == [False, True, False]
+    data = dict(np.load(run / "dataset.npz"))
+    before = label_check.flag_from_costs(data)   # learner steps may raise J: the real labels flagged so
+    i = next(j for j in range(1, 90) if data["episode"][j] == data["episode"][j - 1] and not before[j - 1:j + 2].any())
+    data["expert_J"] = data["expert_J"].copy()
+    data["expert_J"][i] *= 10.0
+    np.savez(seed / "dataset.npz", **data)
+    flags = label_check.flag_from_costs(data)
+    assert np.flatnonzero(flags ^ before).tolist() == [i]
+    result = label_check.main(["--audit", str(tmp_path / "study"), "--flagged", "90", "--unflagged", "4",
+                               "--out", str(tmp_path / "out")])
+    a = result["audits"][0]
+    f, u = a["samples"]["flagged"], a["samples"]["unflagged"]
+    assert a["flagged"] == f["solved"] == before.sum() + 1 and f["trapped"] == 1   # the planted label alone
+    assert u["trapped"] == 0 and u["solved"] == 4
+    assert f["worst_ratio"] == pytest.approx(10.0, rel=1e-3)
+    assert a["trapped_estimate"] == pytest.approx(1 / len(flags))
+    row = f"| 0 | 90 | {before.sum() + 1} | 1 / {before.sum() + 1} | 0 / 4 | 1 of 1 | 10 | 10 |"
+    assert row in (tmp_path / "out" / "audit_study.md").read_text()

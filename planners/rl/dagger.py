@@ -59,14 +59,14 @@ class WarmCheck:
     and `terminal_growth` × the previous plan's. Either is what a warm start trapped in a worse local
     minimum looks like; the cold plan is kept when its J is lower.
 
-    Measured (noisy expert rollouts, every other step perturbed by 0.3 of the action range as a poor learner
-    would; warm labels without the check, each beside a cold solve): on the car at w_t/w_e = ∞ (w_e = 0,
-    bang-bang controls), 500 states, 58 warm labels ended more than 1e-3 above the cold J, up to 16×, in 4
-    traps that a chain of warm starts kept step after step; these defaults fire at the first state of all 4,
-    on 5-7 % of the labels (+4 % and +21 % label CPU). On the car at 1 (300 states) and the quadcopter at
-    199 (100) no label was trapped, and they fire on 4 % and 15 % of the labels (+22 %, +41 % label CPU).
+    Measured by experiments/label_check.py (results/dagger/label_check: noisy expert rollouts, every other
+    step perturbed by 0.3 of the action range as a poor learner would move; warm labels without the check,
+    each beside a cold solve): on the car at w_t/w_e = ∞ (w_e = 0, bang-bang controls) 14 of 500 warm labels
+    were trapped (J more than 1e-3 above the cold solve's, up to 16×) in 2 traps that the chain of warm
+    starts kept step after step; on the quadcopter at 199 one trap held 48 of 100 labels (up to 5.8e4×); on
+    the car at 1 none of 300. These defaults flag the first state of every trap, on 6-8 % of the labels.
     An absolute terminal-error test alone does not do: the quadcopter's plans at 199 end ~0.1 from the
-    target, so it would check every label there (+900 %)."""
+    target (BO-DDP's own terminal errors), so it would check every label there."""
 
     cost_rise: float = 0.1
     terminal_error: float = 1e-3
