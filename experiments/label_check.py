@@ -208,6 +208,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--flagged", type=int, default=40, help="--audit: flagged labels solved cold per seed")
     parser.add_argument("--unflagged", type=int, default=40, help="--audit: other labels solved cold per seed")
     args = parser.parse_args(argv)
+    if min(args.flagged, args.unflagged) < 0:
+        parser.error(f"--flagged and --unflagged must be >= 0, got {args.flagged} and {args.unflagged}")
     if args.audit is not None:
         runs = sorted((p for p in args.audit.glob("seed_*") if (p / "dataset.npz").exists()),
                       key=lambda p: int(p.name.removeprefix("seed_")))
@@ -227,12 +229,14 @@ def main(argv: list[str] | None = None) -> dict:
     if len(episodes) != len(cases) or min(episodes) < 1:
         parser.error(f"--episodes takes one number >= 1 or one per case ({len(cases)}), got {episodes}")
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"perturb": PERTURB, "probability": PROBABILITY, "seed": SEED, "trapped_above": TRAPPED, "cases": {}}
+    earlier = args.out / "label_check.json"   # the cases of earlier runs stay in the summary
+    summary = {"perturb": PERTURB, "probability": PROBABILITY, "seed": SEED, "trapped_above": TRAPPED,
+               "cases": json.loads(earlier.read_text())["cases"] if earlier.exists() else {}}
     for (case, (system, ratio)), n in zip(cases.items(), episodes):
         path = args.out / f"{case}.json"
-        if path.exists() and not args.force and len(json.loads(path.read_text())["rows"]) and \
-                json.loads(path.read_text())["episodes"] == n:
-            rows = json.loads(path.read_text())["rows"]
+        cached = json.loads(path.read_text()) if path.exists() and not args.force else None
+        if cached is not None and cached["episodes"] == n and cached["rows"]:
+            rows = cached["rows"]
         else:
             rows = label_states(system, ratio, n)
             path.write_text(json.dumps({"episodes": n, "rows": rows}, default=float))

@@ -651,8 +651,14 @@ def test_the_label_check_counts_traps_by_episode_and_scores_the_check(tmp_path):
     assert s["check_catches_trapped"] == 2 and s["check_added_cpu"] == pytest.approx(2 * 2.0 / 7.0)
     assert s["worst_ratio"] == pytest.approx(4.9 / 0.9) and s["cold_above_warm"] == 0
     assert "| car-inf | 7 | 4 | 2 | 5.44 | 0 | 28.6 % | 1 of 2 | 57 % |" in (tmp_path / "label_check.md").read_text()
+    (tmp_path / "car-1.json").write_text(json.dumps({"episodes": 1, "rows": rows[:2]}))
+    again = label_check.main(["--cases", "car-1", "--episodes", "1", "--out", str(tmp_path)])
+    assert list(again["cases"]) == ["car-inf", "car-1"] and again["cases"]["car-1"]["trapped"] == 0   # merged
+    assert "| car-inf | 7 |" in (tmp_path / "label_check.md").read_text()
     with pytest.raises(SystemExit):
         label_check.main(["--cases", "boat-1", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        label_check.main(["--audit", str(tmp_path), "--flagged", "-1", "--out", str(tmp_path)])
 
 
 def test_the_label_audit_finds_a_planted_trapped_label_in_a_runs_aggregate(run, tmp_path):
