@@ -52,7 +52,10 @@ RATES = {"car": {"ppo": 1000.0, "sac": 45.0, "td3": 63.0, "bc-sac": 65.0, "sbx-s
 # seed per core, 0.61-0.84. The quadcopter's stays at 1.9 (its first 16-round runs, 1.3-2.4) because a cell's
 # labels can cost far more than the headline cell's: the car's at w_t/w_e = inf ~1.5 against 0.15 at 1
 DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9,
-                ("car", math.inf): 1.5}   # a cell's own where known (its unchecked seed: results/dagger/car-inf-unchecked)
+                ("car", math.inf): 1.5,   # a cell's own where known (its unchecked seed: results/dagger/car-inf-unchecked)
+                # the quadcopter at ∞: its warm-started labels cost ~1.4 CPU-s each (w_e = 0: many end at the
+                # iteration limit; results/dagger/label_check, quadcopter-inf), × ~37,000 labels in 16 rounds
+                ("quadcopter", math.inf): 14.0}
 # The DAgger variant options (experiments/dagger_study.py's VARIANTS, e.g. {"fit_tube": 2.0}) a cell's DAgger
 # runs use on top of the study's settings; every seed of the cell with the same ones, its study seeds adopted
 # from that variant's directory. Empty: the study's plain settings in every cell.

@@ -64,7 +64,10 @@ class WarmCheck:
     each beside a cold solve): on the car at w_t/w_e = ∞ (w_e = 0, bang-bang controls) 14 of 500 warm labels
     were trapped (J more than 1e-3 above the cold solve's, up to 16×) in 2 traps that the chain of warm
     starts kept step after step; on the quadcopter at 199 one trap held 48 of 100 labels (up to 5.8e4×); on
-    the car at 1 none of 300. These defaults flag the first state of every trap, on 6-8 % of the labels.
+    the car at 1 none of 300. These defaults flag the first state of each of these traps, on 6-8 % of the
+    labels, and of the quadcopter's at 0 (where warm solves from perturbed states fail outright: 90 of 100
+    labels of the unchecked chain, J up to 6e10×). They miss the quadcopter's at ∞: its trapped warm plans
+    still reach the target, only up to 34 % slower, and their J never rose by 10 % (80 of 100 labels).
     An absolute terminal-error test alone does not do: the quadcopter's plans at 199 end ~0.1 from the
     target (BO-DDP's own terminal errors), so it would check every label there."""
 
