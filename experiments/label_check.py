@@ -113,10 +113,8 @@ def flag_from_costs(data, check=None) -> np.ndarray:
 
     check = WarmCheck() if check is None else check
     J, episode, rewards = data["expert_J"], data["episode"], data["rewards"]
-    same = np.r_[False, episode[1:] == episode[:-1]]
-    predicted = np.maximum(np.r_[np.nan, J[:-1] + rewards[:-1]], 0.0)
-    with np.errstate(invalid="ignore"):
-        return same & (J > (1.0 + check.cost_rise) * predicted)
+    same = np.r_[False, episode[1:] == episode[:-1]]   # a first label has no predecessor: never flagged
+    return same & np.r_[False, check.cost_rose(J[1:], J[:-1], -rewards[:-1])]
 
 
 def audit(run: Path, flagged: int, unflagged: int, seed: int = 0) -> dict:

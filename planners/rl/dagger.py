@@ -81,10 +81,14 @@ class WarmCheck:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"WarmCheck.{name} must be a finite number > 0, got {value!r}")
 
+    def cost_rose(self, J, J_previous, paid):
+        """The cost signal: J above (1 + cost_rise) × the cost-to-go predicted from the previous plan,
+        max(J_previous − paid, 0); scalars or arrays (experiments/label_check.py applies it to an aggregate)."""
+        return J > (1.0 + self.cost_rise) * np.maximum(J_previous - paid, 0.0)
+
     def fires(self, plan, previous, paid: float) -> bool:
         """Whether `plan` (warm-started from `previous`, after paying stage cost `paid`) is to be checked."""
-        predicted = max(previous.cost - paid, 0.0)
-        return bool(plan.cost > (1.0 + self.cost_rise) * predicted
+        return bool(self.cost_rose(plan.cost, previous.cost, paid)
                     or plan.terminal_error > max(self.terminal_error, self.terminal_growth * previous.terminal_error))
 
 
@@ -128,7 +132,7 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
 
     plan = solve_from(previous)
     seconds, checked, replaced = plan.solve_time_s + plan.load_time_s, False, False
-    if previous is not None and paid is None:
+    if paid is None and previous is not None and check is not None:
         paid = float(task.stage_cost(previous.U[0], previous.T[0]))
     if previous is not None and check is not None and check.fires(plan, previous, paid):
         cold = solve_from(None)
@@ -338,6 +342,9 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     # process CPU seconds: the labels' (wherever they ran) and this process's own plus the labels run in other
     # processes (workers > 1, Ray); None once a segment did not record them (a state saved before 2026-12-22)
     expert_cpu, earlier_cpu, elsewhere_cpu = 0.0, 0.0, 0.0
+
+    def run_cpu() -> float | None:   # the run's process CPU seconds so far (None: unknown)
+        return None if earlier_cpu is None else earlier_cpu + time.process_time() - c_start + elsewhere_cpu
     state = _load_round_state(out, config, model) if resume else None
     if state is not None:
         data = {k: [v] for k, v in state["data"].items()}
@@ -396,17 +403,16 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
                "J_random_median": float(np.median(-np.array(rand["returns"]))),
                "success_random": rand["success_rate"],
                "labels_converged": float(np.mean([e["converged"] for e in episodes])),
-               # the new labels checked against a cold solve (their warm plan missed the target), and of those
+               # the new labels checked against a cold solve (WarmCheck flagged them), and of those
                # the ones whose cold plan was better (expert_label)
                "labels_cold_checked": int(sum(e["cold_checks"] for e in episodes)),
                "labels_cold_replaced": int(sum(e["cold_replaced"] for e in episodes))}
         if expert_cpu is not None:   # process CPU time (expert_cpu_s: the solver's own clock, wall time)
             rec |= {"expert_process_cpu_s": expert_cpu, "fit_cpu_s": fit_cpu}
-        cpu_so_far = None if earlier_cpu is None else earlier_cpu + time.process_time() - c_start + elsewhere_cpu
         history.append(rec)
         (out / "rounds.json").write_text(json.dumps(history, indent=1))
         _save_round_state(out, config, model, data, history, r, expert_s, episode_id,
-                          earlier_s + time.perf_counter() - t_start, expert_cpu, cpu_so_far)
+                          earlier_s + time.perf_counter() - t_start, expert_cpu, run_cpu())
         print(f"DAgger round {r}: {rec['labels']} labels, J {rec['J_fixed']:.5g} from the paper's start, random starts "
               f"median J {rec['J_random_median']:.5g}, success {100 * rec['success_random']:.0f}%  "
               f"(expert {expert_s:.0f} CPU-s so far)", flush=True)
@@ -415,9 +421,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     result = {"algo": "dagger", "policy_algo": algo, "env_id": env_id, "seed": seed, "timesteps": 0,
               "labels": history[-1]["labels"], "expert_cpu_s": expert_s, "rounds": rounds,
               "train_wall_s": earlier_s + time.perf_counter() - t_start}
-    if earlier_cpu is not None and expert_cpu is not None:
-        result |= {"train_cpu_s": earlier_cpu + time.process_time() - c_start + elsewhere_cpu,
-                   "train_cpu_known": True, "expert_process_cpu_s": expert_cpu}
+    if run_cpu() is not None and expert_cpu is not None:
+        result |= {"train_cpu_s": run_cpu(), "train_cpu_known": True, "expert_process_cpu_s": expert_cpu}
     else:
         result["train_cpu_known"] = False
     (out / "result.json").write_text(json.dumps(result, indent=2))
