@@ -582,14 +582,23 @@ def plan_summary(results: Path) -> str:
     rows, total, left = p["rows"], p["total_cpu_h"], p["left_cpu_h"]
 
     def part(keep) -> float:
-        return sum(r["cpu_h"] for r in rows if keep(r))
+        return sum(r["cpu_h"] for r in rows if keep(r) and not r.get("deferred"))
 
     ppo = part(lambda r: r["contender"] == "ppo" and (r["system"], r["ratio"]) in (("car", "1"), ("quadcopter", "199")))
     dagger = part(lambda r: r["contender"] == "dagger" and r["system"] == "quadcopter")
     off = part(lambda r: r["contender"] in ("sbx-sac", "sbx-td3", "sac", "td3", "sbx-tqc", "bc-sac"))
-    return (f"The plan comes to {total:.0f} CPU-hours ({left:.0f} still to run), {total / 25:.1f} times the issue's "
+    deferred = [r for r in rows if r.get("deferred")]
+    cells = len({r["ratio"] for r in rows if r["contender"] == "dagger" and r["system"] == "quadcopter"
+                 and not r.get("deferred")})
+    text = (f"The plan comes to {total:.0f} CPU-hours ({left:.0f} still to run), {total / 25:.1f} times the issue's "
             f"~25: PPO at 5M steps × 10 seeds in the two headline cells is {ppo:.0f} of them, DAgger on the "
-            f"quadcopter (its three cells) {dagger:.0f}, SAC, TD3 and BC-seeded SAC in the headline cells {off:.0f}.\n")
+            f"quadcopter (its {cells} planned cells) {dagger:.0f}, SAC, TD3 and BC-seeded SAC in the headline cells "
+            f"{off:.0f}.")
+    if deferred:
+        text += (f" Left out by decision and not in that total (~{sum(r['cpu_h'] for r in deferred):.0f} CPU-hours "
+                 "more): " + "; ".join(f"{r['system']} {r['ratio']} {r['contender']} ({r['deferred']})"
+                                       for r in deferred) + ".")
+    return text + "\n"
 
 
 def zoo_summary(results: Path) -> str:

@@ -64,6 +64,17 @@ DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9,
 # leaving out the off-tube ones did (docs/comparison.md); its ten seeds are also the cell's first trained with
 # one code version (the plain study's seeds 0-3 predate the solver's 2026-12-17/18 cold-start defaults)
 DAGGER_VARIANT: dict[tuple[str, float], dict] = {("quadcopter", 199.0): {"fit_tube": 2.0}}
+# Runs the sweep leaves out by decision, with why (issue 18.3: "where the compute budget ends first, say so"):
+# (system, ratio, contender) -> the reason the tables print. Planned and priced like the rest (--plan lists
+# them apart), but not trained unless --contenders names the contender, and reported as not run, not missing.
+# The quadcopter at w_t/w_e = inf: its labels are the project's dearest (w_e = 0: warm solves ~1.4 CPU-s, cold
+# ~2.6-3.4; results/dagger/label_check), so a 16-round seed is ~14 CPU-hours with warm labels that still end
+# ~0.4 % above the cold J (median; scratch measurement at the iteration limit 1000) and ~27 with cold ones,
+# which issue 18.4's 1e-3 asks for. A run cannot outlast a session here: a new checkout keeps committed files
+# only, not the resume state.
+DEFERRED: dict[tuple[str, float, str], str] = {
+    ("quadcopter", math.inf, "dagger"): "its labels cost ~1.4 CPU-s warm and ~2.6-3.4 cold (results/dagger/"
+    "label_check), ~14-27 CPU-hours per seed, more than this machine's sessions can finish in one run"}
 
 
 def _ratio_name(r: float) -> str:
@@ -202,7 +213,8 @@ def run_one(job: dict) -> dict:
         elif name == "dagger":   # the settings of experiments/dagger_study.py; resumable by round
             from planners.rl.dagger import dagger
 
-            train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=1, eval_episodes=n_eval,
+            train = dagger(env_id, out, seed=seed, env_kwargs=env_kwargs, workers=job.get("label_workers", 1),
+                           eval_episodes=n_eval,
                            **_dagger_settings(job))
         else:
             learner = "ppo" if name == "bc" else BC_SAC   # whose network BC fits
@@ -420,6 +432,8 @@ def jobs_for(args) -> list[dict]:
             b = budgets(args.quick, args.ppo_steps, args.off_policy_steps, headline)
             contenders = args.contenders if named else default_contenders(system, ratio, args.quick)
             for contender in contenders:
+                # a deferred contender only where the invocation names it
+                deferred = None if named else DEFERRED.get((system, ratio, contender))
                 for i in range(seeds_for(system, ratio, contender, args.seeds)):
                     seed = TRAIN_SEEDS0 + i
                     d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
@@ -427,7 +441,8 @@ def jobs_for(args) -> list[dict]:
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
                                  "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
                                  "quick": args.quick, "dagger_study": None if study is None else str(study),
-                                 "raise_budget": getattr(args, "raise_budget", None)})
+                                 "raise_budget": getattr(args, "raise_budget", None),
+                                 "label_workers": getattr(args, "label_workers", 1), "deferred": deferred})
     return jobs
 
 
@@ -498,13 +513,15 @@ def plan_rows(jobs: list[dict]) -> dict:
     rows: dict = {}
     for j in jobs:
         key = (j["system"], _ratio_name(j["ratio"]), j["contender"])
-        r = rows.setdefault(key, {"runs": 0, "done": 0, "cpu_h": 0.0, "budget": j["budgets"].get(j["contender"], "")})
+        r = rows.setdefault(key, {"runs": 0, "done": 0, "cpu_h": 0.0, "budget": j["budgets"].get(j["contender"], ""),
+                                  "deferred": j.get("deferred")})
         r["runs"] += 1
         r["done"] += int(_done(j))
         r["cpu_h"] += cpu_hours(j)
     return {"rows": [{"system": k[0], "ratio": k[1], "contender": k[2], **v} for k, v in rows.items()],
-            "total_cpu_h": sum(r["cpu_h"] for r in rows.values()),
-            "left_cpu_h": sum(cpu_hours(j, left=True) for j in jobs if not _done(j))}
+            "total_cpu_h": sum(r["cpu_h"] for r in rows.values() if not r["deferred"]),
+            "left_cpu_h": sum(cpu_hours(j, left=True) for j in jobs if not _done(j) and not j.get("deferred")),
+            "deferred_cpu_h": sum(cpu_hours(j, left=True) for j in jobs if not _done(j) and j.get("deferred"))}
 
 
 def plan(jobs: list[dict], rows: dict | None = None) -> str:
@@ -513,10 +530,15 @@ def plan(jobs: list[dict], rows: dict | None = None) -> str:
     p = rows or plan_rows(jobs)
     lines = ["| system | w_t/w_e | contender | seeds | done | env steps per run | est. CPU-hours |", "|---|---|---|---:|---:|---:|---:|"]
     for r in p["rows"]:
-        lines.append(f"| {r['system']} | {r['ratio']} | {r['contender']} | {r['runs']} | {r['done']} | {r['budget']} | "
+        done = "not run (deferred)" if r.get("deferred") else r["done"]
+        lines.append(f"| {r['system']} | {r['ratio']} | {r['contender']} | {r['runs']} | {done} | {r['budget']} | "
                      f"{r['cpu_h']:.1f} |")
     lines += ["", f"Estimated total: {p['total_cpu_h']:.1f} CPU-hours ({p['left_cpu_h']:.1f} still to run; the machine "
               "has 2 cores)."]
+    deferred = [r for r in p["rows"] if r.get("deferred")]
+    if deferred:
+        lines.append(f"Not in that total, deferred ({p.get('deferred_cpu_h', 0.0):.1f} CPU-hours more): " + "; ".join(
+            f"{r['system']} {r['ratio']} {r['contender']}: {r['deferred']}" for r in deferred) + ".")
     return "\n".join(lines) + "\n"
 
 
@@ -529,6 +551,17 @@ def missing_runs(jobs: list[dict]) -> str:
              for (system, ratio, contender), seeds in cells.items()]
     return (f"Not finished yet, so not in the table ({len(jobs)} runs, ~{sum(cpu_hours(j, left=True) for j in jobs):.0f} CPU-hours "
             "estimated): " + "; ".join(parts) + ".\n")
+
+
+def deferred_runs(jobs: list[dict]) -> str:
+    """A Markdown note of the runs left out by decision (DEFERRED), by cell and contender, with why."""
+    cells: dict = {}
+    for j in jobs:
+        cells.setdefault((j["system"], _ratio_name(j["ratio"]), j["contender"], j.get("deferred")), []).append(j)
+    parts = [f"{system} {ratio} {contender} ({len(js)} seeds, ~{sum(cpu_hours(j) for j in js):.0f} CPU-hours "
+             f"estimated): {why}" for (system, ratio, contender, why), js in cells.items()]
+    return ("Not run within the compute budget, by decision (experiments/rl_vs_ddp.py's DEFERRED; naming the "
+            "contender, e.g. --contenders dagger, runs them): " + "; ".join(parts) + ".\n")
 
 
 def run_all(jobs: list[dict], backend: str, workers: int) -> list[dict]:
@@ -771,6 +804,8 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--label-workers", type=int, default=1,
+                        help="labelling processes per DAgger run (its --workers; --workers runs jobs side by side)")
     parser.add_argument("--ppo-steps", type=int, default=None, help="default: 5M in the headline cells, 1M elsewhere")
     parser.add_argument("--off-policy-steps", type=int, default=None, help="SAC, TD3, BC-seeded SAC (default 200k)")
     parser.add_argument("--raise-budget", type=float, default=None, metavar="F",
@@ -800,9 +835,12 @@ def main(argv=None) -> list[dict]:
             (args.plan_out / "plan.json").write_text(json.dumps(rows, indent=1))
         return []
     t0 = time.perf_counter()
-    print(f"{len(jobs)} runs ({sum(_done(j) for j in jobs)} already done)", flush=True)
+    todo = [j for j in jobs if not j.get("deferred")]
+    print(f"{len(todo)} runs ({sum(_done(j) for j in todo)} already done"
+          + (f"; {len(jobs) - len(todo)} deferred, not run: name the contender to run them" if len(todo) < len(jobs)
+             else "") + ")", flush=True)
     if not args.summarize:
-        run_all(jobs, args.backend, args.workers)
+        run_all(todo, args.backend, args.workers)
     # the tables are always of the whole sweep in --out (every system, ratio and default contender, and
     # whatever this invocation ran besides), so that a partial invocation does not overwrite them with a part
     whole = jobs_for(argparse.Namespace(**{**vars(args), "systems": list(SYSTEMS), "ratios": None,
@@ -810,7 +848,8 @@ def main(argv=None) -> list[dict]:
     known = {j["dir"] for j in whole}
     whole += [j for j in jobs if j["dir"] not in known]
     evaluated = [(j, _evaluated(j)) for j in whole]
-    missing = [j for j, r in evaluated if r is None]
+    missing = [j for j, r in evaluated if r is None and not j.get("deferred")]
+    deferred = [j for j, r in evaluated if r is None and j.get("deferred")]
     pending = [j for j, r in evaluated if r is not None and pending_raise(j, r) is not None]   # raises to run
     jobs = [j for j, r in evaluated if r is not None]
     if not jobs:
@@ -821,6 +860,8 @@ def main(argv=None) -> list[dict]:
     rows, md = table(records, reps=200 if args.quick else 2000)
     if missing:
         md += "\n" + missing_runs(missing)
+    if deferred:
+        md += "\n" + deferred_runs(deferred)
     stale = [(j, why) for j in missing for why in [stale_settings(j)] if why]
     if stale:
         md += ("\nTrained with other settings than the YAML's now, so neither counted nor continued (move the "

@@ -329,6 +329,54 @@ def test_the_plan_prices_runs_at_the_throughput_of_the_finished_ones(tmp_path):
     assert rl_vs_ddp.cpu_hours(dagger[0]) == rl_vs_ddp.DAGGER_CPU_H["car"]            # not another cell's
 
 
+def test_a_deferred_cell_is_priced_apart_not_run_and_reported_as_not_run_not_missing(tmp_path, monkeypatch):
+    """DEFERRED (the quadcopter at inf's DAgger): the whole sweep neither runs it nor counts it in the plan's
+    total, the plan and the table say why; naming the contender runs it like any other; DAgger jobs take the
+    sweep's --label-workers as their labelling processes."""
+    from experiments import rl_vs_ddp
+    from planners.rl import dagger as dagger_module
+
+    key = ("quadcopter", math.inf, "dagger")
+    assert key in rl_vs_ddp.DEFERRED
+
+    def jobs(contenders):
+        return rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+            systems=["quadcopter"], contenders=contenders, seeds=None, quick=False, ppo_steps=None,
+            off_policy_steps=None, out=tmp_path, ratios=[math.inf], label_workers=2))
+
+    whole = jobs(None)
+    deferred = [j for j in whole if j["deferred"]]
+    assert {j["contender"] for j in deferred} == {"dagger"} and len(deferred) == 5
+    assert all(j["deferred"] is None for j in jobs(["dagger"]))          # named: an ordinary run
+    rows = rl_vs_ddp.plan_rows(whole)
+    dag = next(r for r in rows["rows"] if r["contender"] == "dagger")
+    assert dag["deferred"] and dag["cpu_h"] == pytest.approx(5 * rl_vs_ddp.DAGGER_CPU_H[("quadcopter", math.inf)])
+    others = sum(r["cpu_h"] for r in rows["rows"] if not r["deferred"])
+    assert rows["total_cpu_h"] == pytest.approx(others) and rows["deferred_cpu_h"] == pytest.approx(dag["cpu_h"])
+    assert rows["left_cpu_h"] < rows["total_cpu_h"] + 1e-9
+    text = rl_vs_ddp.plan(whole, rows)
+    assert "| quadcopter | inf | dagger | 5 | not run (deferred) |" in text and "deferred (70.0 CPU-hours more)" in text
+    note = rl_vs_ddp.deferred_runs(deferred)
+    assert "quadcopter inf dagger (5 seeds, ~70 CPU-hours" in note and rl_vs_ddp.DEFERRED[key] in note
+
+    ran = []
+    monkeypatch.setattr(rl_vs_ddp, "run_all", lambda js, backend, workers: ran.extend(js))
+    with pytest.raises(SystemExit, match="nothing to summarize"):
+        rl_vs_ddp.main(["--systems", "quadcopter", "--ratios", "inf", "--out", str(tmp_path)])
+    assert ran and not any(j["contender"] == "dagger" for j in ran)
+    ran.clear()
+    with pytest.raises(SystemExit):
+        rl_vs_ddp.main(["--systems", "quadcopter", "--ratios", "inf", "--contenders", "dagger", "--out",
+                        str(tmp_path), "--label-workers", "2"])
+    assert [j["contender"] for j in ran] == ["dagger"] * 5 and {j["label_workers"] for j in ran} == {2}
+
+    def fake_dagger(*args, workers, **kwargs):
+        raise RuntimeError(f"workers={workers}")
+    monkeypatch.setattr(dagger_module, "dagger", fake_dagger)
+    with pytest.raises(RuntimeError, match="workers=2"):
+        rl_vs_ddp.run_one(ran[0])
+
+
 def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_touched(tmp_path, capsys):
     """A finished run whose config.json differs from the YAML entry its job would train with now (a search
     replaced it) is left out of the tables and not continued in place; every committed run matches."""
