@@ -3,8 +3,11 @@ labelled warm-started without any check (as DAgger labelled before 2026-12-22) a
 then planners.rl.dagger.WarmCheck is scored on those states: on which it fires, whether it fires at the first
 state of every trap, and what its cold solves add to the labels' CPU time.
 
-    python experiments/label_check.py [--cases car-inf car-1 quadcopter-199] [--episodes 5 3 1]
+    python experiments/label_check.py [--cases car-inf car-1 quadcopter-199 car-inf-warm200] [--episodes 5 3 1 3]
         [--out results/dagger/label_check]
+
+A case <system>-<ratio>-warm<M> caps the warm labels at M iterations (expert_label's warm_max_iter), the
+chain following the capped labels as DAgger's would; the cold solves keep the full limit.
     python experiments/label_check.py --audit results/dagger/quadcopter-199-tube2 [--flagged 40 --unflagged 40]
 
 Rollouts: random starts (env seeds 777 + e), the expert's action executed, perturbed on every other step
@@ -37,16 +40,27 @@ TRAPPED = 1e-3   # relative excess of a warm label's J over the cold solve's tha
 PERTURB, PROBABILITY, SEED = 0.3, 0.5, 777
 
 
-def parse_case(case: str) -> tuple[str, float]:
-    """'car-inf' → ('car', inf), 'quadcopter-199' → ('quadcopter', 199.0); ValueError naming a bad case."""
-    system, _, ratio = case.partition("-")
-    if system not in ENV_IDS or not ratio:
-        raise ValueError(f"a case is <system>-<w_t/w_e> with system in {sorted(ENV_IDS)}, got {case!r}")
-    return system, float(ratio)
+def parse_case(case: str) -> tuple[str, float, int | None]:
+    """'car-inf' → ('car', inf, None), 'quadcopter-199' → ('quadcopter', 199.0, None), 'car-inf-warm200' →
+    ('car', inf, 200): the warm labels at most 200 iterations (expert_label's warm_max_iter); ValueError
+    naming a bad case."""
+    system, _, rest = case.partition("-")
+    ratio, _, suffix = rest.partition("-")
+    try:
+        if system not in ENV_IDS or not ratio or (suffix and not suffix.startswith("warm")):
+            raise ValueError
+        cap = int(suffix.removeprefix("warm")) if suffix else None
+        if cap is not None and cap < 1:
+            raise ValueError
+        return system, float(ratio), cap
+    except ValueError:
+        raise ValueError(f"a case is <system>-<w_t/w_e>[-warm<M>] with system in {sorted(ENV_IDS)} and M >= 1, "
+                         f"got {case!r}") from None
 
 
-def label_states(system: str, ratio: float, episodes: int) -> list[dict]:
-    """One row per visited state of `episodes` noisy expert rollouts: the unchecked warm label and the cold one."""
+def label_states(system: str, ratio: float, episodes: int, warm_max_iter: int | None = None) -> list[dict]:
+    """One row per visited state of `episodes` noisy expert rollouts: the unchecked warm label (at most
+    `warm_max_iter` iterations, the chain following those labels) and the cold one."""
     import gymnasium as gym
 
     import bo_ddp_gym  # noqa: F401
@@ -61,7 +75,7 @@ def label_states(system: str, ratio: float, episodes: int) -> list[dict]:
         while not done:
             x, k = info["state"].copy(), env.k
             c0 = time.process_time()
-            warm, plan = expert_label(env, x, k, env.x_target, previous, check=None)
+            warm, plan = expert_label(env, x, k, env.x_target, previous, check=None, warm_max_iter=warm_max_iter)
             warm_cpu, c0 = time.process_time() - c0, time.process_time()
             cold, cold_plan = expert_label(env, x, k, env.x_target)
             rows.append({"episode": e, "k": k, "J_warm": warm.J, "J_cold": cold.J, "converged_warm": warm.converged,
@@ -184,13 +198,14 @@ def write(summary: dict, out: Path) -> None:
              "*trapped*, warm J more than 1e-3 above the cold J; *traps*, runs of trapped labels; *onsets "
              "caught*, traps whose first state the check flags (it would then keep the cold plan, and the "
              "chain would continue from it); *CPU added*, the flagged states' cold solves over the warm labels' "
-             "CPU time.", "",
+             "CPU time; *warm CPU-s*, per warm label. A case <system>-<w_t/w_e>-warm<M> caps the warm solves at "
+             "M iterations (expert_label's warm_max_iter; the others have the cold solves' 1000).", "",
              "| case | states | trapped | traps | worst warm J / cold J | cold above warm | check fires on | "
-             "onsets caught | CPU added |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "onsets caught | CPU added | warm CPU-s |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for case, s in summary["cases"].items():
         lines.append(f"| {case} | {s['states']} | {s['trapped']} | {s['traps']} | {s['worst_ratio']:.3g} | "
                      f"{s['cold_above_warm']} | {100 * s['check_fires']:.1f} % | {s['check_catches_onsets']} of "
-                     f"{s['traps']} | {100 * s['check_added_cpu']:.0f} % |")
+                     f"{s['traps']} | {100 * s['check_added_cpu']:.0f} % | {s['warm_cpu_s_per_label']:.2g} |")
     (out / "label_check.md").write_text("\n".join(lines) + "\n")
 
 
@@ -230,13 +245,13 @@ def main(argv: list[str] | None = None) -> dict:
     earlier = args.out / "label_check.json"   # the cases of earlier runs stay in the summary
     summary = {"perturb": PERTURB, "probability": PROBABILITY, "seed": SEED, "trapped_above": TRAPPED,
                "cases": json.loads(earlier.read_text())["cases"] if earlier.exists() else {}}
-    for (case, (system, ratio)), n in zip(cases.items(), episodes):
+    for (case, (system, ratio, cap)), n in zip(cases.items(), episodes):
         path = args.out / f"{case}.json"
         cached = json.loads(path.read_text()) if path.exists() and not args.force else None
         if cached is not None and cached["episodes"] == n and cached["rows"]:
             rows = cached["rows"]
         else:
-            rows = label_states(system, ratio, n)
+            rows = label_states(system, ratio, n, cap)
             path.write_text(json.dumps({"episodes": n, "rows": rows}, default=float))
         summary["cases"][case] = score(rows)
         print(f"{case}: {summary['cases'][case]}", flush=True)

@@ -2,6 +2,7 @@
 from its state (and matches a cold solve), the run directory evaluates like any other learner."""
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -515,11 +516,9 @@ def test_a_label_after_a_learner_step_is_warm_started_and_matches_a_cold_solve()
     assert warm_plan.iterations < cold_plan.iterations
 
 
-def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve():
-    """A warm start can trap a label in a converged plan that misses the target (car, w_t/w_e = ∞, a state of a
-    noisy expert rollout, tests/data/car_inf_trapped_label.npz: the previous label's plan, the stage cost paid
-    and the state one step later): unchecked, its J is ~16× the cold solve's; checked (the default), the label
-    is the cold plan's, while the next label warm-started from that plan is not re-solved."""
+def trapped_car_case():
+    """(env, previous plan, x, k, target, paid) of tests/data/car_inf_trapped_label.npz: a state of a noisy expert
+    rollout on the car at w_t/w_e = ∞ whose label, warm-started from the saved previous plan, is trapped."""
     from pathlib import Path
     from types import SimpleNamespace
 
@@ -531,7 +530,43 @@ def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve():
     env = gym.make("BODDP-Car-v0", w_t_over_w_e=float("inf")).unwrapped
     previous = SimpleNamespace(X=case["X"], U=case["U"], T=case["T"], K=case["K"], problem=None,
                                cost=float(case["cost"]), terminal_error=float(case["terminal_error"]))
-    x, k, target, paid = case["x"], int(case["k"]), case["target"], float(case["paid"])
+    return env, previous, case["x"], int(case["k"]), case["target"], float(case["paid"])
+
+
+def test_warm_max_iter_caps_the_warm_solve_only():
+    """expert_label's warm_max_iter limits the warm-started solve's iterations; the first label (cold) and a
+    check's cold solve keep max_iter, so a capped trapped label is still replaced by the full cold plan."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    env = gym.make("BODDP-Quadcopter-v0", w_t_over_w_e=199.0, horizon=40).unwrapped
+    env.reset(seed=5)
+    _, first = expert_label(env, env.state, 0, env.x_target, warm_max_iter=1)     # no previous: cold, uncapped
+    _, full = expert_label(env, env.state, 0, env.x_target)
+    assert first.iterations == full.iterations > 1 and first.cost == full.cost
+    env.step(np.clip(first.U[0].tolist() + [first.T[0] * 1.05], env._low, env._high))
+    _, warm = expert_label(env, env.state, env.k, env.x_target, first, check=None)
+    _, capped = expert_label(env, env.state, env.k, env.x_target, first, check=None, warm_max_iter=1)
+    assert warm.iterations > 1 and capped.iterations == 1
+
+    env, previous, x, k, target, paid = trapped_car_case()
+    cold, _ = expert_label(env, x, k, target)
+    label, _ = expert_label(env, x, k, target, previous, paid=paid, warm_max_iter=1)
+    assert label.checked and label.replaced and label.J == pytest.approx(cold.J, rel=1e-9)
+    from experiments.label_check import parse_case
+    assert parse_case("car-inf-warm200") == ("car", math.inf, 200) and parse_case("car-1") == ("car", 1.0, None)
+    for bad in ("car-inf-warm0", "car-inf-cold5", "boat-1"):
+        with pytest.raises(ValueError, match="a case is"):
+            parse_case(bad)
+
+
+def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve():
+    """A warm start can trap a label in a converged plan that misses the target (car, w_t/w_e = ∞, a state of a
+    noisy expert rollout, tests/data/car_inf_trapped_label.npz: the previous label's plan, the stage cost paid
+    and the state one step later): unchecked, its J is ~16× the cold solve's; checked (the default), the label
+    is the cold plan's, while the next label warm-started from that plan is not re-solved."""
+    env, previous, x, k, target, paid = trapped_car_case()
     cold, _ = expert_label(env, x, k, target)
     trapped, plan = expert_label(env, x, k, target, previous, check=None, paid=paid)
     assert trapped.J > 5 * cold.J and plan.terminal_error > 0.05 and not trapped.checked   # the trap
@@ -593,7 +628,7 @@ def test_dagger_cli_rejects_bad_settings_naming_the_option(tmp_path, capsys):
     assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), "--rollout-noise", "-1"]) == 2
     assert "--rollout-noise" in capsys.readouterr().err
     for option, value in (("--beta", "1.5"), ("--workers", "0"), ("--gain-weight", "nan"), ("--rounds", "-1"),
-                          ("--episodes-per-round", "0"), ("--fit-tube", "0.5")):   # one check (dagger.check_settings), named as the option
+                          ("--episodes-per-round", "0"), ("--fit-tube", "0.5"), ("--warm-max-iter", "0")):   # one check (dagger.check_settings), named as the option
         assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), option, value]) == 2
         assert f"{option} must" in capsys.readouterr().err and not (tmp_path / "d").exists()
 
@@ -650,7 +685,7 @@ def test_the_label_check_counts_traps_by_episode_and_scores_the_check(tmp_path):
     assert s["check_fires"] == pytest.approx(2 / 7) and s["check_catches_onsets"] == 1
     assert s["check_catches_trapped"] == 2 and s["check_added_cpu"] == pytest.approx(2 * 2.0 / 7.0)
     assert s["worst_ratio"] == pytest.approx(4.9 / 0.9) and s["cold_above_warm"] == 0
-    assert "| car-inf | 7 | 4 | 2 | 5.44 | 0 | 28.6 % | 1 of 2 | 57 % |" in (tmp_path / "label_check.md").read_text()
+    assert "| car-inf | 7 | 4 | 2 | 5.44 | 0 | 28.6 % | 1 of 2 | 57 % | 1 |" in (tmp_path / "label_check.md").read_text()
     (tmp_path / "car-1.json").write_text(json.dumps({"episodes": 1, "rows": rows[:2]}))
     again = label_check.main(["--cases", "car-1", "--episodes", "1", "--out", str(tmp_path)])
     assert list(again["cases"]) == ["car-inf", "car-1"] and again["cases"]["car-1"]["trapped"] == 0   # merged

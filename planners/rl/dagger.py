@@ -93,7 +93,7 @@ class WarmCheck:
 
 
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000,
-                 check: WarmCheck | None = WarmCheck(), paid: float | None = None):
+                 check: WarmCheck | None = WarmCheck(), paid: float | None = None, warm_max_iter: int | None = None):
     """(Label, plan) of the planner at state x, step k of env's task: a solve of the remaining N − k steps,
     warm-started from `previous` (the plan of the label at step k − 1) when given: that plan shifted by one
     step and rolled out from x closed loop with its gains (planners.realtime.warm_start_nominal), so a
@@ -107,7 +107,16 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     `check` flags (WarmCheck: its J rose above the previous plan's prediction, or it ends much farther from
     the target; None: never) is checked against a cold solve from x, and the plan of lower J is the label
     (Label.checked, Label.replaced). `paid`: the stage cost paid on the step from the previous label's
-    state to x (the env's −reward; default the previous plan's own first step's)."""
+    state to x (the env's −reward; default the previous plan's own first step's).
+
+    warm_max_iter: at most this many iterations for the warm-started solve (default max_iter; a cold solve,
+    the first label of an episode or a check's, always gets max_iter). Where the optimum is flat (w_e = 0)
+    a warm solve can run to the limit: on the car at w_t/w_e = ∞ the warm labels that did not converge
+    within 1000 iterations were a fifth of the labels and ~3/4 of their CPU time. Capping them does not pay
+    there, measured (results/dagger/label_check, car-inf against car-inf-warm200): at 200 iterations the
+    warm labels cost half the CPU (0.18 against 0.34 CPU-s each) but 17 % of them are trapped (J > 1e-3
+    above the cold solve's; 2.8 % uncapped), in 7 traps of which WarmCheck flags the onset of 3, so the
+    sweep does not use it (None)."""
     from planners.constrained import carried_multipliers, solve_constrained
     from planners.problem import Problem
     from planners.realtime import warm_start_nominal
@@ -127,7 +136,8 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
         warm = env.model.name == "quadcopter" and previous is None
         barrier = "auto" if previous is None else "off"
         more = carried_multipliers(previous, 1)   # {} without a previous constrained plan
-        return solve_constrained(problem, U0=U0, T0=T0, max_iter=max_iter, warm_start=warm, barrier=barrier,
+        limit = max_iter if previous is None or warm_max_iter is None else warm_max_iter
+        return solve_constrained(problem, U0=U0, T0=T0, max_iter=limit, warm_start=warm, barrier=barrier,
                                  **more)   # solve() itself when the task has no obstacles
 
     plan = solve_from(previous)
@@ -165,7 +175,8 @@ def labelled_episodes(job: dict) -> list[dict]:
         previous, rows, rewards, done = None, [], [], False
         while not done:
             label, previous = expert_label(env, info["state"], env.k, env.x_target, previous, check=check,
-                                           paid=-rewards[-1] if rewards else None)
+                                           paid=-rewards[-1] if rewards else None,
+                                           warm_max_iter=job.get("warm_max_iter"))
             use_expert = learner is None or rng.random() < job["beta"]
             if use_expert:
                 action = label.action
@@ -219,7 +230,8 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 
 
 def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_noise: float = 0.0,
-                   workers: int = 1, gain_weight: float = 0.0, fit_tube: float = 0.0) -> None:
+                   workers: int = 1, gain_weight: float = 0.0, fit_tube: float = 0.0,
+                   warm_max_iter: int | None = None) -> None:
     """Raise ValueError naming the first bad DAgger setting (`dagger` and `bo-ddp train dagger` both check
     with it, the CLI before any work)."""
     if rounds < 0:
@@ -236,6 +248,9 @@ def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_no
         raise ValueError(f"gain_weight must be a finite number >= 0, got {gain_weight}")
     if not (fit_tube == 0.0 or (math.isfinite(fit_tube) and fit_tube >= 1.0)):
         raise ValueError(f"fit_tube must be 0 (off) or a finite number >= 1, got {fit_tube}")
+    if warm_max_iter is not None and (isinstance(warm_max_iter, bool) or not isinstance(warm_max_iter, int)
+                                      or warm_max_iter < 1):
+        raise ValueError(f"warm_max_iter must be None or an integer >= 1, got {warm_max_iter!r}")
 
 
 def tube_mask(expert_J: np.ndarray, rounds: np.ndarray, factor: float) -> np.ndarray:
@@ -264,7 +279,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
            eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
            gain_weight: float = 0.0, rollout_noise: float = 0.0, fit_tube: float = 0.0,
-           check: WarmCheck | None = WarmCheck()) -> dict:
+           check: WarmCheck | None = WarmCheck(), warm_max_iter: int | None = None) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
@@ -293,6 +308,9 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     Runs started before 2026-12-22 had no check (their config.json has no "check" key); rounds.json counts
     the checked labels and those whose cold plan was better.
 
+    warm_max_iter: the warm-started labels' iteration limit (expert_label; None: the cold solves' 1000),
+    recorded in config.json when set.
+
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
     continues after its last finished round, and ends with the result an uninterrupted run gives (the
@@ -305,7 +323,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     from planners.rl.setup import load_hyperparams
     from planners.rl.train import fit_policy
 
-    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube)
+    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube, warm_max_iter)
     if check is not None and not isinstance(check, WarmCheck):
         raise ValueError(f"check must be a WarmCheck or None, got {check!r}")
     torch.manual_seed(seed)
@@ -328,6 +346,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         label_env_kwargs["noise"] = float(rollout_noise)
     if fit_tube:
         config["fit_tube"] = float(fit_tube)
+    if warm_max_iter is not None:
+        config["warm_max_iter"] = int(warm_max_iter)
     state_jacobian = None
     if gain_weight:
         config["gain_weight"] = float(gain_weight)
@@ -366,7 +386,7 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
         jobs = [{"env_id": env_id, "env_kwargs": label_env_kwargs, "run_dir": str(out) if r > 0 else None,
                  "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c),
-                 "check": config["check"]} for c in chunks if len(c)]
+                 "check": config["check"], "warm_max_iter": warm_max_iter} for c in chunks if len(c)]
         t0 = time.perf_counter()
         episodes = _run_jobs(jobs, backend, workers)
         label_wall = time.perf_counter() - t0
