@@ -595,7 +595,7 @@ def plan_summary(results: Path) -> str:
             f"quadcopter (its {cells} planned cells) {dagger:.0f}, SAC, TD3 and BC-seeded SAC in the headline cells "
             f"{off:.0f}.")
     if deferred:
-        text += (f" Left out by decision and not in that total (~{sum(r['cpu_h'] for r in deferred):.0f} CPU-hours "
+        text += (f" Left out by decision and not in that total (~{p['deferred_cpu_h']:.0f} CPU-hours "
                  "more): " + "; ".join(f"{r['system']} {r['ratio']} {r['contender']} ({r['deferred']})"
                                        for r in deferred) + ".")
     return text + "\n"

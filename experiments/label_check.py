@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -44,15 +45,11 @@ def parse_case(case: str) -> tuple[str, float, int | None]:
     """'car-inf' → ('car', inf, None), 'quadcopter-199' → ('quadcopter', 199.0, None), 'car-inf-warm200' →
     ('car', inf, 200): the warm labels at most 200 iterations (expert_label's warm_max_iter); ValueError
     naming a bad case."""
-    system, _, rest = case.partition("-")
-    ratio, _, suffix = rest.partition("-")
+    m = re.fullmatch(r"([^-]+)-([^-]+)(?:-warm(\d+))?", case)
     try:
-        if system not in ENV_IDS or not ratio or (suffix and not suffix.startswith("warm")):
+        if m is None or m[1] not in ENV_IDS or (m[3] is not None and int(m[3]) < 1):
             raise ValueError
-        cap = int(suffix.removeprefix("warm")) if suffix else None
-        if cap is not None and cap < 1:
-            raise ValueError
-        return system, float(ratio), cap
+        return m[1], float(m[2]), None if m[3] is None else int(m[3])
     except ValueError:
         raise ValueError(f"a case is <system>-<w_t/w_e>[-warm<M>] with system in {sorted(ENV_IDS)} and M >= 1, "
                          f"got {case!r}") from None
