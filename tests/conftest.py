@@ -28,3 +28,21 @@ def random_point(model, rng):
         x = rng.normal(size=model.n)
     u = rng.uniform(model.u_lower, model.u_upper)
     return x, u
+
+
+@pytest.fixture
+def trapped_car_case():
+    """(env, previous plan, x, k, target, paid) of tests/data/car_inf_trapped_label.npz: a state of a noisy expert
+    rollout on the car at w_t/w_e = ∞ whose label, warm-started from the saved previous plan, is trapped."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    case = np.load(Path(__file__).parent / "data" / "car_inf_trapped_label.npz")
+    env = gym.make("BODDP-Car-v0", w_t_over_w_e=float("inf")).unwrapped
+    previous = SimpleNamespace(X=case["X"], U=case["U"], T=case["T"], K=case["K"], problem=None,
+                               cost=float(case["cost"]), terminal_error=float(case["terminal_error"]))
+    return env, previous, case["x"], int(case["k"]), case["target"], float(case["paid"])

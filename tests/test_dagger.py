@@ -516,24 +516,7 @@ def test_a_label_after_a_learner_step_is_warm_started_and_matches_a_cold_solve()
     assert warm_plan.iterations < cold_plan.iterations
 
 
-def trapped_car_case():
-    """(env, previous plan, x, k, target, paid) of tests/data/car_inf_trapped_label.npz: a state of a noisy expert
-    rollout on the car at w_t/w_e = ∞ whose label, warm-started from the saved previous plan, is trapped."""
-    from pathlib import Path
-    from types import SimpleNamespace
-
-    import gymnasium as gym
-
-    import bo_ddp_gym  # noqa: F401
-
-    case = np.load(Path(__file__).parent / "data" / "car_inf_trapped_label.npz")
-    env = gym.make("BODDP-Car-v0", w_t_over_w_e=float("inf")).unwrapped
-    previous = SimpleNamespace(X=case["X"], U=case["U"], T=case["T"], K=case["K"], problem=None,
-                               cost=float(case["cost"]), terminal_error=float(case["terminal_error"]))
-    return env, previous, case["x"], int(case["k"]), case["target"], float(case["paid"])
-
-
-def test_warm_max_iter_caps_the_warm_solve_only():
+def test_warm_max_iter_caps_the_warm_solve_only(trapped_car_case):
     """expert_label's warm_max_iter limits the warm-started solve's iterations; the first label (cold) and a
     check's cold solve keep max_iter, so a capped trapped label is still replaced by the full cold plan."""
     import gymnasium as gym
@@ -550,7 +533,7 @@ def test_warm_max_iter_caps_the_warm_solve_only():
     _, capped = expert_label(env, env.state, env.k, env.x_target, first, check=None, warm_max_iter=1)
     assert warm.iterations > 1 and capped.iterations == 1
 
-    env, previous, x, k, target, paid = trapped_car_case()
+    env, previous, x, k, target, paid = trapped_car_case
     cold, _ = expert_label(env, x, k, target)
     label, _ = expert_label(env, x, k, target, previous, paid=paid, warm_max_iter=1)
     assert label.checked and label.replaced and label.J == pytest.approx(cold.J, rel=1e-9)
@@ -561,12 +544,12 @@ def test_warm_max_iter_caps_the_warm_solve_only():
             parse_case(bad)
 
 
-def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve():
+def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve(trapped_car_case):
     """A warm start can trap a label in a converged plan that misses the target (car, w_t/w_e = ∞, a state of a
     noisy expert rollout, tests/data/car_inf_trapped_label.npz: the previous label's plan, the stage cost paid
     and the state one step later): unchecked, its J is ~16× the cold solve's; checked (the default), the label
     is the cold plan's, while the next label warm-started from that plan is not re-solved."""
-    env, previous, x, k, target, paid = trapped_car_case()
+    env, previous, x, k, target, paid = trapped_car_case
     cold, _ = expert_label(env, x, k, target)
     trapped, plan = expert_label(env, x, k, target, previous, check=None, paid=paid)
     assert trapped.J > 5 * cold.J and plan.terminal_error > 0.05 and not trapped.checked   # the trap

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from bo_ddp_gym.wrappers import to_normalized, to_physical
+from planners.warmcheck import WarmCheck, better
 
 EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 50_000, 60_000
 
@@ -49,47 +50,6 @@ class Label:
     cpu_s: float = math.nan   # process CPU seconds of the whole label (warm start, kernel loading, solves)
     checked: bool = False     # WarmCheck flagged the warm-started plan, so a cold solve was run too
     replaced: bool = False    # … and its plan was the better one: the warm start had been trapped
-
-
-@dataclasses.dataclass(frozen=True)
-class WarmCheck:
-    """When a warm-started label is checked against a cold solve from its state (expert_label): its plan's J
-    rose above the cost-to-go the previous label's plan predicted (its J less the stage cost paid since) by
-    more than `cost_rise` (relative), or its terminal error ‖x_N − x_target‖ exceeds both `terminal_error`
-    and `terminal_growth` × the previous plan's. Either is what a warm start trapped in a worse local
-    minimum looks like; the cold plan is kept when its J is lower.
-
-    Measured by experiments/label_check.py (results/dagger/label_check: noisy expert rollouts, every other
-    step perturbed by 0.3 of the action range as a poor learner would move; warm labels without the check,
-    each beside a cold solve): on the car at w_t/w_e = ∞ (w_e = 0, bang-bang controls) 14 of 500 warm labels
-    were trapped (J more than 1e-3 above the cold solve's, up to 16×) in 2 traps that the chain of warm
-    starts kept step after step; on the quadcopter at 199 one trap held 48 of 100 labels (up to 5.8e4×); on
-    the car at 1 none of 300. These defaults flag the first state of each of these traps, on 6-8 % of the
-    labels, and of the quadcopter's at 0 (where warm solves from perturbed states fail outright: 90 of 100
-    labels of the unchecked chain, J up to 6e10×). They miss the quadcopter's at ∞: its trapped warm plans
-    still reach the target, only up to 34 % slower, and their J never rose by 10 % (80 of 100 labels).
-    An absolute terminal-error test alone does not do: the quadcopter's plans at 199 end ~0.1 from the
-    target (BO-DDP's own terminal errors), so it would check every label there."""
-
-    cost_rise: float = 0.1
-    terminal_error: float = 1e-3
-    terminal_growth: float = 10.0
-
-    def __post_init__(self):
-        for name in ("cost_rise", "terminal_error", "terminal_growth"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"WarmCheck.{name} must be a finite number > 0, got {value!r}")
-
-    def cost_rose(self, J, J_previous, paid):
-        """The cost signal: J above (1 + cost_rise) × the cost-to-go predicted from the previous plan,
-        max(J_previous − paid, 0); scalars or arrays (experiments/label_check.py applies it to an aggregate)."""
-        return J > (1.0 + self.cost_rise) * np.maximum(J_previous - paid, 0.0)
-
-    def fires(self, plan, previous, paid: float) -> bool:
-        """Whether `plan` (warm-started from `previous`, after paying stage cost `paid`) is to be checked."""
-        return bool(self.cost_rose(plan.cost, previous.cost, paid)
-                    or plan.terminal_error > max(self.terminal_error, self.terminal_growth * previous.terminal_error))
 
 
 def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, max_iter: int = 1000,
@@ -147,9 +107,7 @@ def expert_label(env, x: np.ndarray, k: int, target: np.ndarray, previous=None, 
     if previous is not None and check is not None and check.fires(plan, previous, paid):
         cold = solve_from(None)
         seconds, checked = seconds + cold.solve_time_s + cold.load_time_s, True
-        feasible = [not (getattr(p, "violation", math.nan) > 1e-6) for p in (cold, plan)]   # NaN: no obstacles
-        if cold.cost < plan.cost and (feasible[0] or not feasible[1]):   # never an infeasible plan for a feasible one
-            plan, replaced = cold, True
+        plan, replaced = better(plan, cold)   # never an infeasible plan for a feasible one
     raw = np.r_[plan.U[0], plan.T[0]]
     action = np.clip(raw, env._low, env._high)
     at_bound = (action <= env._low) | (action >= env._high)   # clipped or on the bound: the action does not move
