@@ -36,6 +36,7 @@ from planners.problem import Problem
 from planners.constrained import carried_multipliers, solve_constrained
 from planners.realtime import positive_seconds, real_time_iteration, warm_start_nominal
 from planners.solver import SolveResult, SolverOptions
+from planners.warmcheck import WarmCheck, better
 
 MODES = ("open_loop", "feedback", "mpc")
 _EPS32 = float(np.finfo(np.float32).eps)
@@ -118,6 +119,14 @@ class BODDPPolicy:
       within mpc_max_iter (default 20) iterations. mpc_time_budget_ms (real_time only): a deadline per
       re-plan, counted from the observation (building the re-plan's task included): iterations continue,
       up to mpc_max_iter, while the next one is expected to end inside it (at least one always runs).
+      mpc_check (full-solve MPC only; default None): a planners.warmcheck.WarmCheck that guards each warm
+      re-plan against a trap of its warm start — where it fires (the re-plan's J rose above the previous
+      plan's prediction, or it ends much farther from the target), the re-plan is solved cold from the
+      state too and the better plan kept (`checked_replans`, `replaced_replans` count them; the re-plan's
+      planning_times entry includes the cold solve). DAgger's labels use the same check by default; MPC
+      does not: measured (benchmarks/mpc.py full+check, results/mpc/check, 20 noise seeds) it lowers
+      closed-loop J only on the quadcopter at w_t/w_e = ∞ (−15 % at σ = 0.01), at ~20× the p90 re-plan
+      time; on the car and the quadcopter at 199 no effect is resolved.
 
     env: a bo_ddp_gym env (possibly wrapped), a Gymnasium vector env or an SB3 VecEnv of them (all with the
     same task). Actions are float64 in the action space of that env (of each env index), inside its box.
@@ -133,9 +142,19 @@ class BODDPPolicy:
 
     def __init__(self, env, mode: str = "feedback", options: SolverOptions | None = None, warm_start: bool | None = None,
                  mpc_max_iter: int | None = None, exact_state: bool = True, real_time: bool = False,
-                 obstacle_margin: float = 0.0, mpc_time_budget_ms: float | None = None) -> None:
+                 obstacle_margin: float = 0.0, mpc_time_budget_ms: float | None = None,
+                 mpc_check: WarmCheck | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if mpc_check is not None:
+            if not isinstance(mpc_check, WarmCheck):
+                raise TypeError(f"mpc_check must be a WarmCheck or None, got {mpc_check!r}")
+            if mode != "mpc" or real_time:
+                raise ValueError(f"mpc_check needs mode='mpc' with real_time=False (a cold solve has no deadline), "
+                                 f"got mode={mode!r}, real_time={real_time!r}")
+        self.mpc_check = mpc_check
+        self.checked_replans = 0    # warm re-plans that mpc_check flagged, so solved cold too
+        self.replaced_replans = 0   # … whose cold plan was the better one
         if not (isinstance(obstacle_margin, (int, float, np.floating)) and np.isfinite(obstacle_margin)
                 and obstacle_margin >= 0):
             raise ValueError(f"obstacle_margin must be finite and >= 0, got {obstacle_margin!r}")
@@ -281,7 +300,7 @@ class BODDPPolicy:
         elif not (follows or repeats):  # no plan for this episode yet: plan from here over the rest
             slot = _Slot(self._solve(x, target, k, None, self.options.max_iter, False, obstacles), k, k, obstacles)
         elif self.mode == "mpc" and follows:
-            replan = self._real_time_iteration if self.real_time else self._solve
+            replan = self._real_time_iteration if self.real_time else self._checked_solve
             slot = _Slot(replan(x, target, k, slot, self.mpc_max_iter, False, obstacles), k, k, obstacles)
         slot.last_k = k
         self._slots[index] = slot
@@ -307,6 +326,25 @@ class BODDPPolicy:
         plan = solve_constrained(problem, U0=U0, T0=T0, options=self.options, max_iter=max_iter, warm_start=warm,
                                  barrier=barrier, **more)  # solve() itself when the task has no obstacles
         self.planning_times.append(time.perf_counter() - t0)
+        return plan
+
+    def _checked_solve(self, x: np.ndarray, target: np.ndarray, k: int, shift_from: _Slot, max_iter: int,
+                       warm: bool, obstacles: tuple) -> SolveResult:
+        """A warm re-plan (`_solve` from `shift_from`), checked by mpc_check against a cold solve from x."""
+        plan = self._solve(x, target, k, shift_from, max_iter, warm, obstacles)
+        if self.mpc_check is None:
+            return plan
+        previous, j = shift_from.plan, k - shift_from.offset
+        steps = np.clip(np.c_[previous.U[:j], previous.T[:j]], self._low, self._high)   # the actions taken (mpc)
+        paid = float(np.sum(self.env.task.stage_cost(steps[:, :-1], steps[:, -1])))
+        if not self.mpc_check.fires(plan, previous, paid):
+            return plan
+        warm_s = self.planning_times.pop()
+        cold = self._solve(x, target, k, None, self.options.max_iter, self.warm_start, obstacles)
+        self.planning_times[-1] += warm_s
+        plan, replaced = better(plan, cold)
+        self.checked_replans += 1
+        self.replaced_replans += int(replaced)
         return plan
 
     def _planned(self, obstacles: tuple, x: np.ndarray) -> tuple:

@@ -71,6 +71,39 @@ def test_an_mpc_replan_starts_from_the_shifted_plan_rolled_out_closed_loop():
     assert -traj.episode_return < 1.3 * J_plan
 
 
+def test_mpc_check_replaces_a_replan_trapped_by_its_warm_start(trapped_car_case):
+    """mpc_check (planners.warmcheck.WarmCheck): a warm MPC re-plan from a state where the shifted plan's
+    warm start is trapped (car, w_t/w_e = ∞, tests/data/car_inf_trapped_label.npz) keeps a plan ~16× the
+    cold solve's J unguarded; guarded, the re-plan is checked, the cold plan replaces it, and its planning
+    time (one entry per re-plan) includes the cold solve. A re-plan from the cold plan's own next state is
+    not checked again."""
+    from planners.policy import _Slot
+    from planners.rl.dagger import expert_label
+    from planners.warmcheck import WarmCheck
+
+    env, previous, x, k, target, _ = trapped_car_case
+    cold, _ = expert_label(env, x, k, target)
+    J = {}
+    for check in (None, WarmCheck()):
+        policy = BODDPPolicy(env, mode="mpc", mpc_check=check)
+        policy._slots[0] = _Slot(previous, k - 1, k - 1, env.task.obstacles)   # the trapping plan, one step old
+        action = policy.action(x, k, target)
+        J[check is None] = policy.plan.cost
+        assert len(policy.planning_times) == 1
+    assert J[True] > 5 * cold.J and policy.checked_replans == 1 and policy.replaced_replans == 1
+    assert J[False] == pytest.approx(cold.J, rel=1e-9)
+    np.testing.assert_allclose(action, cold.action, rtol=1e-9, atol=1e-12)
+    plan = policy.plan
+    policy.action(plan.X[1], k + 1, target)   # on the cold plan: the check does not fire
+    assert policy.checked_replans == 1 and len(policy.planning_times) == 2
+    assert policy.plan.cost == pytest.approx(plan.cost - float(env.task.stage_cost(plan.U[0], plan.T[0])), rel=1e-3)
+    with pytest.raises(TypeError, match="mpc_check must be a WarmCheck or None, got 0.1"):
+        BODDPPolicy(env, mode="mpc", mpc_check=0.1)
+    for kw in ({"mode": "feedback"}, {"mode": "mpc", "real_time": True}):
+        with pytest.raises(ValueError, match="mpc_check needs mode='mpc' with real_time=False"):
+            BODDPPolicy(env, mpc_check=WarmCheck(), **kw)
+
+
 def test_demonstrations_dataset(tmp_path):
     env = gym.make("BODDP-Car-v0", horizon=20, randomize_start=True)
     path = tmp_path / "demos.npz"
