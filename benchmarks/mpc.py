@@ -12,7 +12,11 @@ one cold plan at step 0:
   (mpc_max_iter's default: the MPC this benchmark measures against);
 - rti-K: planners.realtime.real_time_iteration, at most K iterations per re-plan (real_time=True);
 - rti-K@Dms / rti-K@Fx: at most K iterations within a deadline per re-plan (mpc_time_budget_ms) of D ms, or
-  of F × the system's p90 target (rti-20@0.8x: 0.8 ms for the car, 4 ms for the quadcopter).
+  of F × the system's p90 target (rti-20@0.8x: 0.8 ms for the car, 4 ms for the quadcopter);
+- full+check: full, each warm re-plan guarded by planners.warmcheck.WarmCheck (mpc_check): where it fires,
+  the re-plan is solved cold from the state too and the better plan kept; the table counts the re-plans
+  checked and those the cold plan replaced (a warm start that was trapped), and the re-plan times
+  include the cold solves.
 
 Re-plan times are the policy's planning_times of steps 1 … N−1 (never the cold plan at step 0), pooled over the episodes
 of a case (median, p90, max); closed-loop J is the episode's −return, and the gap of a contender is its
@@ -59,9 +63,14 @@ def make_policy(env, contender: str):
 
     if contender == "full":
         return BODDPPolicy(env, mode="mpc")
+    if contender == "full+check":
+        from planners.warmcheck import WarmCheck
+
+        return BODDPPolicy(env, mode="mpc", mpc_check=WarmCheck())
     match = re.fullmatch(r"rti-(\d+)(?:@(\d+(?:\.\d*)?)(ms|x))?", contender)
     if match is None:
-        raise ValueError(f"contender must be 'full', 'rti-K', 'rti-K@Dms' or 'rti-K@Fx', got {contender!r}")
+        raise ValueError(f"contender must be 'full', 'full+check', 'rti-K', 'rti-K@Dms' or 'rti-K@Fx', "
+                         f"got {contender!r}")
     budget = None if match[2] is None else float(match[2])
     if match[3] == "x":
         budget *= TARGET_P90_MS[env.spec.id]
@@ -105,6 +114,8 @@ def run_case(env_id: str, ratio: float, noise: float, seeds: int, contenders: li
         out["contenders"][c] = {"J": J[c], "J_mean": float(np.mean(J[c])), "gap": gap, "gap_ci": [lo, hi],
                                 "replan_ms": {"median": float(np.median(t)), "p90": float(np.percentile(t, 90)),
                                               "max": float(t.max()), "count": int(t.size)}}
+        if policies[c].mpc_check is not None:   # the re-plans the check sent to a cold solve, over the episodes
+            out["contenders"][c].update(checked=policies[c].checked_replans, replaced=policies[c].replaced_replans)
     return out
 
 
@@ -197,15 +208,31 @@ def write(result: dict, out: Path) -> None:
         for c in cont:
             row = case["contenders"][c]
             t = row["replan_ms"]
-            mark = "" if c == "full" else (" ✓" if meets(case, c) else " ✗")
+            mark = "" if not c.startswith("rti") else (" ✓" if meets(case, c) else " ✗")   # issue 16's targets
             cells.append(f"{row['J_mean']:.6g} | {t['median']:.2f} / {t['p90']:.2f} / {t['max']:.2f}")
             if c != "full":
                 lo, hi = row["gap_ci"]
                 cells.append(f"{100 * row['gap']:+.2f} % [{100 * lo:+.2f}, {100 * hi:+.2f}]{mark}")
         lines.append(f"| {system} {case['ratio']:g} | {case['noise']:g} | " + " | ".join(cells) + " |")
-    met = {c: sum(meets(case, c) for case in result["cases"]) for c in cont if c != "full"}
-    lines += ["", "Cases at both targets: " + ", ".join(f"{c} {k} of {len(result['cases'])}" for c, k in met.items())
-              + " (✓ / ✗ per case)."]
+    met = {c: sum(meets(case, c) for case in result["cases"]) for c in cont if c.startswith("rti")}
+    if met:
+        lines += ["", "Cases at both targets: " + ", ".join(f"{c} {k} of {len(result['cases'])}" for c, k in met.items())
+                  + " (✓ / ✗ per case)."]
+    checked = [c for c in cont if "checked" in result["cases"][0]["contenders"][c]]
+    if checked:
+        lines += ["", "Re-plans the warm-start check (planners.warmcheck.WarmCheck) sent to a cold solve, and those "
+                      "the cold plan replaced (its planned J lower: the warm re-plan, at most mpc_max_iter "
+                      "iterations, had been trapped or had not converged), over all re-plans of the case:", "",
+                  "| case | σ | " + " | ".join(f"{c} checked | {c} replaced" for c in checked) + " |",
+                  "|---|---:|" + "---:|---:|" * len(checked)]
+        for case in result["cases"]:
+            system = "car" if "Car" in case["env_id"] else "quadcopter"
+            cells = []
+            for c in checked:
+                row = case["contenders"][c]
+                n = row["replan_ms"]["count"]
+                cells += [f"{row['checked']} of {n}", f"{row['replaced']} of {n}"]
+            lines.append(f"| {system} {case['ratio']:g} | {case['noise']:g} | " + " | ".join(cells) + " |")
     if result.get("profile"):
         parts = list(result["profile"][0]["parts"])
         lines += ["", "Where an rti-1 re-plan's time goes (one episode at σ = 0.01, seed 0, timers around each call; "
@@ -226,7 +253,8 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20, help="noise seeds per case at σ = 0.01 (closed-loop J at "
                         "w_t/w_e = ∞ is heavy-tailed: 10 seeds left ±15-20 % intervals)")
-    parser.add_argument("--contenders", nargs="+", default=CONTENDERS, help="'full' first, then rti-K entries")
+    parser.add_argument("--contenders", nargs="+", default=CONTENDERS,
+                        help="'full' first, then rti-K entries or full+check")
     parser.add_argument("--quick", action="store_true", help="the car at w_t/w_e = 1 only (what the tests run)")
     parser.add_argument("--cases", nargs="+", choices=list(CASE_NAMES), default=None,
                         help="a subset of the cases by name (default: all four)")

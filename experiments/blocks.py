@@ -674,6 +674,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "horizon": lambda r: _md(r / "horizon" / "horizon.md"),
     "mpc": lambda r: _md(r / "mpc" / "mpc.md"),
     "mpc-heavy-tail": mpc_heavy_tail,
+    "mpc-check": lambda r: _md(r / "mpc" / "check" / "mpc.md"),
     "rl-throughput": rl_throughput,
     "offpolicy-tuning": offpolicy_tuning,
     "shaping-quad": shaping_quad,

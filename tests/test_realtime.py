@@ -219,10 +219,11 @@ def test_benchmark_contender_names_parse_to_policies():
 
     env = gym.make("BODDP-Car-v0")
     settings = {c: (p.real_time, p.mpc_max_iter, p.mpc_time_budget_ms)
-                for c in ("full", "rti-1", "rti-20@0.8ms", "rti-20@0.8x")
+                for c in ("full", "rti-1", "rti-20@0.8ms", "rti-20@0.8x", "full+check")
                 for p in [make_policy(env, c)]}
     assert settings == {"full": (False, 20, None), "rti-1": (True, 1, None), "rti-20@0.8ms": (True, 20, 0.8),
-                        "rti-20@0.8x": (True, 20, 0.8)}  # 0.8 × the car's 1 ms target
+                        "rti-20@0.8x": (True, 20, 0.8), "full+check": (False, 20, None)}  # 0.8 × the car's 1 ms
+    assert make_policy(env, "full").mpc_check is None and make_policy(env, "full+check").mpc_check is not None
     quad = make_policy(gym.make("BODDP-Quadcopter-v0"), "rti-20@0.8x")
     assert quad.mpc_time_budget_ms == pytest.approx(4.0)
     with pytest.raises(ValueError, match="contender must be"):
@@ -232,7 +233,8 @@ def test_benchmark_contender_names_parse_to_policies():
 def test_the_mpc_benchmark_writes_times_gaps_and_a_profile(tmp_path):
     from benchmarks import mpc
 
-    result = mpc.main(["--quick", "--seeds", "2", "--contenders", "full", "rti-1", "--out", str(tmp_path)])
+    result = mpc.main(["--quick", "--seeds", "2", "--contenders", "full", "rti-1", "full+check", "--out",
+                       str(tmp_path)])
     saved = json.loads((tmp_path / "mpc.json").read_text())
     assert [(c["ratio"], c["noise"], c["episodes"]) for c in saved["cases"]] == [(1.0, 0.0, 1), (1.0, 0.01, 2)]
     noisy = saved["cases"][1]["contenders"]
@@ -244,6 +246,12 @@ def test_the_mpc_benchmark_writes_times_gaps_and_a_profile(tmp_path):
     assert parts["derivatives"]["calls_per_replan"] >= 1 and sum(p["share"] for p in parts.values()) == pytest.approx(1)
     table = (tmp_path / "mpc.md").read_text()
     assert "| car 1 | 0.01 |" in table and "Where an rti-1 re-plan's time goes" in table
+    assert "Cases at both targets: rti-1 " in table and "full+check 0" not in table   # targets: rti only
+    guarded = noisy["full+check"]
+    assert "checked" not in noisy["full"] and 0 <= guarded["replaced"] <= guarded["checked"] <= 2 * 99
+    assert f"| car 1 | 0.01 | {guarded['checked']} of 198 | {guarded['replaced']} of 198 |" in table
+    row = next(line for line in table.splitlines() if line.startswith("| car 1 | 0.01 | 7."))
+    assert row.count("✓") + row.count("✗") == 1   # the targets mark rti-1 only, not full+check
     assert result["cases"][0]["contenders"]["rti-1"]["J_mean"] == pytest.approx(7.335, rel=1e-3)
 
 
