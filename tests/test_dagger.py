@@ -569,6 +569,23 @@ def test_a_label_trapped_by_its_warm_start_is_checked_against_a_cold_solve(trapp
         dagger("BODDP-Car-v0", "unused", check=1e-3)
 
 
+def test_better_keeps_the_lower_cost_plan_but_never_trades_feasible_for_infeasible():
+    """planners.warmcheck.better (DAgger's labels, the MPC's mpc_check): the cold plan where its J is lower,
+    except an infeasible cold plan (violation > 1e-6) against a feasible warm one; plans without a
+    violation (no obstacles) are compared by J alone."""
+    from types import SimpleNamespace as P
+
+    from planners.warmcheck import better
+
+    warm, cold = P(cost=2.0), P(cost=1.0)
+    assert better(warm, cold) == (cold, True) and better(cold, warm) == (cold, False)
+    feasible, infeasible_cheap = P(cost=2.0, violation=0.0), P(cost=1.0, violation=1e-3)
+    assert better(feasible, infeasible_cheap) == (feasible, False)
+    assert better(P(cost=2.0, violation=1e-2), infeasible_cheap) == (infeasible_cheap, True)   # both infeasible
+    # by J first: a feasible cold plan of higher J does not replace an infeasible warm one (as DAgger always did)
+    assert better(infeasible_cheap, P(cost=1.5, violation=0.0)) == (infeasible_cheap, False)
+
+
 def test_rollout_noise_labels_the_states_a_noisy_plant_visits(tmp_path):
     """rollout_noise σ (DART-style noise injection): the labelled rollouts run with process noise, so the
     recorded next state is not the model's step from the recorded state and action (it is without noise),
