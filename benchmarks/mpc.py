@@ -190,6 +190,11 @@ def meets(case: dict, contender: str) -> bool:
     return row["replan_ms"]["p90"] <= TARGET_P90_MS[case["env_id"]] and row["gap"] <= TARGET_J_GAP
 
 
+def _label(case: dict) -> str:
+    """'car 1', 'quadcopter inf': a case's (or profile row's) system and ratio, as the tables name it."""
+    return f"{'car' if 'Car' in case['env_id'] else 'quadcopter'} {case['ratio']:g}"
+
+
 def write(result: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "mpc.json").write_text(json.dumps(result, indent=1))
@@ -203,7 +208,6 @@ def write(result: dict, out: Path) -> None:
                                         for c in cont) + " |",
              "|---|---:|" + "".join("---:|---:|" + ("" if c == "full" else "---:|") for c in cont)]
     for case in result["cases"]:
-        system = "car" if "Car" in case["env_id"] else "quadcopter"
         cells = []
         for c in cont:
             row = case["contenders"][c]
@@ -213,7 +217,7 @@ def write(result: dict, out: Path) -> None:
             if c != "full":
                 lo, hi = row["gap_ci"]
                 cells.append(f"{100 * row['gap']:+.2f} % [{100 * lo:+.2f}, {100 * hi:+.2f}]{mark}")
-        lines.append(f"| {system} {case['ratio']:g} | {case['noise']:g} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_label(case)} | {case['noise']:g} | " + " | ".join(cells) + " |")
     met = {c: sum(meets(case, c) for case in result["cases"]) for c in cont if c.startswith("rti")}
     if met:
         lines += ["", "Cases at both targets: " + ", ".join(f"{c} {k} of {len(result['cases'])}" for c, k in met.items())
@@ -226,26 +230,24 @@ def write(result: dict, out: Path) -> None:
                   "| case | σ | " + " | ".join(f"{c} checked | {c} replaced" for c in checked) + " |",
                   "|---|---:|" + "---:|---:|" * len(checked)]
         for case in result["cases"]:
-            system = "car" if "Car" in case["env_id"] else "quadcopter"
             cells = []
             for c in checked:
                 row = case["contenders"][c]
                 n = row["replan_ms"]["count"]
                 cells += [f"{row['checked']} of {n}", f"{row['replaced']} of {n}"]
-            lines.append(f"| {system} {case['ratio']:g} | {case['noise']:g} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_label(case)} | {case['noise']:g} | " + " | ".join(cells) + " |")
     if result.get("profile"):
         parts = list(result["profile"][0]["parts"])
         lines += ["", "Where an rti-1 re-plan's time goes (one episode at σ = 0.01, seed 0, timers around each call; "
                       "the timers add a little): ms per re-plan, share, calls per re-plan.", "",
                   "| case | re-plan ms | " + " | ".join(parts) + " |", "|---|---:|" + "---:|" * len(parts)]
         for row in result["profile"]:
-            system = "car" if "Car" in row["env_id"] else "quadcopter"
             cells = []
             for name in parts:
                 part = row["parts"][name]
                 calls = "" if math.isnan(part["calls_per_replan"]) else f", {part['calls_per_replan']:.1f}×"
                 cells.append(f"{part['ms_per_replan']:.3f} ({100 * part['share']:.0f} %{calls})")
-            lines.append(f"| {system} {row['ratio']:g} | {row['replan_ms']:.3f} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_label(row)} | {row['replan_ms']:.3f} | " + " | ".join(cells) + " |")
     (out / "mpc.md").write_text("\n".join(lines) + "\n")
 
 

@@ -339,9 +339,8 @@ class BODDPPolicy:
         paid = float(np.sum(self.env.task.stage_cost(steps[:, :-1], steps[:, -1])))
         if not self.mpc_check.fires(plan, previous, paid):
             return plan
-        warm_s = self.planning_times.pop()
         cold = self._solve(x, target, k, None, self.options.max_iter, self.warm_start, obstacles)
-        self.planning_times[-1] += warm_s
+        self.planning_times[-2:] = [sum(self.planning_times[-2:])]   # one entry per re-plan: warm + cold
         plan, replaced = better(plan, cold)
         self.checked_replans += 1
         self.replaced_replans += int(replaced)
