@@ -421,6 +421,7 @@ def jobs_for(args) -> list[dict]:
     jobs = []
     named = args.contenders is not None
     study = getattr(args, "dagger_study", None)
+    only = getattr(args, "only_seeds", None)     # --only-seeds: these training seeds of each cell, no others
     for system in args.systems:
         env_id, ratios = SYSTEMS[system]
         if args.quick:
@@ -436,6 +437,8 @@ def jobs_for(args) -> list[dict]:
                 deferred = None if named else DEFERRED.get((system, ratio, contender))
                 for i in range(seeds_for(system, ratio, contender, args.seeds)):
                     seed = TRAIN_SEEDS0 + i
+                    if only is not None and seed not in only:
+                        continue
                     d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
                     env_kwargs = {"horizon": 30} if args.quick else {}
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
@@ -801,6 +804,10 @@ def main(argv=None) -> list[dict]:
                         help="only these w_t/w_e (e.g. 1 199 inf; default: every cell's)")
     parser.add_argument("--seeds", type=int, default=None, help="default: 10 for PPO, BC, DAgger in the headline "
                         "cells, 5 otherwise")
+    parser.add_argument("--only-seeds", type=int, nargs="+", default=None, metavar="SEED",
+                        help="run only these training seeds (the N of seed_N) of each selected cell, e.g. to run "
+                             "seed 4 beside another sweep that is training seed 3 of the same cell; each must be "
+                             "one of the cell's --seeds")
     parser.add_argument("--quick", action="store_true", help="a few thousand steps, one seed, N = 30")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--workers", type=int, default=2)
@@ -825,6 +832,12 @@ def main(argv=None) -> list[dict]:
     if args.quick:
         args.seeds = 1
     jobs = jobs_for(args)
+    if args.only_seeds is not None:
+        have = {j["seed"] for j in jobs_for(argparse.Namespace(**{**vars(args), "only_seeds": None}))}
+        unknown = sorted(set(args.only_seeds) - have)
+        if unknown:
+            raise SystemExit(f"--only-seeds {' '.join(map(str, unknown))}: not a training seed of any selected cell "
+                             f"(they have seeds {', '.join(map(str, sorted(have)))}; --seeds sets how many)")
     if args.plan:
         rows = plan_rows(jobs)
         text = plan(jobs, rows)
@@ -844,7 +857,8 @@ def main(argv=None) -> list[dict]:
     # the tables are always of the whole sweep in --out (every system, ratio and default contender, and
     # whatever this invocation ran besides), so that a partial invocation does not overwrite them with a part
     whole = jobs_for(argparse.Namespace(**{**vars(args), "systems": list(SYSTEMS), "ratios": None,
-                                           "contenders": None, "seeds": 1 if args.quick else None}))
+                                           "contenders": None, "seeds": 1 if args.quick else None,
+                                           "only_seeds": None}))
     known = {j["dir"] for j in whole}
     whole += [j for j in jobs if j["dir"] not in known]
     evaluated = [(j, _evaluated(j)) for j in whole]

@@ -1128,3 +1128,25 @@ def test_training_leaves_no_directory_in_the_temp_dir(tmp_path, monkeypatch):
                    eval_freq=64, n_eval_episodes=1)
     assert result["timesteps"] >= 128 and (tmp_path / "run" / "evaluations.npz").exists()
     assert [d.name for d in temp.iterdir() if d.name.startswith("SB3-")] == []
+
+
+def test_only_seeds_runs_the_named_seeds_of_a_cell_and_still_tabulates_the_whole_sweep(tmp_path, monkeypatch):
+    """--only-seeds 3 4 hands the runner seed_3 and seed_4 of the cell and nothing else (so that a second sweep
+    can train one seed beside a first one training another), the summary still looks at every seed of the whole
+    sweep, and a seed outside the cell's --seeds is an error naming it."""
+    from experiments import rl_vs_ddp
+
+    ran, looked = [], []
+    monkeypatch.setattr(rl_vs_ddp, "run_all", lambda jobs, backend, workers: ran.extend(jobs))
+    monkeypatch.setattr(rl_vs_ddp, "_evaluated", lambda job: looked.append(job["dir"]))
+    base = ["--systems", "car", "--ratios", "inf", "--contenders", "dagger", "--seeds", "5", "--out", str(tmp_path)]
+    with pytest.raises(SystemExit, match="no run of this sweep has finished"):
+        rl_vs_ddp.main(base + ["--only-seeds", "3", "4"])
+    assert [Path(j["dir"]).name for j in ran] == ["seed_3", "seed_4"]
+    assert all(j["system"] == "car" and j["ratio"] == math.inf and j["contender"] == "dagger" for j in ran)
+    cell = tmp_path / "car" / "inf" / "dagger"
+    assert {str(cell / f"seed_{s}") for s in range(5)} <= set(looked)      # the whole sweep is summarized
+    ran.clear()
+    with pytest.raises(SystemExit, match="--only-seeds 7: not a training seed"):
+        rl_vs_ddp.main(base + ["--only-seeds", "3", "7"])
+    assert ran == []
