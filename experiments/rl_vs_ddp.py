@@ -742,7 +742,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         rows.append(row)
     lines = ["| system | w_t/w_e | contender | seeds | J, paper's start: IQM (range) | J / J_BO-DDP − 1 | "
              "score J*/J, random starts: IQM [95 % CI] | success, random starts [95 %] | P(above BO-DDP feedback) | "
-             "env steps | flat at the end | train [s] | ms/step |",
+             "env steps | flat at the end | train wall per run [s] | ms/step |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         gap = f"{r['gap_to_bo_ddp']:+.2g}" if r["gap_to_bo_ddp"] is not None else "-"
