@@ -421,7 +421,6 @@ def jobs_for(args) -> list[dict]:
     jobs = []
     named = args.contenders is not None
     study = getattr(args, "dagger_study", None)
-    only = getattr(args, "only_seeds", None)     # --only-seeds: these training seeds of each cell, no others
     for system in args.systems:
         env_id, ratios = SYSTEMS[system]
         if args.quick:
@@ -437,8 +436,6 @@ def jobs_for(args) -> list[dict]:
                 deferred = None if named else DEFERRED.get((system, ratio, contender))
                 for i in range(seeds_for(system, ratio, contender, args.seeds)):
                     seed = TRAIN_SEEDS0 + i
-                    if only is not None and seed not in only:
-                        continue
                     d = args.out / system / _ratio_name(ratio) / contender / f"seed_{seed}"
                     env_kwargs = {"horizon": 30} if args.quick else {}
                     jobs.append({"system": system, "env_id": env_id, "ratio": ratio, "contender": contender,
@@ -832,12 +829,13 @@ def main(argv=None) -> list[dict]:
     if args.quick:
         args.seeds = 1
     jobs = jobs_for(args)
-    if args.only_seeds is not None:
-        have = {j["seed"] for j in jobs_for(argparse.Namespace(**{**vars(args), "only_seeds": None}))}
+    if args.only_seeds is not None:   # these training seeds of each selected cell, no others (tables: the whole sweep)
+        have = {j["seed"] for j in jobs}
         unknown = sorted(set(args.only_seeds) - have)
         if unknown:
             raise SystemExit(f"--only-seeds {' '.join(map(str, unknown))}: not a training seed of any selected cell "
                              f"(they have seeds {', '.join(map(str, sorted(have)))}; --seeds sets how many)")
+        jobs = [j for j in jobs if j["seed"] in args.only_seeds]
     if args.plan:
         rows = plan_rows(jobs)
         text = plan(jobs, rows)
@@ -857,8 +855,7 @@ def main(argv=None) -> list[dict]:
     # the tables are always of the whole sweep in --out (every system, ratio and default contender, and
     # whatever this invocation ran besides), so that a partial invocation does not overwrite them with a part
     whole = jobs_for(argparse.Namespace(**{**vars(args), "systems": list(SYSTEMS), "ratios": None,
-                                           "contenders": None, "seeds": 1 if args.quick else None,
-                                           "only_seeds": None}))
+                                           "contenders": None, "seeds": 1 if args.quick else None}))
     known = {j["dir"] for j in whole}
     whole += [j for j in jobs if j["dir"] not in known]
     evaluated = [(j, _evaluated(j)) for j in whole]
