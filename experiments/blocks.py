@@ -489,14 +489,75 @@ def dagger_cost(results: Path, cell: str = "quadcopter-199") -> str:
             f"{np.sum(expert) / np.sum(wall):.0%} of it, the rest rollouts and fits).\n")
 
 
+SWEEP_DAGGER_CELLS = (("car", "0"), ("car", "inf"), ("quadcopter", "0"))   # trained by the sweep itself
+
+
+def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
+    """The DAgger seeds the sweep trained itself (results/compare/<system>/<ratio>/dagger/seed_*: rounds.json,
+    result.json, eval.json), one row per finished seed: its rounds and labels, J from the paper's start after
+    round 0, at its highest and after the last round (the planner's J beside it), issue 18.3's plateau rule
+    on that curve, success over the sweep's 50 random starts, the last round's share of converged labels
+    and its fit error (mean squared, normalized actions), and what the seed cost: process CPU-hours (labels
+    in worker processes included) where recorded, and wall minutes."""
+    import numpy as np
+
+    from planners.rl.stats import plateau
+
+    def j(v: float) -> str:          # 5 significant digits near the planner's J, short exponents far off it
+        return f"{v:.5g}" if v < 1e4 else _g(v)
+
+    lines = ["| cell | seed | rounds | labels | J, paper's start: round 0 → highest → last (planner) | flat | "
+             "success, 50 random starts | last round: labels converged | fit MSE | CPU-hours | wall [min] |",
+             "|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"]
+    for system, ratio in cells:
+        cell = results / "compare" / system / ratio
+        planner = cell / "bo-ddp-open_loop" / "seed_0" / "eval.json"
+        J_star = -_json(planner)["fixed_start"]["return_mean"] if planner.exists() else float("nan")
+        name = f"{system}, {'∞' if ratio == 'inf' else ratio}"
+        seeds = sorted((cell / "dagger").glob("seed_*/result.json"), key=lambda p: int(p.parent.name[5:]))
+        for f in seeds:
+            run = f.parent
+            rounds, res, ev = (_json(run / n) for n in ("rounds.json", "result.json", "eval.json"))
+            J = np.array([r["J_fixed"] for r in rounds])
+            flat = plateau([r["labels"] for r in rounds], J)["flat"]
+            last = rounds[-1]
+            cpu = f"{res['train_cpu_s'] / 3600:.2f}" if res.get("train_cpu_known") else "-"
+            lines.append(f"| {name} | {res['seed']} | {res['rounds']} | {res['labels']:,} | {j(J[0])} → "
+                         f"{j(J.max())} → {j(J[-1])} ({j(J_star)}) | {'yes' if flat else 'no'} | "
+                         f"{100 * ev['random_start']['success_rate']:.0f} % | "
+                         f"{100 * last['labels_converged']:.0f} % | {last['final_mse']:.2g} | {cpu} | "
+                         f"{res['train_wall_s'] / 60:.0f} |")
+            name = ""
+    return ("\n".join(lines) + "\n\nCPU-hours: the run's processes, its labelling workers included (- where the "
+            "run predates that record); success over the sweep's 50 common random starts; the planner's J is its "
+            "open-loop plan's from the paper's start.\n")
+
+
+QUAD0_RAISE = (("the sweep's run (16 rounds)", "compare/quadcopter/0/dagger/seed_4"),
+               ("the same run raised to 24 rounds", "dagger_raised/quadcopter-0/seed_4"))
+
+
 SEED7_RUNS = (("the study's run (16 rounds)", "dagger/quadcopter-199/seed_7"),
               ("the same run raised to 24 rounds", "dagger_raised/quadcopter-199/seed_7"),
               ("trained again with fit_tube 2 (16 rounds)", "dagger/quadcopter-199-tube2/seed_7"))
 
 
+def _final_eval(run: Path) -> tuple[float, list] | None:
+    """(J from the paper's start, terminal errors over the random starts) of a finished DAgger run: a study's
+    final_eval.json (the study's starts) or the sweep's eval.json (its common starts); None if unfinished."""
+    if (run / "final_eval.json").exists():
+        ev = _json(run / "final_eval.json")
+        return ev["J_fixed"], ev["terminal_error_random"]
+    if (run / "eval.json").exists():
+        ev = _json(run / "eval.json")
+        return -ev["fixed_start"]["return_mean"], ev["random_start"]["terminal_errors"]
+    return None
+
+
 def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
-    """One DAgger seed trained in other ways (each run directory's rounds.json and final_eval.json, evaluated
-    on the study's starts): rounds, J from the paper's start, success over the random starts, plateau."""
+    """One DAgger seed trained in other ways (each run directory's rounds.json and its final evaluation,
+    _final_eval): rounds, J from the paper's start, success over the 50 random starts, plateau. Also a sweep
+    seed that was not flat and the same run continued for more rounds (issue 18.3's raise)."""
     import numpy as np
 
     from planners.rl.stats import plateau
@@ -505,13 +566,14 @@ def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
              "| flat at the end |", "|---|---:|---:|---:|---:|---|"]
     for name, rel in runs:
         d = results / rel
-        if not (d / "final_eval.json").exists():
+        final = _final_eval(d)
+        if final is None:
             lines.append(f"| {name} | not finished | | | | |")
             continue
-        ev, rounds = _json(d / "final_eval.json"), _json(d / "rounds.json")
-        err = np.asarray(ev["terminal_error_random"])
+        J_fixed, err = final[0], np.asarray(final[1])
+        rounds = _json(d / "rounds.json")
         flat = plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"]
-        lines.append(f"| {name} | {rounds[-1]['round']} | {ev['J_fixed']:.6g} | {100 * np.mean(err < tol):.0f} % | "
+        lines.append(f"| {name} | {rounds[-1]['round']} | {J_fixed:.6g} | {100 * np.mean(err < tol):.0f} % | "
                      f"{np.median(err):.3f} | {'yes' if flat else 'no'} |")
     return "\n".join(lines) + "\n"
 
@@ -681,6 +743,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-quad-misses": dagger_misses,
     "dagger-quad-cost": dagger_cost,
     "dagger-quad-seed7": dagger_seed_runs,
+    "dagger-sweep-seeds": dagger_sweep_seeds,
+    "dagger-quad0-raise": lambda r: dagger_seed_runs(r, QUAD0_RAISE),
     "dagger-quad-tube2": lambda r: _md(r / "dagger" / "quadcopter-199-tube2" / "study.md"),
     "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
     "dagger-quad-same-start": dagger_same_start,

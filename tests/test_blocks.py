@@ -259,6 +259,35 @@ def test_the_dagger_cost_line_reads_every_finished_seed(tmp_path):
                                      "labels 40% of it, the rest rollouts and fits).\n")
 
 
+def test_the_sweep_dagger_table_reads_each_finished_seed_in_seed_order(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_sweep_seeds
+
+    cell = tmp_path / "compare" / "quadcopter" / "0"
+    (cell / "bo-ddp-open_loop" / "seed_0").mkdir(parents=True)
+    (cell / "bo-ddp-open_loop" / "seed_0" / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -100.39}}))
+
+    def seed(n, Js, cpu_s, success, converged=1.0):
+        run = cell / "dagger" / f"seed_{n}"
+        run.mkdir(parents=True)
+        rounds = [{"labels": 1000 * (r + 1), "J_fixed": j, "labels_converged": converged, "final_mse": 2e-4}
+                  for r, j in enumerate(Js)]
+        (run / "rounds.json").write_text(json.dumps(rounds))
+        (run / "result.json").write_text(json.dumps({"seed": n, "rounds": len(Js) - 1, "labels": 1000 * len(Js),
+                                                     "train_wall_s": 1500.0, "train_cpu_s": cpu_s,
+                                                     "train_cpu_known": cpu_s is not None}))
+        (run / "eval.json").write_text(json.dumps({"random_start": {"success_rate": success}}))
+
+    seed(10, [1.2e5, 7.1e5, 300.0, 101.0, 100.9], 3600.0, 0.96)        # tail (labels ≥ 4000): 101.0, 100.9: flat
+    seed(2, [3.5e7, 150.0, 101.0, 120.0, 100.8], None, 1.0, 0.75)      # 120 in the tail: 19 % off, not flat
+    (cell / "dagger" / "seed_3").mkdir()                                  # unfinished: no result.json
+    rows = dagger_sweep_seeds(tmp_path, (("quadcopter", "0"),)).splitlines()[2:4]    # after the header and rule
+    assert rows == ["| quadcopter, 0 | 2 | 4 | 5,000 | 3.5e7 → 3.5e7 → 100.8 (100.39) | no | 100 % | 75 % | 0.0002 "
+                    "| - | 25 |",
+                    "|  | 10 | 4 | 5,000 | 1.2e5 → 7.1e5 → 100.9 (100.39) | yes | 96 % | 100 % | 0.0002 | 1.00 | 25 |"]
+
+
 def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_below_a_mode(tmp_path):
     import json
 
@@ -292,9 +321,18 @@ def test_the_seed_runs_table_reads_each_run_and_marks_the_unfinished(tmp_path):
     (run / "final_eval.json").write_text(json.dumps({"J_fixed": 1818.6, "terminal_error_random": [0.05, 0.3, 0.2, 0.09]}))
     (run / "rounds.json").write_text(json.dumps([{"round": r, "labels": 1000 * (r + 1), "J_fixed": j}
                                                  for r, j in enumerate([9e3, 5e3, 3e3, 2e3, 1700.0, 1818.6])]))
-    rows = dagger_seed_runs(tmp_path, (("one", "a/seed_7"), ("two", "b/seed_7"))).splitlines()[2:]
-    # 2 of 4 starts below 0.1; the tail (the last 20 % of 6000 labels: rounds 4-5) spreads 6.5 %: not flat
-    assert rows == ["| one | 5 | 1818.6 | 50 % | 0.145 | no |", "| two | not finished | | | | |"]
+    # a sweep run: its eval.json (the sweep's format) instead of final_eval.json
+    sweep = tmp_path / "c" / "seed_4"
+    sweep.mkdir(parents=True)
+    (sweep / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -102.3},
+                                                 "random_start": {"terminal_errors": [0.02, 0.05, 0.2]}}))
+    (sweep / "rounds.json").write_text(json.dumps([{"round": r, "labels": 1000 * (r + 1), "J_fixed": j}
+                                                   for r, j in enumerate([9e3, 300.0, 108.6, 104.1, 102.3])]))
+    rows = dagger_seed_runs(tmp_path, (("one", "a/seed_7"), ("two", "b/seed_7"), ("three", "c/seed_4"))).splitlines()[2:]
+    # 2 of 4 starts below 0.1; the tail (the last 20 % of 6000 labels: rounds 4-5) spreads 6.5 %: not flat;
+    # the sweep run's tail (rounds 3-4 of 5000 labels: 104.1, 102.3) spreads 1.8 %: flat (round 2's 108.6 is out)
+    assert rows == ["| one | 5 | 1818.6 | 50 % | 0.145 | no |", "| two | not finished | | | | |",
+                    "| three | 4 | 102.3 | 67 % | 0.050 | yes |"]
 
 
 def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_succeeds(tmp_path):
