@@ -496,12 +496,12 @@ def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
     """The DAgger seeds the sweep trained itself (results/compare/<system>/<ratio>/dagger/seed_*: rounds.json,
     result.json, eval.json), one row per finished seed: its rounds and labels, J from the paper's start after
     round 0, at its highest and after the last round (the planner's J beside it), issue 18.3's plateau rule
-    on that curve, success over the sweep's 50 random starts, the last round's share of converged labels
+    on that curve as the sweep's table counts it (flat_at_end), success over the sweep's 50 random starts, the last round's share of converged labels
     and its fit error (mean squared, normalized actions), and what the seed cost: process CPU-hours (labels
     in worker processes included) where recorded, and wall minutes."""
     import numpy as np
 
-    from planners.rl.stats import plateau
+    from experiments.rl_vs_ddp import flat_at_end   # the sweep table's own plateau count, seed by seed
 
     def j(v: float) -> str:          # 5 significant digits near the planner's J, short exponents far off it
         return f"{v:.5g}" if v < 1e4 else _g(v)
@@ -519,11 +519,11 @@ def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
             run = f.parent
             rounds, res, ev = (_json(run / n) for n in ("rounds.json", "result.json", "eval.json"))
             J = np.array([r["J_fixed"] for r in rounds])
-            flat = plateau([r["labels"] for r in rounds], J)["flat"]
+            flat = {True: "yes", False: "no", None: "-"}[flat_at_end(run)]
             last = rounds[-1]
             cpu = f"{res['train_cpu_s'] / 3600:.2f}" if res.get("train_cpu_known") else "-"
             lines.append(f"| {name} | {res['seed']} | {res['rounds']} | {res['labels']:,} | {j(J[0])} → "
-                         f"{j(J.max())} → {j(J[-1])} ({j(J_star)}) | {'yes' if flat else 'no'} | "
+                         f"{j(J.max())} → {j(J[-1])} ({j(J_star)}) | {flat} | "
                          f"{100 * ev['random_start']['success_rate']:.0f} % | "
                          f"{100 * last['labels_converged']:.0f} % | {last['final_mse']:.2g} | {cpu} | "
                          f"{res['train_wall_s'] / 60:.0f} |")

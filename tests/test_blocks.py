@@ -277,7 +277,7 @@ def test_the_sweep_dagger_table_reads_each_finished_seed_in_seed_order(tmp_path)
         (run / "result.json").write_text(json.dumps({"seed": n, "rounds": len(Js) - 1, "labels": 1000 * len(Js),
                                                      "train_wall_s": 1500.0, "train_cpu_s": cpu_s,
                                                      "train_cpu_known": cpu_s is not None}))
-        (run / "eval.json").write_text(json.dumps({"random_start": {"success_rate": success}}))
+        (run / "eval.json").write_text(json.dumps({"train": {"algo": "dagger"}, "random_start": {"success_rate": success}}))
 
     seed(10, [1.2e5, 7.1e5, 300.0, 101.0, 100.9], 3600.0, 0.96)        # tail (labels ≥ 4000): 101.0, 100.9: flat
     seed(2, [3.5e7, 150.0, 101.0, 120.0, 100.8], None, 1.0, 0.75)      # 120 in the tail: 19 % off, not flat
