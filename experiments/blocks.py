@@ -504,7 +504,7 @@ def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
     from experiments.rl_vs_ddp import flat_at_end   # the sweep table's own plateau count, seed by seed
 
     def j(v: float) -> str:          # 5 significant digits near the planner's J, short exponents far off it
-        return f"{v:.5g}" if v < 1e4 else _g(v)
+        return _sig(v, 5) if v < 1e4 else _g(v)
 
     lines = ["| cell | seed | rounds | labels | J, paper's start: round 0 → highest → last (planner) | flat | "
              "success, 50 random starts | last round: labels converged | fit MSE | CPU-hours | wall [min] |",
@@ -513,7 +513,7 @@ def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
         cell = results / "compare" / system / ratio
         planner = cell / "bo-ddp-open_loop" / "seed_0" / "eval.json"
         J_star = -_json(planner)["fixed_start"]["return_mean"] if planner.exists() else float("nan")
-        name = f"{system}, {'∞' if ratio == 'inf' else ratio}"
+        name = f"{system}, {_fmt_ratio(float(ratio))}"
         seeds = sorted((cell / "dagger").glob("seed_*/result.json"), key=lambda p: int(p.parent.name[5:]))
         for f in seeds:
             run = f.parent
