@@ -30,7 +30,7 @@ SETTINGS = {"rounds": 8, "episodes_per_round": 20, "initial_episodes": 50, "epoc
 ROUNDS = {"car": 8, "quadcopter": 16}
 EVAL_RANDOM, N_RANDOM, EVAL_FIXED = 60_000, 50, 50_000
 # The study's variants (each a dagger() option; 0 = off) and the suffix of their directory, in this order
-VARIANTS = {"gain_weight": "gains", "rollout_noise": "noise", "fit_tube": "tube"}
+VARIANTS = {"gain_weight": "gains", "rollout_noise": "noise", "fit_tube": "tube", "expert_weights": "expert"}
 
 
 def cell_dir(out: Path, system: str, ratio: float, settings: dict) -> Path:
@@ -38,8 +38,15 @@ def cell_dir(out: Path, system: str, ratio: float, settings: dict) -> Path:
     that settings turn on (e.g. results/dagger/quadcopter-199-tube2 for fit_tube 2), so that runs of other
     settings are never pooled in one study (experiments/rl_vs_ddp.py adopts seeds from the same path)."""
     name = f"{system}-{'inf' if math.isinf(ratio) else f'{ratio:g}'}"
-    return Path(out) / (name + "".join(f"-{suffix}{settings[k]:g}" for k, suffix in VARIANTS.items()
+    return Path(out) / (name + "".join(f"-{suffix}{_variant_value(settings[k])}" for k, suffix in VARIANTS.items()
                                        if settings.get(k)))
+
+
+def _variant_value(v) -> str:
+    """A variant option's value in a directory name: 2 → "2"; expert_weights {"w_e": 0.01} → "we0.01"."""
+    if isinstance(v, dict):
+        return "".join(f"{k.replace('_', '')}{v[k]:g}" for k in sorted(v))
+    return f"{v:g}"
 
 
 def reference(env_id: str, ratio: float, out: Path) -> dict:
@@ -156,7 +163,8 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
     axes[2].legend(fontsize=8, loc="best")   # not a fixed corner: lower right is where a seed that never succeeds ends
     for ax in axes:
         ax.locator_params(axis="x", nbins=6)   # label counts of five digits would run together
-    extra = "".join(f", {k} {settings[k]:g}" for k in ("rounds", "fit_tube", "rollout_noise", "gain_weight")
+    extra = "".join(f", {k} {_variant_value(settings[k])}" for k in ("rounds", "fit_tube", "rollout_noise",
+                                                                      "gain_weight", "expert_weights")
                     if k in settings)   # what distinguishes a variant's figure from the cell's
     fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}{extra}: each colour one training seed")
     save_figure(fig, out / "rounds.png")
@@ -190,6 +198,11 @@ def main(argv=None) -> dict:
                         help="process noise σ of the labelled rollouts (DART-style); > 0 writes to <cell>-noise<σ>")
     parser.add_argument("--fit-tube", type=float, default=0.0,
                         help="fit only labels with cost-to-go <= F x round 0's largest; > 0 writes to <cell>-tube<F>")
+    parser.add_argument("--wt-we", type=float, default=None,
+                        help="the cell's w_t/w_e (default: the headline cell's, car 1, quadcopter 199; inf allowed)")
+    parser.add_argument("--expert-weight", action="append", metavar="KEY=VALUE", default=None,
+                        help="the labelling planner's w_e, w_t or w_f in place of the env's (a smoothed expert, "
+                             "e.g. w_e=0.01 at --wt-we inf); writes to <cell>-expert<weights>")
     parser.add_argument("--rounds", type=int, default=None, help=f"DAgger rounds (default per cell: {ROUNDS}); "
                         "more than a finished seed has continue it from its saved state (out/resume)")
     parser.add_argument("--restart", action="store_true",
@@ -200,6 +213,10 @@ def main(argv=None) -> dict:
     from planners.rl.train import RESUME
 
     env_id, ratio = CELLS[args.system]
+    if args.wt_we is not None:
+        if math.isnan(args.wt_we) or args.wt_we < 0:
+            parser.error(f"--wt-we must be >= 0 (inf allowed), got {args.wt_we}")
+        ratio = args.wt_we
     settings = dict(SETTINGS)
     env_kwargs = {"w_t_over_w_e": ratio}
     if args.quick:
@@ -216,6 +233,15 @@ def main(argv=None) -> dict:
         settings["rollout_noise"] = args.rollout_noise
     if args.fit_tube:
         settings["fit_tube"] = args.fit_tube
+    if args.expert_weight:
+        from planners.cli import _parse_kwargs
+        from planners.rl.dagger import check_settings
+
+        settings["expert_weights"] = _parse_kwargs(args.expert_weight)
+        try:
+            check_settings(1, 1, 0.5, expert_weights=settings["expert_weights"])
+        except ValueError as e:
+            parser.error(f"--expert-weight: {e}")
     out = cell_dir(args.out, args.system, ratio, settings)
     runs, blocked = {}, []
     if args.only is not None and max(args.only) >= args.seeds:

@@ -326,15 +326,18 @@ def _train(args) -> int:
         from planners.rl.dagger import check_settings, dagger
 
         try:
+            expert_weights = _parse_kwargs(args.expert_weight) or None
             check_settings(args.rounds, args.episodes_per_round, args.beta, args.rollout_noise, args.workers,
-                           args.gain_weight, args.fit_tube, args.warm_max_iter)
+                           args.gain_weight, args.fit_tube, args.warm_max_iter, expert_weights)
         except ValueError as e:   # named as the option: rollout_noise → --rollout-noise
             name = str(e).split(" must")[0]
-            return _usage_error(f"--{name.replace('_', '-')}{str(e)[len(name):]}")
+            option = {"expert_weights": "expert_weight"}.get(name, name).replace("_", "-")
+            return _usage_error(f"--{option}{str(e)[len(name):]}")
         res = dagger(args.env, args.out, rounds=args.rounds, episodes_per_round=args.episodes_per_round, seed=args.seed,
                      env_kwargs=env_kwargs, initial_episodes=args.initial_episodes, beta=args.beta, epochs=args.epochs,
                      workers=args.workers, backend=args.backend, gain_weight=args.gain_weight,
-                     rollout_noise=args.rollout_noise, fit_tube=args.fit_tube, warm_max_iter=args.warm_max_iter)
+                     rollout_noise=args.rollout_noise, fit_tube=args.fit_tube, warm_max_iter=args.warm_max_iter,
+                     expert_weights=expert_weights)
         print(f"dagger: {res['labels']} labels, expert {res['expert_cpu_s']:.1f} CPU-s")
     elif args.algo == "bc":
         if not args.demos:
@@ -518,6 +521,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="dagger: fit only labels whose planned cost-to-go is <= F x round 0's largest (0: all)")
     tr.add_argument("--warm-max-iter", type=int, default=None,
                     help="dagger: iteration limit of the warm-started labels (default: the cold solves' 1000)")
+    tr.add_argument("--expert-weight", action="append", metavar="KEY=VALUE",
+                    help="dagger: the labelling planner's cost weight w_e, w_t or w_f in place of the env's (a "
+                         "smoothed expert, e.g. w_e=0.01 at --wt-we inf; repeatable)")
     tr.add_argument("--backend", default="local", choices=["local", "ray"], help="dagger: where labelling runs")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("evaluate", help="evaluate a run directory on fixed and randomized starts")

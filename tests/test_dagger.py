@@ -231,6 +231,25 @@ def test_the_dagger_study_trains_only_the_seeds_asked_and_reports_all_finished(t
             dagger_study.main(["--quick", "--out", str(tmp_path), "--only", bad])
 
 
+def test_the_dagger_study_runs_another_ratio_with_a_smoothed_expert_in_its_own_directory(tmp_path):
+    """--wt-we and --expert-weight: the car at inf with a w_e = 0.01 expert is its own study directory
+    (never pooled with the plain cell's seeds), its runs record the expert's weights and are evaluated at inf."""
+    from experiments import dagger_study
+
+    summary = dagger_study.main(["--quick", "--out", str(tmp_path), "--workers", "1", "--seeds", "1",
+                                 "--wt-we", "inf", "--expert-weight", "w_e=0.01"])
+    out = tmp_path / "car-inf-expertwe0.01"
+    config = json.loads((out / "seed_0" / "config.json").read_text())
+    assert summary["settings"]["expert_weights"] == {"w_e": 0.01} == config["expert_weights"]
+    assert config["eval_env_kwargs"]["w_t_over_w_e"] == math.inf and (out / "study.md").exists()
+    assert "w_t/w_e = inf" in (out / "study.md").read_text()
+    assert dagger_study.cell_dir(tmp_path, "car", 1.0, {"expert_weights": {"w_t": 2, "w_e": 0.5}}).name == \
+        "car-1-expertwe0.5wt2"
+    for bad in (["--expert-weight", "w_e=-1"], ["--wt-we", "-2"]):
+        with pytest.raises(SystemExit):
+            dagger_study.main(["--quick", "--out", str(tmp_path), *bad])
+
+
 def test_the_plateau_criterion():
     from planners.rl.stats import plateau
 
@@ -622,13 +641,44 @@ def test_rollout_noise_labels_the_states_a_noisy_plant_visits(tmp_path):
         dagger("BODDP-Car-v0", tmp_path / "bad", rounds=0, env_kwargs=kw, rollout_noise=-0.1)
 
 
+def test_a_smoothed_expert_labels_with_its_weights_while_the_env_keeps_its_own(tmp_path):
+    """expert_weights (a smoothed expert): every label is the planner's action and cost-to-go at the
+    expert's weights (here w_e = 0.01 on the car at w_t/w_e = inf), not the env's, while the rollouts'
+    rewards, the recorded reward signature and the evaluation stay the env's (w_e = 0: reward −τ)."""
+    import gymnasium as gym
+
+    import bo_ddp_gym  # noqa: F401
+
+    kw = {"w_t_over_w_e": math.inf, "horizon": 15}
+    out = tmp_path / "smooth"
+    dagger("BODDP-Car-v0", out, rounds=0, initial_episodes=2, seed=0, env_kwargs=kw, epochs=2, eval_episodes=1,
+           expert_weights={"w_e": 0.01})
+    data, config = np.load(out / "dataset.npz"), json.loads((out / "config.json").read_text())
+    assert config["expert_weights"] == {"w_e": 0.01} and config["eval_env_kwargs"]["w_t_over_w_e"] == math.inf
+    assert json.loads(str(data["env_signature"]))["w_e"] == 0.0
+    running = ~data["terminals"]
+    np.testing.assert_allclose(data["rewards"][running], -data["executed_actions"][running, -1], rtol=1e-12)
+    smooth = gym.make("BODDP-Car-v0", w_e=0.01, w_t=1.0, horizon=15).unwrapped
+    own = gym.make("BODDP-Car-v0", **kw).unwrapped
+    for i in (0, 4, 17):   # an episode's first (cold) label and warm-started ones
+        args = (data["states"][i], int(data["steps"][i]), data["targets"][i])
+        expert, _ = expert_label(smooth, *args)
+        env_own, _ = expert_label(own, *args)
+        assert data["expert_J"][i] == pytest.approx(expert.J, rel=1e-6)
+        assert data["expert_J"][i] - env_own.J > 0.01   # the energy the smoothed expert also counts
+    for bad in ({"w_x": 1.0}, {"w_e": -0.1}, {"w_e": math.nan}, {}):
+        with pytest.raises(ValueError, match="expert_weights"):
+            dagger("BODDP-Car-v0", tmp_path / "bad", rounds=0, env_kwargs=kw, expert_weights=bad)
+
+
 def test_dagger_cli_rejects_bad_settings_naming_the_option(tmp_path, capsys):
     from planners.cli import main
 
     assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), "--rollout-noise", "-1"]) == 2
     assert "--rollout-noise" in capsys.readouterr().err
     for option, value in (("--beta", "1.5"), ("--workers", "0"), ("--gain-weight", "nan"), ("--rounds", "-1"),
-                          ("--episodes-per-round", "0"), ("--fit-tube", "0.5"), ("--warm-max-iter", "0")):   # one check (dagger.check_settings), named as the option
+                          ("--episodes-per-round", "0"), ("--fit-tube", "0.5"), ("--warm-max-iter", "0"),
+                          ("--expert-weight", "w_e=-1"), ("--expert-weight", "w_x=1")):   # one check (dagger.check_settings), named as the option
         assert main(["train", "dagger", "--env", "BODDP-Car-v0", "--out", str(tmp_path / "d"), option, value]) == 2
         assert f"{option} must" in capsys.readouterr().err and not (tmp_path / "d").exists()
 

@@ -36,6 +36,7 @@ from bo_ddp_gym.wrappers import to_normalized, to_physical
 from planners.warmcheck import WarmCheck, better
 
 EVAL_SEED_FIXED, EVAL_SEED_RANDOM = 50_000, 60_000
+EXPERT_WEIGHTS = ("w_e", "w_t", "w_f")   # the cost weights of eq. (9) a smoothed expert may change
 
 
 @dataclasses.dataclass
@@ -124,17 +125,25 @@ def labelled_episodes(job: dict) -> list[dict]:
     from planners.rl.evaluate import SB3Agent
 
     env = gym.make(job["env_id"], **job["env_kwargs"]).unwrapped
+    # the planner that labels: the env's own, or the same plant and task at another cost (expert_ratio)
+    expert_env = gym.make(job["env_id"], **job["expert_env_kwargs"]).unwrapped if job.get("expert_env_kwargs") \
+        else env
     learner = SB3Agent(job["run_dir"]) if job["run_dir"] else None
     rng = np.random.default_rng(job["seed0"] + 7919)
     check = None if job.get("check") is None else WarmCheck(**job["check"])
     out = []
     for e in range(job["episodes"]):
         obs, info = env.reset(seed=job["seed0"] + e, options={"randomize_start": True})
-        previous, rows, rewards, done = None, [], [], False
+        if expert_env is not env:   # the same start and target (the reset's draws do not depend on the weights)
+            _, expert_info = expert_env.reset(seed=job["seed0"] + e, options={"randomize_start": True})
+            if not (np.array_equal(expert_info["state"], info["state"])
+                    and np.array_equal(expert_env.x_target, env.x_target)):
+                raise RuntimeError(f"the expert's env ({job['expert_env_kwargs']}) did not reset to the env's start "
+                                   "and target: its labels would be of another task")
+        previous, rows, rewards, done, paid = None, [], [], False, None
         while not done:
-            label, previous = expert_label(env, info["state"], env.k, env.x_target, previous, check=check,
-                                           paid=-rewards[-1] if rewards else None,
-                                           warm_max_iter=job.get("warm_max_iter"))
+            label, previous = expert_label(expert_env, info["state"], env.k, env.x_target, previous, check=check,
+                                           paid=paid, warm_max_iter=job.get("warm_max_iter"))
             use_expert = learner is None or rng.random() < job["beta"]
             if use_expert:
                 action = label.action
@@ -144,6 +153,8 @@ def labelled_episodes(job: dict) -> list[dict]:
             rows.append((obs, label, info["state"], env.k, env.x_target.copy(), action))
             obs, reward, terminated, truncated, info = env.step(action)
             rewards.append(reward)
+            # the stage cost of that step at the expert's weights (WarmCheck's `paid`; −reward when the same)
+            paid = -reward if expert_env is env else float(expert_env.task.stage_cost(action[:-1], action[-1]))
             done = terminated or truncated   # a learner step too: the next label starts from this plan, rolled
             # out closed loop from wherever the learner went (expert_label)
         low, high = env._low, env._high
@@ -189,7 +200,7 @@ def _run_jobs(jobs: list[dict], backend: str, workers: int) -> list[dict]:
 
 def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_noise: float = 0.0,
                    workers: int = 1, gain_weight: float = 0.0, fit_tube: float = 0.0,
-                   warm_max_iter: int | None = None) -> None:
+                   warm_max_iter: int | None = None, expert_weights: dict | None = None) -> None:
     """Raise ValueError naming the first bad DAgger setting (`dagger` and `bo-ddp train dagger` both check
     with it, the CLI before any work)."""
     if rounds < 0:
@@ -209,6 +220,14 @@ def check_settings(rounds: int, episodes_per_round: int, beta: float, rollout_no
     if warm_max_iter is not None and (isinstance(warm_max_iter, bool) or not isinstance(warm_max_iter, int)
                                       or warm_max_iter < 1):
         raise ValueError(f"warm_max_iter must be None or an integer >= 1, got {warm_max_iter!r}")
+    if expert_weights is not None:
+        if not isinstance(expert_weights, dict) or not expert_weights or set(expert_weights) - set(EXPERT_WEIGHTS):
+            raise ValueError(f"expert_weights must be None or a non-empty dict of {', '.join(EXPERT_WEIGHTS)}, "
+                             f"got {expert_weights!r}")
+        for k, v in expert_weights.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"expert_weights must be None or a non-empty dict of {', '.join(EXPERT_WEIGHTS)}, "
+                                 f"each a finite number >= 0, got {k}={v!r}")
 
 
 def tube_mask(expert_J: np.ndarray, rounds: np.ndarray, factor: float) -> np.ndarray:
@@ -237,7 +256,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
            epochs: int = 200, lr: float = 1e-3, algo: str = "ppo", workers: int = 1, backend: str = "local",
            eval_episodes: int = 20, net_arch: list | None = None, resume: bool = True,
            gain_weight: float = 0.0, rollout_noise: float = 0.0, fit_tube: float = 0.0,
-           check: WarmCheck | None = WarmCheck(), warm_max_iter: int | None = None) -> dict:
+           check: WarmCheck | None = WarmCheck(), warm_max_iter: int | None = None,
+           expert_weights: dict | None = None) -> dict:
     """Train a policy by DAgger with BO-DDP labels; returns the result dict also written to result.json.
 
     Round 0 clones `initial_episodes` (default episodes_per_round) expert episodes from random starts;
@@ -269,6 +289,15 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     warm_max_iter: the warm-started labels' iteration limit (expert_label; None: the cold solves' 1000),
     recorded in config.json when set.
 
+    expert_weights {w_e, w_t, w_f}: the labels are the planner's with these cost weights of eq. (9) in place
+    of the env's (the same plant, start, target, horizon and limits), while the learner is rolled out,
+    rewarded and evaluated with the env's own — a smoothed expert: at w_t/w_e = ∞ (w_e = 0) the planner's
+    controls are bang-bang, with switching times that move with the state, and a fifth of the car's labels
+    there stop unconverged at the iteration limit; a small w_e makes them continuous at a measured price
+    (the car at ∞: w_e = 0.01's plans from the paper's start and two random starts cost 0.14-0.26 % more
+    than the ∞ optimum when scored at ∞; w_e = 0.1's 7 %). The labels' expert_J are the expert's
+    costs-to-go. None: the env's own planner (recorded in config.json when set).
+
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
     continues after its last finished round, and ends with the result an uninterrupted run gives (the
@@ -281,7 +310,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     from planners.rl.setup import load_hyperparams
     from planners.rl.train import fit_policy
 
-    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube, warm_max_iter)
+    check_settings(rounds, episodes_per_round, beta, rollout_noise, workers, gain_weight, fit_tube, warm_max_iter,
+                   expert_weights)
     if check is not None and not isinstance(check, WarmCheck):
         raise ValueError(f"check must be a WarmCheck or None, got {check!r}")
     torch.manual_seed(seed)
@@ -306,6 +336,12 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         config["fit_tube"] = float(fit_tube)
     if warm_max_iter is not None:
         config["warm_max_iter"] = int(warm_max_iter)
+    expert_env_kwargs = None
+    if expert_weights is not None:   # the env's weights, those given replaced (w_t_over_w_e would conflict)
+        config["expert_weights"] = {k: float(v) for k, v in sorted(expert_weights.items())}
+        t = _make_env(env_id, label_env_kwargs).task
+        expert_env_kwargs = {k: v for k, v in label_env_kwargs.items() if k not in ("w_t_over_w_e", *EXPERT_WEIGHTS)}
+        expert_env_kwargs |= {"w_e": float(t.w_e), "w_t": float(t.w_t), "w_f": float(t.w_f)} | config["expert_weights"]
     state_jacobian = None
     if gain_weight:
         config["gain_weight"] = float(gain_weight)
@@ -344,7 +380,8 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         chunks = np.array_split(np.arange(n_episodes), max(1, min(workers, n_episodes)))
         jobs = [{"env_id": env_id, "env_kwargs": label_env_kwargs, "run_dir": str(out) if r > 0 else None,
                  "beta": beta ** r, "seed0": seed_base + 100 * r + int(c[0]), "episodes": len(c),
-                 "check": config["check"], "warm_max_iter": warm_max_iter} for c in chunks if len(c)]
+                 "check": config["check"], "warm_max_iter": warm_max_iter, "expert_env_kwargs": expert_env_kwargs}
+                for c in chunks if len(c)]
         t0 = time.perf_counter()
         episodes = _run_jobs(jobs, backend, workers)
         label_wall = time.perf_counter() - t0
