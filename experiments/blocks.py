@@ -537,6 +537,12 @@ QUAD0_RAISE = (("the sweep's run (16 rounds)", "compare/quadcopter/0/dagger/seed
                ("the same run raised to 24 rounds", "dagger_raised/quadcopter-0/seed_4"))
 
 
+CAR0_RAISE = tuple(row for seed in (3, 4) for row in (
+    (f"seed {seed}: the sweep's run (8 rounds)", f"compare/car/0/dagger/seed_{seed}"),
+    (f"seed {seed}: trained again, today's labels (8 rounds)", f"dagger_raised/car-0/retrained_seed_{seed}"),
+    (f"seed {seed}: that run raised to 12 rounds", f"dagger_raised/car-0/seed_{seed}")))
+
+
 SEED7_RUNS = (("the study's run (16 rounds)", "dagger/quadcopter-199/seed_7"),
               ("the same run raised to 24 rounds", "dagger_raised/quadcopter-199/seed_7"),
               ("trained again with fit_tube 2 (16 rounds)", "dagger/quadcopter-199-tube2/seed_7"))
@@ -745,6 +751,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-quad-seed7": dagger_seed_runs,
     "dagger-sweep-seeds": dagger_sweep_seeds,
     "dagger-quad0-raise": lambda r: dagger_seed_runs(r, QUAD0_RAISE),
+    "dagger-car0-raise": lambda r: dagger_seed_runs(r, CAR0_RAISE),
     "dagger-quad-tube2": lambda r: _md(r / "dagger" / "quadcopter-199-tube2" / "study.md"),
     "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
     "dagger-quad-same-start": dagger_same_start,
