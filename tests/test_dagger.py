@@ -778,3 +778,21 @@ def test_the_label_audit_finds_a_planted_trapped_label_in_a_runs_aggregate(run, 
     assert a["trapped_estimate"] == pytest.approx(1 / len(flags))
     row = f"| 0 | 90 | {before.sum() + 1} | 1 / {before.sum() + 1} | 0 / 4 | 1 of 1 | 10 | 10 |"
     assert row in (tmp_path / "out" / "audit_study.md").read_text()
+
+
+def test_the_tau_labels_experiment_scores_each_weighting_s_plan_at_inf(tmp_path):
+    """experiments/tau_labels.py: the minimum-time plan, replayed in the env at inf, costs what the planner
+    says (one model for both, to round-off), no other weighting's plan scores below it there, the smoothed
+    plan's own J adds its energy, and the minimum-time plan parks more steps at τ ≈ 0 than the w_t/w_e = 1 one."""
+    from experiments import tau_labels
+
+    rows = tau_labels.main(["--out", str(tmp_path), "--horizon", "40"])
+    inf, smooth, one = (rows[name] for name, _ in tau_labels.WEIGHTINGS)
+    assert inf["J_at_inf"] == pytest.approx(inf["J_plan"], rel=1e-9) and len(inf["tau"]) == 40
+    assert min(smooth["J_at_inf"], one["J_at_inf"]) >= inf["J_at_inf"] * (1 - 1e-6)
+    assert smooth["J_plan"] > smooth["J_at_inf"]
+    assert inf["short_steps"] > one["short_steps"] and inf["total_time"] == pytest.approx(sum(inf["tau"]))
+    assert (tmp_path / "tau_labels.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "tau_labels.md").read_text().count("\n| ") == 4   # heading and three weightings
+    with pytest.raises(SystemExit):
+        tau_labels.main(["--out", str(tmp_path), "--horizon", "1"])
