@@ -125,7 +125,7 @@ def labelled_episodes(job: dict) -> list[dict]:
     from planners.rl.evaluate import SB3Agent
 
     env = gym.make(job["env_id"], **job["env_kwargs"]).unwrapped
-    # the planner that labels: the env's own, or the same plant and task at another cost (expert_ratio)
+    # the planner that labels: the env's own, or the same plant and task at other cost weights (expert_weights)
     expert_env = gym.make(job["env_id"], **job["expert_env_kwargs"]).unwrapped if job.get("expert_env_kwargs") \
         else env
     learner = SB3Agent(job["run_dir"]) if job["run_dir"] else None
@@ -291,12 +291,13 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
 
     expert_weights {w_e, w_t, w_f}: the labels are the planner's with these cost weights of eq. (9) in place
     of the env's (the same plant, start, target, horizon and limits), while the learner is rolled out,
-    rewarded and evaluated with the env's own — a smoothed expert: at w_t/w_e = ∞ (w_e = 0) the planner's
-    controls are bang-bang, with switching times that move with the state, and a fifth of the car's labels
-    there stop unconverged at the iteration limit; a small w_e makes them continuous at a measured price
-    (the car at ∞: w_e = 0.01's plans from the paper's start and two random starts cost 0.14-0.26 % more
-    than the ∞ optimum when scored at ∞; w_e = 0.1's 7 %). The labels' expert_J are the expert's
-    costs-to-go. None: the env's own planner (recorded in config.json when set).
+    rewarded and evaluated with the env's own — a smoothed expert: at w_t/w_e = ∞ (w_e = 0) the controls
+    cost nothing, a plan leaves most of its steps at τ ≈ 0 with controls that act for no time (so its labels
+    there are arbitrary: experiments/tau_labels.py), and a fifth of the car's labels stop unconverged at the
+    iteration limit; a small w_e prices the controls on every step at a measured price (the car at ∞:
+    w_e = 0.01's plans from the paper's start and two random starts cost 0.14-0.26 % more than the ∞ optimum
+    when scored at ∞, w_e = 0.1's ~7 %), though its τ_k still jump from step to step. The labels' expert_J
+    are the expert's costs-to-go. None: the env's own planner (recorded in config.json when set).
 
     Resumable by round: after every round the aggregate, the policy's weights and the counters are saved in
     out/resume (git-ignored); with `resume` a run directory holding such a state for the same configuration
