@@ -543,6 +543,34 @@ CAR0_RAISE = tuple(row for seed in (3, 4) for row in (
     (f"seed {seed}: that run raised to 12 rounds", f"dagger_raised/car-0/seed_{seed}")))
 
 
+CAR_INF_SMOOTH = (("the sweep's seed 0 (the env's own expert, w_e = 0)", "compare/car/inf/dagger/seed_0"),
+                  ("seed 0 with the smoothed expert w_e = 0.01", "dagger/car-inf-expertwe0.01/seed_0"))
+
+
+def dagger_rounds_side_by_side(results: Path, runs=CAR_INF_SMOOTH, tol: float = 0.1) -> str:
+    """DAgger runs of one cell round by round (each run directory's rounds.json): J from the paper's start
+    (deterministic, so comparable between runs whatever their in-training evaluations), the share of the
+    round's new labels that converged and the fit's final error; then each finished run's success over the
+    50 random starts (_final_eval: a study's final_eval.json or the sweep's eval.json, the same starts)."""
+    import numpy as np
+
+    rounds = [_json(results / rel / "rounds.json") if (results / rel / "rounds.json").exists() else []
+              for _, rel in runs]
+    head = "| round | " + " | ".join(f"{name}: J, labels converged, fit MSE" for name, _ in runs) + " |"
+    lines = [head, "|---:|" + "---|" * len(runs)]
+    for r in range(max(len(x) for x in rounds)):
+        cells = [f"{_sig(x[r]['J_fixed'], 4)}, {100 * x[r]['labels_converged']:.0f} %, {x[r]['final_mse']:.2g}"
+                 if r < len(x) else "" for x in rounds]
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    finals = []
+    for _, rel in runs:
+        final = _final_eval(results / rel)
+        finals.append("not finished" if final is None else
+                      f"J {_sig(final[0], 4)}, success {100 * np.mean(np.asarray(final[1]) < tol):.0f} %")
+    lines.append("| final policy, paper's start and 50 random starts | " + " | ".join(finals) + " |")
+    return "\n".join(lines) + "\n"
+
+
 SEED7_RUNS = (("the study's run (16 rounds)", "dagger/quadcopter-199/seed_7"),
               ("the same run raised to 24 rounds", "dagger_raised/quadcopter-199/seed_7"),
               ("trained again with fit_tube 2 (16 rounds)", "dagger/quadcopter-199-tube2/seed_7"))
@@ -752,6 +780,9 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "dagger-sweep-seeds": dagger_sweep_seeds,
     "dagger-quad0-raise": lambda r: dagger_seed_runs(r, QUAD0_RAISE),
     "dagger-car0-raise": lambda r: dagger_seed_runs(r, CAR0_RAISE),
+    "dagger-car-inf-smooth": dagger_rounds_side_by_side,
+    "dagger-car-inf-smooth-study": lambda r: _md(r / "dagger" / "car-inf-expertwe0.01" / "study.md"),
+    "tau-labels": lambda r: _md(r / "dagger" / "tau_labels" / "tau_labels.md"),
     "dagger-quad-tube2": lambda r: _md(r / "dagger" / "quadcopter-199-tube2" / "study.md"),
     "dagger-quad-tube2-misses": lambda r: dagger_misses(r, cell="quadcopter-199-tube2"),
     "dagger-quad-same-start": dagger_same_start,

@@ -163,9 +163,9 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
     axes[2].legend(fontsize=8, loc="best")   # not a fixed corner: lower right is where a seed that never succeeds ends
     for ax in axes:
         ax.locator_params(axis="x", nbins=6)   # label counts of five digits would run together
-    extra = "".join(f", {k} {_variant_value(settings[k])}" for k in ("rounds", "fit_tube", "rollout_noise",
-                                                                      "gain_weight", "expert_weights")
+    extra = "".join(f", {k} {settings[k]:g}" for k in ("rounds", "fit_tube", "rollout_noise", "gain_weight")
                     if k in settings)   # what distinguishes a variant's figure from the cell's
+    extra += "".join(f", the expert's {k} = {v:g}" for k, v in sorted(settings.get("expert_weights", {}).items()))
     fig.suptitle(f"DAgger, {system}, w_t/w_e = {ratio:g}{extra}: each colour one training seed")
     save_figure(fig, out / "rounds.png")
 

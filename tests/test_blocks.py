@@ -335,6 +335,27 @@ def test_the_seed_runs_table_reads_each_run_and_marks_the_unfinished(tmp_path):
                     "| three | 4 | 102.3 | 67 % | 0.050 | yes |"]
 
 
+def test_the_side_by_side_rounds_table_aligns_rounds_and_reads_each_runs_final_evaluation(tmp_path):
+    import json
+
+    from experiments.blocks import dagger_rounds_side_by_side
+
+    def rounds(run, Js, converged):
+        run.mkdir(parents=True)
+        (run / "rounds.json").write_text(json.dumps([{"round": r, "J_fixed": j, "labels_converged": c,
+                                                      "final_mse": 0.01 * (r + 1)}
+                                                     for r, (j, c) in enumerate(zip(Js, converged))]))
+    rounds(tmp_path / "sweep" / "seed_0", [254.91, 514.2, 179.44], [0.97, 0.84, 0.71])
+    (tmp_path / "sweep" / "seed_0" / "eval.json").write_text(json.dumps(
+        {"fixed_start": {"return_mean": -179.44}, "random_start": {"terminal_errors": [0.05, 0.2, 0.3, 0.01]}}))
+    rounds(tmp_path / "study" / "seed_0", [25.95], [0.977])   # under way: no final evaluation yet
+    rows = dagger_rounds_side_by_side(tmp_path, (("a", "sweep/seed_0"), ("b", "study/seed_0"))).splitlines()
+    assert rows[0] == "| round | a: J, labels converged, fit MSE | b: J, labels converged, fit MSE |"
+    assert rows[2:] == ["| 0 | 254.9, 97 %, 0.01 | 25.95, 98 %, 0.01 |", "| 1 | 514.2, 84 %, 0.02 |  |",
+                        "| 2 | 179.4, 71 %, 0.03 |  |",
+                        "| final policy, paper's start and 50 random starts | J 179.4, success 50 % | not finished |"]
+
+
 def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_succeeds(tmp_path):
     import json
     import shutil
