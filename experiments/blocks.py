@@ -550,8 +550,8 @@ CAR_INF_SMOOTH = (("the sweep's seed 0 (the env's own expert, w_e = 0)", "compar
 def dagger_rounds_side_by_side(results: Path, runs=CAR_INF_SMOOTH, tol: float = 0.1) -> str:
     """DAgger runs of one cell round by round (each run directory's rounds.json): J from the paper's start
     (deterministic, so comparable between runs whatever their in-training evaluations), the share of the
-    round's new labels that converged and the fit's final error; then each finished run's success over the
-    50 random starts (_final_eval: a study's final_eval.json or the sweep's eval.json, the same starts)."""
+    round's new labels that converged and the fit's final error; then each finished run's success over its
+    random starts (_final_eval: a study's final_eval.json or the sweep's eval.json, the same 50 starts)."""
     import numpy as np
 
     rounds = [_json(results / rel / "rounds.json") if (results / rel / "rounds.json").exists() else []
@@ -566,8 +566,10 @@ def dagger_rounds_side_by_side(results: Path, runs=CAR_INF_SMOOTH, tol: float = 
     for _, rel in runs:
         final = _final_eval(results / rel)
         finals.append("not finished" if final is None else
-                      f"J {_sig(final[0], 4)}, success {100 * np.mean(np.asarray(final[1]) < tol):.0f} %")
-    lines.append("| final policy, paper's start and 50 random starts | " + " | ".join(finals) + " |")
+                      f"J {_sig(final[0], 4)}, success {100 * np.mean(np.asarray(final[1]) < tol):.0f} % "
+                      f"of {len(final[1])}")
+    lines.append("| final policy: J from the paper's start, success over the random starts | "
+                 + " | ".join(finals) + " |")
     return "\n".join(lines) + "\n"
 
 

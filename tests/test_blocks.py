@@ -353,7 +353,8 @@ def test_the_side_by_side_rounds_table_aligns_rounds_and_reads_each_runs_final_e
     assert rows[0] == "| round | a: J, labels converged, fit MSE | b: J, labels converged, fit MSE |"
     assert rows[2:] == ["| 0 | 254.9, 97 %, 0.01 | 25.95, 98 %, 0.01 |", "| 1 | 514.2, 84 %, 0.02 |  |",
                         "| 2 | 179.4, 71 %, 0.03 |  |",
-                        "| final policy, paper's start and 50 random starts | J 179.4, success 50 % | not finished |"]
+                        "| final policy: J from the paper's start, success over the random starts | J 179.4, "
+                        "success 50 % of 4 | not finished |"]
 
 
 def test_the_dagger_targets_line_checks_both_cells_and_names_a_seed_that_never_succeeds(tmp_path):
