@@ -337,10 +337,11 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
         config["fit_tube"] = float(fit_tube)
     if warm_max_iter is not None:
         config["warm_max_iter"] = int(warm_max_iter)
+    label_env = _make_env(env_id, label_env_kwargs)   # its box and reward signature go with the aggregate
     expert_env_kwargs = None
     if expert_weights is not None:   # the env's weights, those given replaced (w_t_over_w_e would conflict)
         config["expert_weights"] = {k: float(v) for k, v in sorted(expert_weights.items())}
-        t = _make_env(env_id, label_env_kwargs).task
+        t = label_env.task
         expert_env_kwargs = {k: v for k, v in label_env_kwargs.items() if k not in ("w_t_over_w_e", *EXPERT_WEIGHTS)}
         expert_env_kwargs |= {"w_e": float(t.w_e), "w_t": float(t.w_t), "w_f": float(t.w_f)} | config["expert_weights"]
     state_jacobian = None
@@ -350,7 +351,6 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     keys = ("observations", "actions", "actions_normalized", "expert_J", "states", "steps", "targets",
             "executed_actions", "executed_actions_normalized", "rewards", "terminals", "next_observations", "gains",
             "gains_normalized")
-    label_env = _make_env(env_id, label_env_kwargs)   # its box and reward signature go with the aggregate
     data: dict[str, list] = {k: [] for k in keys + ("episode", "round")}
     history, expert_s, episode_id, t_start, c_start = [], 0.0, 0, time.perf_counter(), time.process_time()
     first, earlier_s = 0, 0.0
