@@ -790,7 +790,7 @@ def test_the_tau_labels_experiment_scores_each_weighting_s_plan_at_inf(tmp_path)
     inf, smooth, one = (rows[name] for name, _ in tau_labels.WEIGHTINGS)
     assert inf["J_at_inf"] == pytest.approx(inf["J_plan"], rel=1e-9) and len(inf["tau"]) == 40
     assert min(smooth["J_at_inf"], one["J_at_inf"]) >= inf["J_at_inf"] * (1 - 1e-6)
-    assert smooth["J_plan"] > smooth["J_at_inf"]
+    assert smooth["J_plan"] > smooth["J_at_inf"] * (1 + 1e-3)   # its energy term, not round-off (~5 % at N = 40)
     assert inf["short_steps"] > one["short_steps"] and inf["total_time"] == pytest.approx(sum(inf["tau"]))
     assert (tmp_path / "tau_labels.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "tau_labels.md").read_text().count("\n| ") == 4   # heading and three weightings
