@@ -223,7 +223,8 @@ def raises(results: Path) -> str:
     """What the budget raises of the headline cells did (issue 18.3: a run not flat at the end of its budget
     is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
     raised, each one's J from the paper's start at the last evaluation of its budget (its curve,
-    evaluations.npz, at or before raise.from) and after the raise (eval.json), how many ended lower, and how
+    evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
+    replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
     many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end)."""
     from experiments.rl_vs_ddp import flat_at_end
 
@@ -242,8 +243,12 @@ def raises(results: Path) -> str:
                 record = _json(run / "eval.json")
                 if "from" not in record.get("raise", {}):
                     continue
-                before = [J for t, J in _curve(run).items() if t <= record["raise"]["from"]]
-                done.append((seed, before[-1], -record["fixed_start"]["return_mean"], record["raise"],
+                if record["raise"].get("retrained"):   # a new run from step 0 (--raise-retrain): the old one's J
+                    before = [record["raise"]["J_before"]]
+                else:
+                    before = [J for t, J in _curve(run).items() if t <= record["raise"]["from"]]
+                label = f"{seed} (trained again)" if record["raise"].get("retrained") else seed
+                done.append((label, before[-1], -record["fixed_start"]["return_mean"], record["raise"],
                              flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
             if not done:
                 continue

@@ -153,7 +153,8 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     target = pending_raise(job, done) if done is not None else None
     if target is None:
         return base
-    extra = (target - int(done["train"]["timesteps"])) / steps_per_s / 3600 + 0.02   # a pending raise
+    gone = not (Path(job["dir"]) / "resume" / "state.json").exists()   # with --raise-retrain: trained from step 0
+    extra = (target - (0 if gone else int(done["train"]["timesteps"]))) / steps_per_s / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
 
@@ -258,9 +259,14 @@ def raise_target(job: dict, done: dict) -> int | None:
 
 
 def pending_raise(job: dict, done: dict) -> int | None:
-    """raise_target, unless that raise was already found impossible (raise_blocked): a raise still to run."""
+    """raise_target, unless that raise was already found impossible (raise_blocked) and the sweep does not
+    train such runs again (--raise-retrain): a raise still to run."""
     target = raise_target(job, done)
-    return None if target is None or done.get("raise_blocked", {}).get("to") == target else target
+    blocked = done.get("raise_blocked", {}).get("to") == target and not job.get("raise_retrain")
+    return None if target is None or blocked else target
+
+
+RETRAIN_MARK = "retrain.json"   # in a raise's stage: the raise trains the run again from step 0 (its state was gone)
 
 
 def _raise(job: dict, done: dict, target: int) -> dict:
@@ -269,7 +275,13 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     cache is of the old weights, so it is rebuilt). The learning-rate schedule sees the longer run (SB3's
     progress runs over all `target` steps): a linear schedule that had decayed to 0 at B resumes at
     (1 − B/target) of its initial rate. Without the resume state (it is not in git) the run cannot be
-    continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it.
+    continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it,
+    unless the sweep runs with --raise-retrain (job["raise_retrain"]): then the run is trained again from step 0
+    to `target` with its seed (a new run at the raised budget, not a continuation: its curve is all new, its
+    learning-rate schedule runs over `target` from the start). Its raise record says so ("retrained") and
+    keeps what the replaced run was ("J_before", its J from the paper's start; "replaced_train_cpu_s", its
+    training CPU, which the sweep's CPU-hours still count); RETRAIN_MARK in the stage carries that across an
+    interruption, since the retrain's own checkpoints then make it look like a continuation.
 
     The continuation's records (its curve, config.json, result.json) are staged in out/resume/raise
     (RAISE_STAGE, out of git like the rest of the resume state) and moved over the finished run's only once
@@ -283,18 +295,26 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     from planners.rl.train import RESUME, train as train_rl
 
     out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
-    if not (out / "resume" / "state.json").exists():
-        done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
-        (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
-        return done
-    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
     stage = out / RESUME / RAISE_STAGE
+    mark = stage / RETRAIN_MARK
+    if not (out / RESUME / "state.json").exists():
+        if not job.get("raise_retrain"):
+            done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
+            (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
+            return done
+        stage.mkdir(parents=True, exist_ok=True)   # a new run from step 0: records what it replaces, first
+        mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
+                                    "replaced_train_cpu_s": float(done["train"].get(
+                                        "train_cpu_s", done["train"].get("train_wall_s", 0.0)))}))
+    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
     train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
                      env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage)
     train["raised_from"] = int(done["train"].get("timesteps", budget))
     n_eval = job["budgets"]["eval"]
     done.pop("raise_blocked", None)
-    record = {**done, "train": train, "raise": {"to": target, "from": train["raised_from"]},
+    retrain = json.loads(mark.read_text()) if mark.exists() else None
+    raise_record = {"to": target, "from": train["raised_from"], **({"retrained": True, **retrain} if retrain else {})}
+    record = {**done, "train": train, "raise": raise_record,
               "fixed_start": evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED),
               "random_start": evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)}
     (out / "off_nominal.json").unlink(missing_ok=True)   # the old weights' cache
@@ -302,7 +322,15 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     for f in ("evaluations.npz", "config.json", "result.json"):   # the continued run's records, then its eval.json
         os.replace(stage / f, out / f)
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
+    mark.unlink(missing_ok=True)   # a later raise of this run continues it
     return record
+
+
+def cpu_hours_spent(records: list[dict]) -> float:
+    """The training and planning CPU-hours of finished runs' eval.json records (single-thread runs; the wall
+    time where a run predates CPU accounting), the runs a --raise-retrain replaced included."""
+    return sum(r["train"].get("train_cpu_s", r["train"].get("train_wall_s", 0.0)) + r["train"].get("planning_s", 0.0)
+               + r.get("raise", {}).get("replaced_train_cpu_s", 0.0) for r in records) / 3600
 
 
 def _dagger_settings(job: dict) -> dict:
@@ -442,6 +470,7 @@ def jobs_for(args) -> list[dict]:
                                  "seed": seed, "dir": str(d), "budgets": b, "env_kwargs": env_kwargs,
                                  "quick": args.quick, "dagger_study": None if study is None else str(study),
                                  "raise_budget": getattr(args, "raise_budget", None),
+                                 "raise_retrain": getattr(args, "raise_retrain", False),
                                  "label_workers": getattr(args, "label_workers", 1), "deferred": deferred})
     return jobs
 
@@ -725,6 +754,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         row["env_steps_range"] = [min(steps), max(steps)]
         row["raised"] = sum("from" in x.get("raise", {}) for x in rs)          # budgets raised (raise_target)
         row["raise_blocked"] = sum("raise_blocked" in x for x in rs)            # to be raised, state gone
+        row["retrained"] = sum(bool(x.get("raise", {}).get("retrained")) for x in rs)   # raised by a new run
         errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
         successes, n = int(np.sum(errors < 0.1)), int(errors.size)
         row["success_random_wilson95"] = list(wilson_interval(successes, n))
@@ -751,6 +781,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         fl = r.get("flat_at_end")
         flat = f"{fl[0]} of {fl[1]}" if fl else "-"
         flat += f", {r['raised']} raised" if r.get("raised") else ""
+        flat += f" ({r['retrained']} trained again from step 0)" if r.get("retrained") else ""
         flat += f", {r['raise_blocked']} not raisable (state gone)" if r.get("raise_blocked") else ""
         lo_s, hi_s = r.get("env_steps_range", [r["env_steps"]] * 2)
         steps = f"{lo_s}" if lo_s == hi_s else f"{lo_s}-{hi_s}"
@@ -815,6 +846,11 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--raise-budget", type=float, default=None, metavar="F",
                         help="continue every finished PPO/SAC/TD3/BC-SAC run whose learning curve is not flat at "
                              "the end (issue 18.3's plateau criterion) to F times its budget, from its saved state")
+    parser.add_argument("--raise-retrain", action="store_true",
+                        help="with --raise-budget: a run to be raised whose saved state is gone (it is not in git) "
+                             "is trained again from step 0 to F times its budget with its seed, replacing the "
+                             "finished run (recorded as retrained; its CPU still counted), instead of being "
+                             "reported as not raisable")
     parser.add_argument("--plan-out", type=Path, default=None,
                         help="with --plan: also write DIR/plan.md and DIR/plan.json (the docs read them)")
     parser.add_argument("--plan", action="store_true", help="only print the runs and their estimated CPU-hours")
@@ -826,6 +862,8 @@ def main(argv=None) -> list[dict]:
                         help="experiments/dagger_study.py's directory: its finished seeds are the sweep's DAgger "
                              "runs of their cells (not trained again)")
     args = parser.parse_args(argv)
+    if args.raise_retrain and not args.raise_budget:
+        parser.error("--raise-retrain needs --raise-budget F (the budget the runs are trained again to)")
     if args.quick:
         args.seeds = 1
     jobs = jobs_for(args)
@@ -889,8 +927,7 @@ def main(argv=None) -> list[dict]:
     (args.out / "comparison.md").write_text(md)
     learning_curves(records, jobs, args.out)
     profiles(rows, records, args.out)
-    spent = sum(r["train"].get("train_cpu_s", r["train"].get("train_wall_s", 0.0)) + r["train"].get("planning_s", 0.0)
-                for r in records) / 3600
+    spent = cpu_hours_spent(records)
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
                                             "(single-thread runs; evaluation not counted).\n")
     print(md)

@@ -150,13 +150,14 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
     from experiments.blocks import raises
 
     cell = tmp_path / "compare" / "quadcopter" / "199" / "ppo"
-    rows = [{"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1.0, "2": 1.0, "10": 1.0}}]
+    rows = [{"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1.0, "2": 1.0, "6": 1.0, "10": 1.0}}]
     (tmp_path / "compare").mkdir()
     (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
     steps = [1_000_000, 5_000_000, 6_000_000, 6_500_000, 7_000_000, 7_500_000]
     for seed, J, after in ((0, [9e6, 4e6, 2.01e6, 2.0e6, 2.0e6, 2.0e6], 2.0e6),   # better, flat after
                            (2, [9e6, 8e6, 1e7, 7e6, 2e7, 1.2e7], 1.3e7),         # worse, not flat
                            (10, [9e6, 5e6], 5e6),                                 # not raised
+                           (6, [9e6, 3e6, 2e6, 2e6, 2e6, 2e6], 2e6),             # trained again (--raise-retrain)
                            (3, [9e6, 1e6, 1e6, 1e6, 1e6, 1e6], 1e6)):            # raised, not in the table
         run = cell / f"seed_{seed}"
         _curve(run, steps[:len(J)], J)
@@ -164,11 +165,13 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
         record = {"fixed_start": {"return_mean": -after}, "train": {"timesteps": 7_500_000 if raised else 5_000_000}}
         if raised:
             record["raise"] = {"from": 5_013_504, "to": 7_500_000}
+        if seed == 6:   # its curve is the new run's: at the old budget it is the replaced run's J that counts
+            record["raise"].update(retrained=True, J_before=5e6)
         (run / "eval.json").write_text(json.dumps(record))
     lines = raises(tmp_path).splitlines()
     assert len(lines) == 3
-    assert lines[2] == ("| quadcopter, w_t/w_e = 199 | ppo | 2 of 3 | 5M → 7.5M | 0: 4e+06 → 2e+06, 2: 8e+06 → 1.3e+07 "
-                        "| 1 | 1 |")
+    assert lines[2] == ("| quadcopter, w_t/w_e = 199 | ppo | 3 of 4 | 5M → 7.5M | 0: 4e+06 → 2e+06, 2: 8e+06 → 1.3e+07, "
+                        "6 (trained again): 5e+06 → 2e+06 | 2 | 2 |")
 
 
 def test_the_headline_table_writes_env_steps_shortly():

@@ -509,6 +509,75 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     assert rl_vs_ddp._done({**jobs[0], "raise_budget": 4.0})   # nothing left to run for it
 
 
+def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path):
+    """--raise-retrain: a run to be raised whose resume state is gone is trained again from step 0 to the raised
+    budget with its seed, recorded as such (the replaced run's J and CPU kept), also across an interruption."""
+    import shutil
+
+    from experiments import rl_vs_ddp
+    from planners.rl import train as train_module
+
+    args = ["--quick", "--systems", "car", "--contenders", "ppo", "--out", str(tmp_path), "--workers", "1"]
+    rl_vs_ddp.main(args)
+    run = tmp_path / "car" / "1" / "ppo" / "seed_0"
+    old = json.loads((run / "eval.json").read_text())
+    steps = old["train"]["timesteps"]
+    t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
+    np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None],
+             5, 1), ep_lengths=np.ones((6, 5)))   # not flat at the end
+    shutil.rmtree(run / "resume")
+    with pytest.raises(SystemExit):
+        rl_vs_ddp.main(args + ["--raise-retrain"])   # needs --raise-budget
+    rl_vs_ddp.main(args + ["--raise-budget", "2"])   # without --raise-retrain: not raisable
+    assert "raise_blocked" in json.loads((run / "eval.json").read_text())
+    job = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["ppo"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=None, raise_budget=2.0, raise_retrain=True))[0]
+    target = 2 * rl_vs_ddp.budgets(True)["ppo"]
+    assert not rl_vs_ddp._done(job) and rl_vs_ddp.cpu_hours(job, left=True) > target / rl_vs_ddp.rate(job) / 3600
+    real_train = train_module.train
+
+    class Killed(Exception):
+        pass
+
+    def killed_after_one_evaluation(*a, **kw):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Kill(BaseCallback):   # at the second evaluation: after the first checkpoint
+            calls = 0
+
+            def _on_step(self) -> bool:
+                Kill.calls += 1
+                if Kill.calls == 2:
+                    raise Killed
+                return True
+
+        return real_train(*a, **kw, after_eval=Kill())
+
+    train_module.train = killed_after_one_evaluation
+    try:
+        with pytest.raises(Killed):
+            rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
+    finally:
+        train_module.train = real_train
+    assert (run / "resume" / "state.json").exists()   # the retrain's own checkpoint: it now looks continuable
+    rows = rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])   # continued, still a retrain
+    record = json.loads((run / "eval.json").read_text())
+    assert "raise_blocked" not in record and record["train"]["timesteps"] >= target
+    assert record["raise"] == {"to": target, "from": steps, "retrained": True,
+                               "J_before": -old["fixed_start"]["return_mean"],
+                               "replaced_train_cpu_s": old["train"]["train_cpu_s"]}
+    assert not (run / "resume" / rl_vs_ddp.RAISE_STAGE / rl_vs_ddp.RETRAIN_MARK).exists()
+    assert 0 < json.loads((run / "result.json").read_text())["resumed_from"] < target   # continued the killed one
+    curve = np.load(run / "evaluations.npz")["timesteps"]
+    assert curve[0] < t[0] or curve.tolist()[:6] != t.tolist()   # a curve of its own, not the replaced one's
+    ppo = next(r for r in rows if r["contender"] == "ppo")
+    text = (tmp_path / "comparison.md").read_text()
+    assert ppo["retrained"] == 1 and "1 raised (1 trained again from step 0)" in text
+    new = record["train"]["train_cpu_s"] + record["train"].get("planning_s", 0.0)   # the replaced run counts too
+    assert rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx((new + old["train"]["train_cpu_s"]) / 3600)
+
+
 def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path, monkeypatch):
     import shutil
 
