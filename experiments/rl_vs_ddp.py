@@ -153,7 +153,7 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     target = pending_raise(job, done) if done is not None else None
     if target is None:
         return base
-    gone = not (Path(job["dir"]) / "resume" / "state.json").exists()   # with --raise-retrain: trained from step 0
+    gone = not (Path(job["dir"]) / RESUME_STATE).exists()   # with --raise-retrain: trained from step 0
     extra = (target - (0 if gone else int(done["train"]["timesteps"]))) / steps_per_s / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
@@ -239,6 +239,7 @@ def run_one(job: dict) -> dict:
 
 
 RAISE_STAGE = "raise"   # under a run's resume/: a budget raise's records until the continued run is evaluated
+RESUME_STATE = Path("resume") / "state.json"   # under a run's directory: what a raise continues from
 
 
 def raise_target(job: dict, done: dict) -> int | None:
@@ -297,7 +298,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
     stage = out / RESUME / RAISE_STAGE
     mark = stage / RETRAIN_MARK
-    if not (out / RESUME / "state.json").exists():
+    if not (out / RESUME_STATE).exists():
         if not job.get("raise_retrain"):
             done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
             (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
@@ -917,11 +918,18 @@ def main(argv=None) -> list[dict]:
                "directory aside to train it again): " + "; ".join(
                    f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']} ({why})" for j, why in stale)
                + ".\n")
+    def names(js: list[dict]) -> str:
+        return ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in js)
+
+    gone = [j for j in pending if not j.get("raise_retrain") and not (Path(j["dir"]) / RESUME_STATE).exists()]
+    pending = [j for j in pending if j not in gone]
     if pending:
         md += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
-               f"(--raise-budget; tabulated at their budget until then): "
-               + ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in pending)
-               + ".\n")
+               f"(--raise-budget; tabulated at their budget until then): {names(pending)}.\n")
+    if gone:   # never tried: a raise would find them not raisable (raise_blocked)
+        md += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be continued "
+               f"to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
+               f"{names(gone)}.\n")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)

@@ -528,6 +528,11 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
     shutil.rmtree(run / "resume")
     with pytest.raises(SystemExit):
         rl_vs_ddp.main(args + ["--raise-retrain"])   # needs --raise-budget
+    rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2"])   # not "still to be continued": it cannot be
+    text = (tmp_path / "comparison.md").read_text()
+    assert "still to be continued" not in text and "cannot be continued to 2× their budget" in text
+    rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2", "--raise-retrain"])   # it can be trained again
+    assert "still to be continued" in (tmp_path / "comparison.md").read_text()
     rl_vs_ddp.main(args + ["--raise-budget", "2"])   # without --raise-retrain: not raisable
     assert "raise_blocked" in json.loads((run / "eval.json").read_text())
     job = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
