@@ -151,9 +151,9 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     base = b[name] / steps_per_s / 3600 + 0.02
     done = _evaluated(job)
     target = pending_raise(job, done) if done is not None else None
-    if target is None:
-        return base
     gone = not (Path(job["dir"]) / RESUME_STATE).exists()   # with --raise-retrain: trained from step 0
+    if target is None or (gone and not job.get("raise_retrain")):   # the latter would only find itself blocked
+        return base
     extra = (target - (0 if gone else int(done["train"]["timesteps"]))) / steps_per_s / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
@@ -918,6 +918,7 @@ def main(argv=None) -> list[dict]:
                "directory aside to train it again): " + "; ".join(
                    f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']} ({why})" for j, why in stale)
                + ".\n")
+
     def names(js: list[dict]) -> str:
         return ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in js)
 

@@ -533,6 +533,10 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
     assert "still to be continued" not in text and "cannot be continued to 2× their budget" in text
     rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2", "--raise-retrain"])   # it can be trained again
     assert "still to be continued" in (tmp_path / "comparison.md").read_text()
+    never_tried = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
+        systems=["car"], contenders=["ppo"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
+        out=tmp_path, ratios=None, raise_budget=2.0, raise_retrain=False))[0]   # no state: it would be blocked
+    assert rl_vs_ddp.cpu_hours(never_tried) == rl_vs_ddp.cpu_hours({**never_tried, "raise_budget": None})
     rl_vs_ddp.main(args + ["--raise-budget", "2"])   # without --raise-retrain: not raisable
     assert "raise_blocked" in json.loads((run / "eval.json").read_text())
     job = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
