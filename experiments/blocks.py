@@ -220,8 +220,8 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
 
 
 def raises(results: Path) -> str:
-    """What the budget raises of the headline cells did (issue 18.3: a run not flat at the end of its budget
-    is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
+    """What the budget raises of the sweep did, cell by cell in the table's order (issue 18.3: a run not flat
+    at the end of its budget is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
     raised, each one's J from the paper's start at the last evaluation of its budget (its curve,
     evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
@@ -231,7 +231,7 @@ def raises(results: Path) -> str:
     rows = _json(results / "compare" / "comparison.json")
     lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
              "lower after | flat after |", "|---|---|---:|---|---|---:|---:|"]
-    for system, ratio in HEADLINE_CELLS:
+    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):   # every cell, once, in order
         cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
         for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
             row = _cell_row(rows, system, ratio, learner)
