@@ -178,6 +178,7 @@ def headline_rl(results: Path) -> str:
             sc, (lo, hi), fl = r["score_random"], r["success_random_wilson95"], r.get("flat_at_end")
             raised = r.get("raised", 0)   # runs continued past their budget because not flat (--raise-budget)
             blocked = r.get("raise_blocked", 0)   # runs that were to be raised but whose saved state is gone
+            again = r.get("retrained", 0)   # of the raised: trained again from step 0 (--raise-retrain)
             g = r["gap_to_bo_ddp"]
             gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
             training = (f"{_steps(r['env_steps'])} env steps" if r["env_steps"] else "BO-DDP labels" if name == "dagger"
@@ -186,6 +187,7 @@ def headline_rl(results: Path) -> str:
                          f"{sc['iqm']:.3f} [{sc['iqm_low']:.3f}, {sc['iqm_high']:.3f}] | {100 * r['success_random']:.0f} % "
                          f"[{100 * lo:.0f}, {100 * hi:.0f}] | {training} | "
                          f"{f'{fl[0]} of {fl[1]}' if fl else '-'}{f', {raised} raised' if raised else ''}"
+                         f"{f' ({again} trained again)' if again else ''}"
                          f"{f', {blocked} not raisable' if blocked else ''}{_never_move(r, null, name)} |")
             cell = ""
     lines += ["", _dagger_targets(rows, results)]

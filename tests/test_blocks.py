@@ -73,7 +73,8 @@ def test_the_tuning_table_names_searches_of_dashed_algorithms_and_unfinished_one
 
 
 def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):
-    """A cell whose runs were raised (--raise-budget) or could not be (state gone) says so in its flat column."""
+    """A cell whose runs were raised (--raise-budget; trained again with --raise-retrain) or could not be (state
+    gone) says so in its flat column."""
     import json
     import shutil
 
@@ -83,14 +84,14 @@ def test_the_rl_headline_counts_raised_and_unraisable_runs(tmp_path):
     shutil.copytree(ROOT / "results" / "compare", results / "compare", ignore=shutil.ignore_patterns("car", "quadcopter", "*.png"))
     rows = json.loads((results / "compare" / "comparison.json").read_text())
     ppo = next(r for r in rows if (r["system"], r["ratio"], r["contender"]) == ("car", 1.0, "ppo"))
-    ppo.update(flat_at_end=[2, 5], raised=1, raise_blocked=2)
+    ppo.update(flat_at_end=[2, 5], raised=2, retrained=1, raise_blocked=2)
     (results / "compare" / "comparison.json").write_text(json.dumps(rows))
     table = [x for x in headline_rl(results).splitlines() if x.startswith("| ")]
     quad = next(i for i, x in enumerate(table) if x.startswith("| quadcopter, w_t/w_e = 199 |"))
     assert table[1].startswith("| car, w_t/w_e = 1 |")   # each cell is named on its first row only
     assert all(x.startswith("|  |") for x in table[2:quad] + table[quad + 1:])
     line = next(x for x in table[1:quad] if x.split(" | ")[1] == "PPO")
-    assert line.endswith("| 2 of 5, 1 raised, 2 not raisable |")
+    assert line.endswith("| 2 of 5, 2 raised (1 trained again), 2 not raisable |")
 
 
 def test_the_stay_put_block_counts_the_seeds_at_the_cost_of_the_episode_that_never_moves(tmp_path):
