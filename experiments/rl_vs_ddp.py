@@ -151,10 +151,10 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     base = b[name] / steps_per_s / 3600 + 0.02
     done = _evaluated(job)
     target = pending_raise(job, done) if done is not None else None
-    gone = not (Path(job["dir"]) / RESUME_STATE).exists()   # with --raise-retrain: trained from step 0
-    if target is None or (gone and not job.get("raise_retrain")):   # the latter would only find itself blocked
+    if target is None or _raise_blocks(job):   # the latter would only find itself blocked
         return base
-    extra = (target - (0 if gone else int(done["train"]["timesteps"]))) / steps_per_s / 3600 + 0.02   # a pending raise
+    start = int(done["train"]["timesteps"]) if _continuable(job) else 0   # else --raise-retrain: from step 0
+    extra = (target - start) / steps_per_s / 3600 + 0.02   # a pending raise
     return extra if left else base + extra
 
 
@@ -239,7 +239,18 @@ def run_one(job: dict) -> dict:
 
 
 RAISE_STAGE = "raise"   # under a run's resume/: a budget raise's records until the continued run is evaluated
-RESUME_STATE = Path("resume") / "state.json"   # under a run's directory: what a raise continues from
+
+
+def _continuable(job: dict) -> bool:
+    """Whether the job's finished run still has the saved state a raise continues from (it is not in git)."""
+    from planners.rl.train import resume_state
+
+    return resume_state(job["dir"]).exists()
+
+
+def _raise_blocks(job: dict) -> bool:
+    """Whether a raise of the job's run would find itself blocked: no saved state, and no --raise-retrain."""
+    return not job.get("raise_retrain") and not _continuable(job)
 
 
 def raise_target(job: dict, done: dict) -> int | None:
@@ -298,7 +309,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
     stage = out / RESUME / RAISE_STAGE
     mark = stage / RETRAIN_MARK
-    if not (out / RESUME_STATE).exists():
+    if not _continuable(job):
         if not job.get("raise_retrain"):
             done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
             (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
@@ -922,7 +933,7 @@ def main(argv=None) -> list[dict]:
     def names(js: list[dict]) -> str:
         return ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in js)
 
-    gone = [j for j in pending if not j.get("raise_retrain") and not (Path(j["dir"]) / RESUME_STATE).exists()]
+    gone = [j for j in pending if _raise_blocks(j)]
     pending = [j for j in pending if j not in gone]
     if pending:
         md += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "

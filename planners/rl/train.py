@@ -105,6 +105,11 @@ def warm_up_critic(model, algo: str, steps: int, total: int) -> None:
 RESUME = "resume"   # the run directory's subfolder with the latest resumable state (model, statistics, buffer)
 
 
+def resume_state(out: str | Path) -> Path:
+    """The file whose presence makes run directory `out` resumable (out/resume/state.json, written last)."""
+    return Path(out) / RESUME / "state.json"
+
+
 def _resume_callback(out: Path, venv, freq: int, wall=None, cpu=None):
     """An SB3 callback that saves everything a run needs to continue (model.zip with its optimizer,
     vecnormalize.pkl, the replay buffer of SAC/TD3, state.json with the step count, `wall()` and `cpu()`, the
@@ -199,7 +204,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         transition_actions(Path(demos), demo_data)
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward_shaping", "randomize_start")}
     eval_env = make_vec_env(env_id, eval_kwargs, 1, seed + 10_000, training=False, normalize=normalize)
-    state_file = out / RESUME / "state.json"
+    state_file = resume_state(out)
     resumed_from, wall_before, cpu_before = 0, 0.0, 0.0   # the earlier segments' seconds (None: unknown)
     if resume and state_file.exists():
         state = json.loads(state_file.read_text())
