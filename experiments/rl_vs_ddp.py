@@ -933,15 +933,18 @@ def main(argv=None) -> list[dict]:
     def names(js: list[dict]) -> str:
         return ", ".join(f"{j['system']} {_ratio_name(j['ratio'])} {j['contender']} seed {j['seed']}" for j in js)
 
+    # what this invocation's --raise-budget leaves to run: printed, not written into comparison.md, which
+    # is of the whole sweep whatever the invocation (a --summarize without --raise-budget would drop it)
     gone = [j for j in pending if _raise_blocks(j)]
     pending = [j for j in pending if j not in gone]
+    to_raise = ""
     if pending:
-        md += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
-               f"(--raise-budget; tabulated at their budget until then): {names(pending)}.\n")
+        to_raise += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
+                     f"(--raise-budget; tabulated at their budget until then): {names(pending)}.\n")
     if gone:   # never tried: a raise would find them not raisable (raise_blocked)
-        md += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be continued "
-               f"to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
-               f"{names(gone)}.\n")
+        to_raise += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be "
+                     f"continued to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
+                     f"{names(gone)}.\n")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
     (args.out / "comparison.md").write_text(md)
@@ -950,7 +953,7 @@ def main(argv=None) -> list[dict]:
     spent = cpu_hours_spent(records)
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
                                             "(single-thread runs; evaluation not counted).\n")
-    print(md)
+    print(md + to_raise)
     print(f"sweep took {time.perf_counter() - t0:.0f} s; the runs' training time {spent:.2f} CPU-hours")
     return rows
 

@@ -411,7 +411,7 @@ def test_a_run_trained_with_other_settings_than_the_yaml_is_neither_counted_nor_
     assert rl_vs_ddp.stale_settings(job) == "algo 'sac' (now 'ppo')"
 
 
-def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
+def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path, capsys):
     from experiments import rl_vs_ddp
 
     args = ["--quick", "--systems", "car", "--contenders", "ppo", "--out", str(tmp_path), "--workers", "1"]
@@ -438,9 +438,13 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     assert not rl_vs_ddp._done(jobs[0])
     plant([30, 12, 11, 10.9, 10.5, 10.0])
     assert not rl_vs_ddp._done(jobs[0]) and "still to run" in rl_vs_ddp.plan(jobs)
+    rl_vs_ddp.main(args + ["--summarize"])
+    summarized = (tmp_path / "comparison.md").read_text()
+    capsys.readouterr()
     partial = rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2"])   # tabulated at its budget until then
     assert [r["env_steps"] for r in partial if r["contender"] == "ppo"] == [steps]
-    assert "still to be continued to 2× their budget" in (tmp_path / "comparison.md").read_text()
+    assert "still to be continued to 2× their budget" in capsys.readouterr().out   # said, and not in the tables,
+    assert (tmp_path / "comparison.md").read_text() == summarized   # which are the sweep's whatever the flags
     stale = json.loads((run / "off_nominal.json").read_text())   # the old weights' cache must not survive
     for v in stale.values():
         v["return_mean"] = 123.0
@@ -509,7 +513,7 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path):
     assert rl_vs_ddp._done({**jobs[0], "raise_budget": 4.0})   # nothing left to run for it
 
 
-def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path):
+def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path, capsys):
     """--raise-retrain: a run to be raised whose resume state is gone is trained again from step 0 to the raised
     budget with its seed, recorded as such (the replaced run's J and CPU kept), also across an interruption."""
     import shutil
@@ -528,11 +532,12 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
     shutil.rmtree(run / "resume")
     with pytest.raises(SystemExit):
         rl_vs_ddp.main(args + ["--raise-retrain"])   # needs --raise-budget
+    capsys.readouterr()
     rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2"])   # not "still to be continued": it cannot be
-    text = (tmp_path / "comparison.md").read_text()
+    text = capsys.readouterr().out
     assert "still to be continued" not in text and "cannot be continued to 2× their budget" in text
     rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2", "--raise-retrain"])   # it can be trained again
-    assert "still to be continued" in (tmp_path / "comparison.md").read_text()
+    assert "still to be continued" in capsys.readouterr().out
     never_tried = rl_vs_ddp.jobs_for(rl_vs_ddp.argparse.Namespace(
         systems=["car"], contenders=["ppo"], seeds=1, quick=True, ppo_steps=None, off_policy_steps=None,
         out=tmp_path, ratios=None, raise_budget=2.0, raise_retrain=False))[0]   # no state: it would be blocked
