@@ -65,7 +65,7 @@ def write(rows: list[dict], root: Path) -> None:
                      f"{r['best_J']:.4g} | {flat} | {'yes' if r['finished'] else 'no'} |")
     (root / "long_runs.md").write_text("\n".join(lines) + "\n")
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
     for r in rows:
         ax.plot(r["steps"], r["J"], "o-", ms=3, label=f"{r['cell']} {r['variant']} {r['seed']}")
     # BO-DDP's J from the same start: one reference line per cell, told apart by its dash pattern
@@ -74,10 +74,12 @@ def write(rows: list[dict], root: Path) -> None:
         if J_star is not None:
             ax.axhline(J_star, color="k", ls=ls, lw=1, label=f"BO-DDP, {cell}: J = {J_star:.4g}")
     ax.set_yscale("log")
+    ax.set_xscale("symlog", linthresh=2e4)   # the off-policy runs' 200k steps beside PPO's 5M (and step 0)
+    ax.set_xlim(left=0)
     ax.set_xlabel("env steps")
     ax.set_ylabel("J = −return, paper's start")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))   # outside: the curves fill the axes
     ax.set_title("runs beside the sweep (results/rl_long)", fontsize=10)
     save_figure(fig, root / "long_runs.png")
 
