@@ -603,6 +603,7 @@ def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
     seed that was not flat and the same run continued for more rounds (issue 18.3's raise)."""
     import numpy as np
 
+    from planners.rl.dagger import rounds_curve
     from planners.rl.stats import plateau
 
     lines = ["| run | rounds | J from the paper's start | success over the 50 random starts | terminal error, median "
@@ -615,7 +616,7 @@ def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
             continue
         J_fixed, err = final[0], np.asarray(final[1])
         rounds = _json(d / "rounds.json")
-        flat = plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"]
+        flat = plateau(*rounds_curve(rounds))["flat"]
         lines.append(f"| {name} | {rounds[-1]['round']} | {J_fixed:.6g} | {100 * np.mean(err < tol):.0f} % | "
                      f"{np.median(err):.3f} | {'yes' if flat else 'no'} |")
     return "\n".join(lines) + "\n"

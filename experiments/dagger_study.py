@@ -87,6 +87,7 @@ def evaluate_seed(run_dir: Path) -> dict:
 
 
 def summarize(runs: dict, ref: dict, tol: float = 0.1, runs_dir: Path | None = None) -> dict:
+    from planners.rl.dagger import rounds_curve
     from planners.rl.stats import interval_estimates, iqm, normalized_score, plateau, wilson_interval
 
     seeds = sorted(runs)
@@ -100,7 +101,7 @@ def summarize(runs: dict, ref: dict, tol: float = 0.1, runs_dir: Path | None = N
     flat = []
     for s in seeds if runs_dir is not None else []:
         rounds = json.loads((runs_dir / f"seed_{s}" / "rounds.json").read_text())
-        flat.append(plateau([r["labels"] for r in rounds], [r["J_fixed"] for r in rounds])["flat"])
+        flat.append(plateau(*rounds_curve(rounds))["flat"])
     per_seed = [float(np.mean(np.array(runs[s]["terminal_error_random"]) < tol)) for s in seeds]
     return {"seeds": seeds, "flat_seeds": flat, "success_per_seed": per_seed,
             "J_star_fixed": ref["J_fixed"], "J_fixed": J_fixed.tolist(), "J_fixed_iqm": iqm(J_fixed),

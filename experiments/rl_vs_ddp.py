@@ -647,8 +647,9 @@ def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     f = run_source(run_dir) / "rounds.json"
     if not f.exists():
         return None
-    rounds = json.loads(f.read_text())
-    return np.array([r["labels"] for r in rounds], dtype=float), np.array([r["J_fixed"] for r in rounds])
+    from planners.rl.dagger import rounds_curve
+
+    return rounds_curve(json.loads(f.read_text()))
 
 
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:

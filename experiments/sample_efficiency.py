@@ -31,9 +31,10 @@ def read_run(run: Path) -> dict:
     """{steps, J, cpu_s, algo, seed, cpu_total_s} of one run directory (SB3 or DAgger)."""
     result = json.loads((run / "result.json").read_text()) if (run / "result.json").exists() else {}
     if (run / "rounds.json").exists():
+        from planners.rl.dagger import rounds_curve
+
         rounds = json.loads((run / "rounds.json").read_text())
-        steps = np.array([r["labels"] for r in rounds], dtype=np.float64)
-        J = np.array([r["J_fixed"] for r in rounds], dtype=np.float64)
+        steps, J = rounds_curve(rounds)
         process = all("expert_process_cpu_s" in r and "fit_cpu_s" in r for r in rounds)
         if process:   # the labels' and fits' process CPU time (runs started since 2026-12-22)
             cpu = np.array([r["expert_process_cpu_s"] for r in rounds]) + np.cumsum([r["fit_cpu_s"] for r in rounds])

@@ -445,6 +445,13 @@ def dagger(env_id: str, out: str | Path, rounds: int = 8, episodes_per_round: in
     return result
 
 
+def rounds_curve(rounds: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """A DAgger run's learning curve from its rounds.json records (`dagger` writes them): the aggregated
+    labels after each round (its x axis, as env steps are a learner's) and J from the paper's start then,
+    each (rounds + 1,). What its plateau criterion (planners.rl.stats.plateau) is read on."""
+    return np.array([r["labels"] for r in rounds], dtype=float), np.array([r["J_fixed"] for r in rounds], dtype=float)
+
+
 def _make_env(env_id: str, env_kwargs: dict):
     """The unwrapped env (its action box, reward signature, observation layout)."""
     import gymnasium as gym
