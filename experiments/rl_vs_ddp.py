@@ -123,7 +123,7 @@ def measured_dagger_cpu_h(out: Path, system: str, ratio: float) -> float | None:
     hours = []
     for f in Path(out).glob(f"{system}/{_ratio_name(ratio)}/dagger/seed_*/eval.json"):
         train = json.loads(f.read_text())["train"]
-        s = train.get("train_cpu_s", train.get("train_wall_s"))
+        s = _train_seconds(train)
         if s:
             hours.append(s / 3600)
     return float(np.median(hours)) if hours else None
@@ -309,15 +309,14 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     out, name, budget = Path(job["dir"]), job["contender"], job["budgets"][job["contender"]]
     stage = out / RESUME / RAISE_STAGE
     mark = stage / RETRAIN_MARK
-    if not _continuable(job):
-        if not job.get("raise_retrain"):
-            done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
-            (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
-            return done
-        stage.mkdir(parents=True, exist_ok=True)   # a new run from step 0: records what it replaces, first
+    if _raise_blocks(job):
+        done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
+        (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
+        return done
+    if not _continuable(job):   # --raise-retrain: a new run from step 0; records what it replaces, first
+        stage.mkdir(parents=True, exist_ok=True)
         mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
-                                    "replaced_train_cpu_s": float(done["train"].get(
-                                        "train_cpu_s", done["train"].get("train_wall_s", 0.0)))}))
+                                    "replaced_train_cpu_s": _train_seconds(done["train"])}))
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
     train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
                      env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage)
@@ -338,10 +337,16 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     return record
 
 
+def _train_seconds(train: dict) -> float:
+    """A run's training CPU-seconds from its eval.json "train" record (single-thread runs; the wall time
+    where a run predates CPU accounting)."""
+    return float(train.get("train_cpu_s", train.get("train_wall_s", 0.0)))
+
+
 def cpu_hours_spent(records: list[dict]) -> float:
-    """The training and planning CPU-hours of finished runs' eval.json records (single-thread runs; the wall
-    time where a run predates CPU accounting), the runs a --raise-retrain replaced included."""
-    return sum(r["train"].get("train_cpu_s", r["train"].get("train_wall_s", 0.0)) + r["train"].get("planning_s", 0.0)
+    """The training and planning CPU-hours of finished runs' eval.json records (_train_seconds), the runs a
+    --raise-retrain replaced included."""
+    return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0)
                + r.get("raise", {}).get("replaced_train_cpu_s", 0.0) for r in records) / 3600
 
 
@@ -946,14 +951,13 @@ def main(argv=None) -> list[dict]:
         to_raise += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be "
                      f"continued to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
                      f"{names(gone)}.\n")
+    spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
-    (args.out / "comparison.md").write_text(md)
-    learning_curves(records, jobs, args.out)
-    profiles(rows, records, args.out)
-    spent = cpu_hours_spent(records)
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
                                             "(single-thread runs; evaluation not counted).\n")
+    learning_curves(records, jobs, args.out)
+    profiles(rows, records, args.out)
     print(md + to_raise)
     print(f"sweep took {time.perf_counter() - t0:.0f} s; the runs' training time {spent:.2f} CPU-hours")
     return rows
