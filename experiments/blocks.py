@@ -227,7 +227,8 @@ def raises(results: Path) -> str:
     raised, each one's J from the paper's start at the last evaluation of its budget (its curve,
     evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
-    many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end)."""
+    many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end). A run raised a second time
+    shows its latest raise (from the earlier one's end), marked so."""
     from experiments.rl_vs_ddp import flat_at_end
 
     rows = _json(results / "compare" / "comparison.json")
@@ -249,7 +250,8 @@ def raises(results: Path) -> str:
                     before = [record["raise"]["J_before"]]
                 else:
                     before = [J for t, J in _curve(run).items() if t <= record["raise"]["from"]]
-                label = f"{seed} (trained again)" if record["raise"].get("retrained") else seed
+                label = seed + (" (trained again)" if record["raise"].get("retrained") else "") \
+                    + (" (raised again)" if "earlier" in record["raise"] else "")
                 done.append((label, before[-1], -record["fixed_start"]["return_mean"], record["raise"],
                              flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
             if not done:

@@ -293,7 +293,9 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     learning-rate schedule runs over `target` from the start). Its raise record says so ("retrained") and
     keeps what the replaced run was ("J_before", its J from the paper's start; "replaced_train_cpu_s", its
     training CPU, which the sweep's CPU-hours still count); RETRAIN_MARK in the stage carries that across an
-    interruption, since the retrain's own checkpoints then make it look like a continuation.
+    interruption, since the retrain's own checkpoints then make it look like a continuation. A run raised again
+    (a larger F) keeps its earlier raise record under "earlier" (raises() reads the chain), so the CPU of a run
+    an earlier retrain replaced is still counted and the run still counts as trained again.
 
     The continuation's records (its curve, config.json, result.json) are staged in out/resume/raise
     (RAISE_STAGE, out of git like the rest of the resume state) and moved over the finished run's only once
@@ -324,7 +326,8 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     n_eval = job["budgets"]["eval"]
     done.pop("raise_blocked", None)
     retrain = json.loads(mark.read_text()) if mark.exists() else None
-    raise_record = {"to": target, "from": train["raised_from"], **({"retrained": True, **retrain} if retrain else {})}
+    raise_record = {"to": target, "from": train["raised_from"], **({"retrained": True, **retrain} if retrain else {}),
+                    **({"earlier": done["raise"]} if "from" in done.get("raise", {}) else {})}   # a second raise
     record = {**done, "train": train, "raise": raise_record,
               "fixed_start": evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED),
               "random_start": evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)}
@@ -343,11 +346,21 @@ def _train_seconds(train: dict) -> float:
     return float(train.get("train_cpu_s", train.get("train_wall_s", 0.0)))
 
 
+def raises(record: dict) -> list[dict]:
+    """A finished run's budget raises from its eval.json record, the latest first: its "raise" record and the
+    ones before it (a run raised again keeps the earlier raise under "earlier"); empty when never raised."""
+    chain, r = [], record.get("raise", {})
+    while "from" in r:
+        chain.append(r)
+        r = r.get("earlier", {})
+    return chain
+
+
 def cpu_hours_spent(records: list[dict]) -> float:
     """The training and planning CPU-hours of finished runs' eval.json records (_train_seconds), the runs a
-    --raise-retrain replaced included."""
+    --raise-retrain replaced included, at any of a run's raises."""
     return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0)
-               + r.get("raise", {}).get("replaced_train_cpu_s", 0.0) for r in records) / 3600
+               + sum(x.get("replaced_train_cpu_s", 0.0) for x in raises(r)) for r in records) / 3600
 
 
 def _dagger_settings(job: dict) -> dict:
@@ -772,7 +785,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         row["env_steps_range"] = [min(steps), max(steps)]
         row["raised"] = sum("from" in x.get("raise", {}) for x in rs)          # budgets raised (raise_target)
         row["raise_blocked"] = sum("raise_blocked" in x for x in rs)            # to be raised, state gone
-        row["retrained"] = sum(bool(x.get("raise", {}).get("retrained")) for x in rs)   # raised by a new run
+        row["retrained"] = sum(any(r.get("retrained") for r in raises(x)) for x in rs)   # raised by a new run
         errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
         successes, n = int(np.sum(errors < 0.1)), int(errors.size)
         row["success_random_wilson95"] = list(wilson_interval(successes, n))

@@ -156,7 +156,8 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
     other = tmp_path / "compare" / "car" / "0" / "ppo" / "seed_1"
     _curve(other, [500_000, 1_000_000, 1_500_000], [9.0, 7.0, 6.0])
     (other / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -6.0}, "train": {"timesteps": 1_500_000},
-                                                 "raise": {"from": 1_000_000, "to": 1_500_000}}))
+                                                 "raise": {"from": 1_000_000, "to": 1_500_000,   # raised twice
+                                                           "earlier": {"from": 500_000, "to": 1_000_000}}}))
     (tmp_path / "compare").mkdir(exist_ok=True)
     (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
     steps = [1_000_000, 5_000_000, 6_000_000, 6_500_000, 7_000_000, 7_500_000]
@@ -175,7 +176,7 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
             record["raise"].update(retrained=True, J_before=5e6)
         (run / "eval.json").write_text(json.dumps(record))
     lines = raises(tmp_path).splitlines()
-    assert len(lines) == 4 and lines[2] == "| car, w_t/w_e = 0 | ppo | 1 of 1 | 1M → 1.5M | 1: 7 → 6 | 1 | 0 |"
+    assert len(lines) == 4 and lines[2] == "| car, w_t/w_e = 0 | ppo | 1 of 1 | 1M → 1.5M | 1 (raised again): 7 → 6 | 1 | 0 |"
     assert lines[3] == ("| quadcopter, w_t/w_e = 199 | ppo | 3 of 4 | 5M → 7.5M | 0: 4e+06 → 2e+06, 2: 8e+06 → 1.3e+07, "
                         "6 (trained again): 5e+06 → 2e+06 | 2 | 2 |")
 

@@ -590,6 +590,18 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
     assert ppo["retrained"] == 1 and "1 raised (1 trained again from step 0)" in text
     new = record["train"]["train_cpu_s"] + record["train"].get("planning_s", 0.0)   # the replaced run counts too
     assert rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx((new + old["train"]["train_cpu_s"]) / 3600)
+    # raised a second time (still not flat; its state is there now): a continuation that keeps the first raise,
+    # so the run the retrain replaced is still counted, and the run still counts as trained again
+    first, steps = record["raise"], record["train"]["timesteps"]
+    np.savez(run / "evaluations.npz", timesteps=(t * steps / t[-1]).astype(int), results=-np.repeat(
+        np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None], 5, 1), ep_lengths=np.ones((6, 5)))
+    rows = rl_vs_ddp.main(args + ["--raise-budget", "3"])
+    again = json.loads((run / "eval.json").read_text())
+    assert again["raise"] == {"to": 3 * rl_vs_ddp.budgets(True)["ppo"], "from": steps, "earlier": first}
+    assert rl_vs_ddp.raises(again) == [again["raise"], first]
+    assert rl_vs_ddp.cpu_hours_spent([again]) == pytest.approx(
+        (again["train"]["train_cpu_s"] + again["train"].get("planning_s", 0.0) + old["train"]["train_cpu_s"]) / 3600)
+    assert next(r for r in rows if r["contender"] == "ppo")["retrained"] == 1
 
 
 def test_the_sweep_takes_a_finished_dagger_study_seed_instead_of_training_it_again(tmp_path, monkeypatch):
