@@ -706,6 +706,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
                 label = "BO-DDP J" if name.startswith("bo") else f"BC J (IQM of {len(hit)} seeds)"
                 ax.axhline(J, color=style[0], ls=style[1:], label=f"{label} = {J:.4g}")
         ax.set_yscale("log")
+        ax.set_xscale("log")   # the off-policy learners' 200k-450k steps beside PPO's 5M+ (every curve starts at B/10)
         ax.set_xlabel("environment steps")
         ax.set_ylabel("cost J = −return, fixed start")
         ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}", fontsize=10)
