@@ -256,7 +256,8 @@ def raises(results: Path) -> str:
                              flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
             if not done:
                 continue
-            spans = sorted({f"{_steps(round(r['from'], -5))} → {_steps(r['to'])}" for *_, r, _ in done})   # the budget
+            spans = [f"{_steps(a)} → {_steps(b)}"   # the budgets, in step order (a run raised twice: its latest)
+                     for a, b in sorted({(round(r['from'], -5), r['to']) for *_, r, _ in done})]
             lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
                          + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
                          + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")

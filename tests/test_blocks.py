@@ -152,7 +152,7 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
 
     cell = tmp_path / "compare" / "quadcopter" / "199" / "ppo"
     rows = [{"system": "car", "ratio": 0.0, "contender": "ppo", "J_fixed_by_seed": {"1": 1.0}},   # not a headline cell
-            {"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1.0, "2": 1.0, "6": 1.0, "10": 1.0}}]
+            {"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1.0, "2": 1.0, "6": 1.0, "10": 1.0, "11": 1.0, "12": 1.0}}]
     other = tmp_path / "compare" / "car" / "0" / "ppo" / "seed_1"
     _curve(other, [500_000, 1_000_000, 1_500_000], [9.0, 7.0, 6.0])
     (other / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -6.0}, "train": {"timesteps": 1_500_000},
@@ -165,20 +165,24 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
                            (2, [9e6, 8e6, 1e7, 7e6, 2e7, 1.2e7], 1.3e7),         # worse, not flat
                            (10, [9e6, 5e6], 5e6),                                 # not raised
                            (6, [9e6, 3e6, 2e6, 2e6, 2e6, 2e6], 2e6),             # trained again (--raise-retrain)
-                           (3, [9e6, 1e6, 1e6, 1e6, 1e6, 1e6], 1e6)):            # raised, not in the table
+                           (3, [9e6, 1e6, 1e6, 1e6, 1e6, 1e6], 1e6),             # raised, not in the table
+                           (11, [9e6, 5e6, 4e6, 4e6, 4e6, 4e6], 4e6),            # raised from 1M and from 1.5M:
+                           (12, [8e6, 5e6, 4e6, 4e6, 4e6, 4e6], 4e6)):           # the spans in step order
         run = cell / f"seed_{seed}"
         _curve(run, steps[:len(J)], J)
         raised = len(J) > 2
         record = {"fixed_start": {"return_mean": -after}, "train": {"timesteps": 7_500_000 if raised else 5_000_000}}
         if raised:
             record["raise"] = {"from": 5_013_504, "to": 7_500_000}
+        if seed in (11, 12):
+            record["raise"]["from"] = {11: 1_000_000, 12: 1_500_000}[seed]
         if seed == 6:   # its curve is the new run's: at the old budget it is the replaced run's J that counts
             record["raise"].update(retrained=True, J_before=5e6)
         (run / "eval.json").write_text(json.dumps(record))
     lines = raises(tmp_path).splitlines()
     assert len(lines) == 4 and lines[2] == "| car, w_t/w_e = 0 | ppo | 1 of 1 | 1M → 1.5M | 1 (raised again): 7 → 6 | 1 | 0 |"
-    assert lines[3] == ("| quadcopter, w_t/w_e = 199 | ppo | 3 of 4 | 5M → 7.5M | 0: 4e+06 → 2e+06, 2: 8e+06 → 1.3e+07, "
-                        "6 (trained again): 5e+06 → 2e+06 | 2 | 2 |")
+    assert lines[3] == ("| quadcopter, w_t/w_e = 199 | ppo | 5 of 6 | 1M → 7.5M, 1.5M → 7.5M, 5M → 7.5M | 0: 4e+06 → 2e+06, "
+                        "2: 8e+06 → 1.3e+07, 6 (trained again): 5e+06 → 2e+06, 11: 9e+06 → 4e+06, 12: 8e+06 → 4e+06 | 4 | 4 |")
 
 
 def test_the_headline_table_writes_env_steps_shortly():
