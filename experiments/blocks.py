@@ -229,7 +229,7 @@ def raises(results: Path) -> str:
     replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
     many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end). A run raised a second time
     shows its latest raise (from the earlier one's end), marked so."""
-    from experiments.rl_vs_ddp import flat_at_end
+    from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
     rows = _json(results / "compare" / "comparison.json")
     lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
@@ -244,15 +244,17 @@ def raises(results: Path) -> str:
             for seed in sorted(row["J_fixed_by_seed"], key=int):
                 run = results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}"
                 record = _json(run / "eval.json")
-                if "from" not in record.get("raise", {}):
+                chain = raise_chain(record)   # its raises, the latest first
+                if not chain:
                     continue
-                if record["raise"].get("retrained"):   # a new run from step 0 (--raise-retrain): the old one's J
-                    before = [record["raise"]["J_before"]]
+                latest = chain[0]
+                if latest.get("retrained"):   # a new run from step 0 (--raise-retrain): the old one's J
+                    before = [latest["J_before"]]
                 else:
-                    before = [J for t, J in _curve(run).items() if t <= record["raise"]["from"]]
-                label = seed + (" (trained again)" if record["raise"].get("retrained") else "") \
-                    + (" (raised again)" if "earlier" in record["raise"] else "")
-                done.append((label, before[-1], -record["fixed_start"]["return_mean"], record["raise"],
+                    before = [J for t, J in _curve(run).items() if t <= latest["from"]]
+                label = seed + (" (trained again)" if latest.get("retrained") else "") \
+                    + (" (raised again)" if len(chain) > 1 else "")
+                done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
                              flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
             if not done:
                 continue

@@ -327,7 +327,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     done.pop("raise_blocked", None)
     retrain = json.loads(mark.read_text()) if mark.exists() else None
     raise_record = {"to": target, "from": train["raised_from"], **({"retrained": True, **retrain} if retrain else {}),
-                    **({"earlier": done["raise"]} if "from" in done.get("raise", {}) else {})}   # a second raise
+                    **({"earlier": done["raise"]} if raises(done) else {})}   # a second raise
     record = {**done, "train": train, "raise": raise_record,
               "fixed_start": evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED),
               "random_start": evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)}
@@ -784,7 +784,7 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
         row["flat_at_end"] = [sum(flats), len(flats)] if flats else None
         steps = [int(x["train"].get("timesteps", 0)) for x in rs]
         row["env_steps_range"] = [min(steps), max(steps)]
-        row["raised"] = sum("from" in x.get("raise", {}) for x in rs)          # budgets raised (raise_target)
+        row["raised"] = sum(bool(raises(x)) for x in rs)                      # budgets raised (raise_target)
         row["raise_blocked"] = sum("raise_blocked" in x for x in rs)            # to be raised, state gone
         row["retrained"] = sum(any(r.get("retrained") for r in raises(x)) for x in rs)   # raised by a new run
         errors = np.array([x["random_start"]["terminal_errors"] for x in rs])      # (seeds, starts)
