@@ -228,7 +228,8 @@ def raises(results: Path) -> str:
     evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
     many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end). A run raised a second time
-    shows its latest raise (from the earlier one's end), marked so."""
+    shows its latest raise (from the earlier one's end), marked so, and still marked "trained again" when an
+    earlier raise was a retrain."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
     rows = _json(results / "compare" / "comparison.json")
@@ -252,8 +253,9 @@ def raises(results: Path) -> str:
                     before = [latest["J_before"]]
                 else:
                     before = [J for t, J in _curve(run).items() if t <= latest["from"]]
-                label = seed + (" (trained again)" if latest.get("retrained") else "") \
-                    + (" (raised again)" if len(chain) > 1 else "")
+                marks = (["trained again"] if any(r.get("retrained") for r in chain) else []) \
+                    + (["raised again"] if len(chain) > 1 else [])   # a retrain stays marked when raised after
+                label = seed + (f" ({', '.join(marks)})" if marks else "")
                 done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
                              flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
             if not done:

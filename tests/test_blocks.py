@@ -151,13 +151,18 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
     from experiments.blocks import raises
 
     cell = tmp_path / "compare" / "quadcopter" / "199" / "ppo"
-    rows = [{"system": "car", "ratio": 0.0, "contender": "ppo", "J_fixed_by_seed": {"1": 1.0}},   # not a headline cell
+    rows = [{"system": "car", "ratio": 0.0, "contender": "ppo", "J_fixed_by_seed": {"1": 1.0, "2": 1.0}},   # not a headline cell
             {"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1.0, "2": 1.0, "6": 1.0, "10": 1.0, "11": 1.0, "12": 1.0}}]
     other = tmp_path / "compare" / "car" / "0" / "ppo" / "seed_1"
     _curve(other, [500_000, 1_000_000, 1_500_000], [9.0, 7.0, 6.0])
     (other / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -6.0}, "train": {"timesteps": 1_500_000},
                                                  "raise": {"from": 1_000_000, "to": 1_500_000,   # raised twice
                                                            "earlier": {"from": 500_000, "to": 1_000_000}}}))
+    again = tmp_path / "compare" / "car" / "0" / "ppo" / "seed_2"   # trained again, then raised from there
+    _curve(again, [1_000_000, 1_500_000], [8.0, 5.0])
+    (again / "eval.json").write_text(json.dumps({"fixed_start": {"return_mean": -5.0}, "train": {"timesteps": 1_500_000},
+                                                 "raise": {"from": 1_000_000, "to": 1_500_000, "earlier": {
+                                                     "from": 500_000, "to": 1_000_000, "retrained": True, "J_before": 9.0}}}))
     (tmp_path / "compare").mkdir(exist_ok=True)
     (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
     steps = [1_000_000, 5_000_000, 6_000_000, 6_500_000, 7_000_000, 7_500_000]
@@ -180,7 +185,8 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
             record["raise"].update(retrained=True, J_before=5e6)
         (run / "eval.json").write_text(json.dumps(record))
     lines = raises(tmp_path).splitlines()
-    assert len(lines) == 4 and lines[2] == "| car, w_t/w_e = 0 | ppo | 1 of 1 | 1M → 1.5M | 1 (raised again): 7 → 6 | 1 | 0 |"
+    assert len(lines) == 4 and lines[2] == ("| car, w_t/w_e = 0 | ppo | 2 of 2 | 1M → 1.5M | 1 (raised again): 7 → 6, "
+                                                 "2 (trained again, raised again): 8 → 5 | 2 | 0 |")
     assert lines[3] == ("| quadcopter, w_t/w_e = 199 | ppo | 5 of 6 | 1M → 7.5M, 1.5M → 7.5M, 5M → 7.5M | 0: 4e+06 → 2e+06, "
                         "2: 8e+06 → 1.3e+07, 6 (trained again): 5e+06 → 2e+06, 11: 9e+06 → 4e+06, 12: 8e+06 → 4e+06 | 4 | 4 |")
 
