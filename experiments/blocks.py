@@ -269,6 +269,45 @@ def raises(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plateau_readings(results: Path) -> str:
+    """Issue 18.3's plateau criterion read two ways on every sweep run of PPO/SAC/TD3/BC-SAC, cell by cell in
+    the table's order: the verdict the tables use (rl_vs_ddp.tail_plateau's "flat": every evaluation of
+    the last 20 % of training within 2 % of the final one) beside the issue's words read literally ("the best
+    evaluation of the last 20 % within 2 % of the final one", which a curve still improving also passes),
+    and the tail's spread (the largest relative distance of a tail evaluation from the final one) over
+    seeds, so a reader sees how far from flat the runs are."""
+    from statistics import median
+
+    from experiments.rl_vs_ddp import tail_plateau
+
+    rows = _json(results / "compare" / "comparison.json")
+    lines = ["| cell | learner | runs | flat: every tail evaluation within 2 % of the final | the issue's words: "
+             "the tail's best within 2 % of the final | tail spread, median (range) |", "|---|---|---:|---:|---:|---|"]
+    totals = [0, 0, 0]
+    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):
+        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
+        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
+            row = _cell_row(rows, system, ratio, learner)
+            if row is None:
+                continue
+            readings = []
+            for seed in sorted(row["J_fixed_by_seed"], key=int):
+                run = results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}"
+                p = tail_plateau(run, up_to=int(_json(run / "eval.json")["train"]["timesteps"]))
+                if p is not None:
+                    readings.append(p)
+            if not readings:
+                continue
+            spreads = [p["spread"] for p in readings]
+            flat, near = sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
+            totals = [totals[0] + len(readings), totals[1] + flat, totals[2] + near]
+            lines.append(f"| {cell} | {learner} | {len(readings)} | {flat} | {near} | {100 * median(spreads):.3g} % "
+                         f"({100 * min(spreads):.3g}-{100 * max(spreads):.3g} %) |")
+            cell = ""
+    return ("\n".join(lines) + f"\n\nOver all {totals[0]} runs: {totals[1]} flat; {totals[2]} pass the issue's words "
+            "(the flat ones among them).\n")
+
+
 def _null_cost(system: str, ratio: float) -> float:
     """J of the episode that never moves in a headline cell (planners.rl.evaluate.null_episode_cost)."""
     from planners.rl.evaluate import null_episode_cost
@@ -854,6 +893,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-rl": headline_rl,
     "stay-put": stay_put,
     "raises": raises,
+    "plateau-readings": plateau_readings,
     "tuning": tuning_summary,
     "compare-plan-summary": plan_summary,
 }

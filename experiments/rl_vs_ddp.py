@@ -715,12 +715,13 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     save_figure(fig, out / "learning_curves.png")
 
 
-def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:
-    """Issue 18.3's plateau criterion (planners.rl.stats.plateau) on a learner's evaluation curve of J from
-    the paper's start (over env steps; DAgger's over aggregated labels, round by round); None for runs
-    without a curve (the planner, BC) or with fewer than two evaluations
-    in the last 20 % of training (too short a curve to tell). `up_to`: the env steps of the evaluated
-    record (a raise under way has evaluations past them, which do not belong to that record)."""
+def tail_plateau(run_dir: Path, up_to: int | None = None) -> dict | None:
+    """Issue 18.3's plateau criterion (planners.rl.stats.plateau: the verdict "flat", the tail's spread, the
+    issue's literal wording "best_near_final") on a learner's evaluation curve of J from the paper's start
+    (over env steps; DAgger's over aggregated labels, round by round); None for runs without a curve (the
+    planner, BC) or with fewer than two evaluations in the last 20 % of training (too short a curve to
+    tell). `up_to`: the env steps of the evaluated record (a raise under way has evaluations past them,
+    which do not belong to that record)."""
     from planners.rl.stats import plateau
 
     sb3 = _curve(run_dir)
@@ -732,7 +733,14 @@ def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:
         t, J = t[t <= up_to], J[t <= up_to]
     if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
         return None
-    return plateau(t, J)["flat"]
+    return plateau(t, J)
+
+
+def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:
+    """Whether a learner's curve passes the plateau criterion at the end of training (tail_plateau's "flat");
+    None where tail_plateau cannot tell."""
+    p = tail_plateau(run_dir, up_to)
+    return None if p is None else p["flat"]
 
 
 def _scores(records: list[dict], J_star: np.ndarray) -> np.ndarray:

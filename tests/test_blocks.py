@@ -198,6 +198,32 @@ def test_the_headline_table_writes_env_steps_shortly():
         ["5.5M", "5.01M", "200k", "50k", "1.5k", "900"]
 
 
+def test_the_plateau_readings_block_reads_the_criterion_two_ways(tmp_path):
+    """Per learner cell: the verdict (every tail evaluation within 2 % of the final), the issue's literal
+    words (the tail's best within 2 %), the tail's spread; evaluations past the record's env steps (a raise
+    under way) left out; runs without enough tail evaluations not counted."""
+    import json
+
+    from experiments.blocks import plateau_readings
+
+    rows = [{"system": "car", "ratio": 1.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1, "1": 1, "2": 1, "3": 1, "4": 1}},
+            {"system": "car", "ratio": 1.0, "contender": "bo-ddp", "J_fixed_by_seed": {"0": 1}}]
+    (tmp_path / "compare").mkdir()
+    (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
+    steps = [200_000, 400_000, 600_000, 800_000, 900_000, 1_000_000, 1_100_000]
+    for seed, J, end in ((0, [9, 5, 4, 10.1, 10.05, 10.0, 30.0], 1_000_000),   # flat (1 %); a raise's 30 past its end
+                         (1, [9, 5, 4, 12.0, 11.0, 10.0], 1_000_000),          # improving: the issue's words pass it
+                         (2, [9, 5, 4, 10.0, 5.0, 10.0], 1_000_000),           # oscillating: neither
+                         (3, [9, 5], 400_000),                                  # one tail evaluation: not counted
+                         (4, [9, 5, 4, 10.3, 9.9, 10.0], 1_000_000)):          # best 1 % below, spread 3 %
+        run = tmp_path / "compare" / "car" / "1" / "ppo" / f"seed_{seed}"
+        _curve(run, steps[:len(J)], J)
+        (run / "eval.json").write_text(json.dumps({"train": {"timesteps": end}}))
+    lines = plateau_readings(tmp_path).splitlines()
+    assert lines[2] == "| car, w_t/w_e = 1 | ppo | 4 | 1 | 3 | 11.5 % (1-50 %) |"
+    assert len(lines) == 5 and lines[-1] == "Over all 4 runs: 1 flat; 3 pass the issue's words (the flat ones among them)."
+
+
 def _curve(run, steps, J):
     import numpy as np
 

@@ -256,9 +256,13 @@ def test_the_plateau_criterion():
     t = np.linspace(1e5, 1e6, 10)
     flat = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.15, 10.05, 10.0])   # tail 10.15, 10.05, 10.0: 1.5 %
     assert flat["flat"] and flat["spread"] == pytest.approx(0.015)
-    assert not plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.5, 10.0, 9.0])["flat"]   # still improving
+    improving = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.5, 10.0, 9.0])
+    assert not improving["flat"] and improving["best_near_final"]   # the wording alone would pass it
     oscillating = plateau(t, [100, 50, 30, 20, 15, 12, 11, 10.0, 8.0, 10.0])
     assert not oscillating["flat"] and oscillating["best_in_tail"] == 8.0 and oscillating["spread"] == pytest.approx(0.2)
+    assert not oscillating["best_near_final"] and flat["best_near_final"]
+    assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.79, 12.0, 10.0])["best_near_final"] is False   # 2.1 % below
+    assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.81, 12.0, 10.0])["best_near_final"] is True    # 1.9 % below
 
 
 def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_uninterrupted_one(run, tmp_path,

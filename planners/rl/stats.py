@@ -95,11 +95,15 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     every evaluation of the last `fraction` of training lies within `tol` (relative) of the final one. (The
     issue's wording — the best evaluation of the tail within 2 % of the final one — alone would pass a curve
     that is still improving, whose final point is its best.) A run that fails was stopped while still
-    improving or oscillating, and its budget must be raised."""
+    improving or oscillating, and its budget must be raised. "best_near_final" is the issue's wording read
+    literally (the tail's best evaluation within `tol` of the final one), reported beside the verdict."""
     t, j = np.asarray(timesteps, dtype=np.float64), np.asarray(J, dtype=np.float64)
     if t.size == 0 or t.shape != j.shape:
         raise ValueError(f"timesteps and J must be non-empty and of one shape, got {t.shape} and {j.shape}")
     tail = j[t >= t[-1] - fraction * t[-1]]
     final = float(j[-1])
     spread = float(np.max(np.abs(tail - final)) / abs(final)) if final != 0 else 0.0
-    return {"flat": bool(spread <= tol), "final": final, "best_in_tail": float(np.min(tail)), "spread": spread}
+    best = float(np.min(tail))
+    near = (final - best) / abs(final) <= tol if final != 0 else True
+    return {"flat": bool(spread <= tol), "final": final, "best_in_tail": best, "spread": spread,
+            "best_near_final": bool(near)}
