@@ -221,6 +221,21 @@ def stay_put(results: Path, tol: float = STAY_PUT_TOL) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _sweep_learner_runs(results: Path):
+    """The sweep table's learner rows (PPO, SAC, TD3, BC-SAC), cell by cell in the table's order: yields
+    (cell label; learner; its row; [(seed, run dir)] over the row's seeds, J_fixed_by_seed, in seed order)."""
+    rows = _json(results / "compare" / "comparison.json")
+    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):   # every cell, once, in order
+        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
+        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
+            row = _cell_row(rows, system, ratio, learner)
+            if row is None:
+                continue
+            runs = [(seed, results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}")
+                    for seed in sorted(row["J_fixed_by_seed"], key=int)]
+            yield cell, learner, row, runs
+
+
 def raises(results: Path) -> str:
     """What the budget raises of the sweep did, cell by cell in the table's order (issue 18.3: a run not flat
     at the end of its budget is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
@@ -232,40 +247,34 @@ def raises(results: Path) -> str:
     earlier raise was a retrain."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
-    rows = _json(results / "compare" / "comparison.json")
     lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
              "lower after | flat after |", "|---|---|---:|---|---|---:|---:|"]
-    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):   # every cell, once, in order
-        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
-        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
-            row = _cell_row(rows, system, ratio, learner)
-            if row is None:
+    last = None
+    for cell, learner, row, runs in _sweep_learner_runs(results):
+        done = []
+        for seed, run in runs:
+            record = _json(run / "eval.json")
+            chain = raise_chain(record)   # its raises, the latest first
+            if not chain:
                 continue
-            done = []
-            for seed in sorted(row["J_fixed_by_seed"], key=int):
-                run = results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}"
-                record = _json(run / "eval.json")
-                chain = raise_chain(record)   # its raises, the latest first
-                if not chain:
-                    continue
-                latest = chain[0]
-                if latest.get("retrained"):   # a new run from step 0 (--raise-retrain): the old one's J
-                    before = [latest["J_before"]]
-                else:
-                    before = [J for t, J in _curve(run).items() if t <= latest["from"]]
-                marks = (["trained again"] if any(r.get("retrained") for r in chain) else []) \
-                    + (["raised again"] if len(chain) > 1 else [])   # a retrain stays marked when raised after
-                label = seed + (f" ({', '.join(marks)})" if marks else "")
-                done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
-                             flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
-            if not done:
-                continue
-            spans = [f"{_steps(a)} → {_steps(b)}"   # the budgets, in step order (a run raised twice: its latest)
-                     for a, b in sorted({(round(r['from'], -5), r['to']) for *_, r, _ in done})]
-            lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
-                         + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
-                         + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")
-            cell = ""
+            latest = chain[0]
+            if latest.get("retrained"):   # a new run from step 0 (--raise-retrain): the old one's J
+                before = [latest["J_before"]]
+            else:
+                before = [J for t, J in _curve(run).items() if t <= latest["from"]]
+            marks = (["trained again"] if any(r.get("retrained") for r in chain) else []) \
+                + (["raised again"] if len(chain) > 1 else [])   # a retrain stays marked when raised after
+            label = seed + (f" ({', '.join(marks)})" if marks else "")
+            done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
+                         flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
+        if not done:
+            continue
+        spans = [f"{_steps(a)} → {_steps(b)}"   # the budgets, in step order (a run raised twice: its latest)
+                 for a, b in sorted({(round(r['from'], -5), r['to']) for *_, r, _ in done})]
+        cell, last = ("" if cell == last else cell), cell   # a cell named on its first row only
+        lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
+                     + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
+                     + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -280,30 +289,21 @@ def plateau_readings(results: Path) -> str:
 
     from experiments.rl_vs_ddp import tail_plateau
 
-    rows = _json(results / "compare" / "comparison.json")
     lines = ["| cell | learner | runs | flat: every tail evaluation within 2 % of the final | the issue's words: "
              "the tail's best within 2 % of the final | tail spread, median (range) |", "|---|---|---:|---:|---:|---|"]
     totals = [0, 0, 0]
-    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):
-        cell = f"{system}, w_t/w_e = {_fmt_ratio(ratio)}"
-        for learner in ("ppo", "sbx-sac", "sbx-td3", "bc-sac"):
-            row = _cell_row(rows, system, ratio, learner)
-            if row is None:
-                continue
-            readings = []
-            for seed in sorted(row["J_fixed_by_seed"], key=int):
-                run = results / "compare" / system / f"{ratio:g}" / learner / f"seed_{seed}"
-                p = tail_plateau(run, up_to=int(_json(run / "eval.json")["train"]["timesteps"]))
-                if p is not None:
-                    readings.append(p)
-            if not readings:
-                continue
-            spreads = [p["spread"] for p in readings]
-            flat, near = sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
-            totals = [totals[0] + len(readings), totals[1] + flat, totals[2] + near]
-            lines.append(f"| {cell} | {learner} | {len(readings)} | {flat} | {near} | {100 * median(spreads):.3g} % "
-                         f"({100 * min(spreads):.3g}-{100 * max(spreads):.3g} %) |")
-            cell = ""
+    last = None
+    for cell, learner, _, runs in _sweep_learner_runs(results):
+        readings = [p for _, run in runs
+                    if (p := tail_plateau(run, up_to=int(_json(run / "eval.json")["train"]["timesteps"]))) is not None]
+        if not readings:
+            continue
+        spreads = [p["spread"] for p in readings]
+        flat, near = sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
+        totals = [totals[0] + len(readings), totals[1] + flat, totals[2] + near]
+        cell, last = ("" if cell == last else cell), cell
+        lines.append(f"| {cell} | {learner} | {len(readings)} | {flat} | {near} | {100 * median(spreads):.3g} % "
+                     f"({100 * min(spreads):.3g}-{100 * max(spreads):.3g} %) |")
     return ("\n".join(lines) + f"\n\nOver all {totals[0]} runs: {totals[1]} flat; {totals[2]} pass the issue's words "
             "(the flat ones among them).\n")
 

@@ -207,8 +207,14 @@ def test_the_plateau_readings_block_reads_the_criterion_two_ways(tmp_path):
     from experiments.blocks import plateau_readings
 
     rows = [{"system": "car", "ratio": 1.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1, "1": 1, "2": 1, "3": 1, "4": 1}},
-            {"system": "car", "ratio": 1.0, "contender": "bo-ddp", "J_fixed_by_seed": {"0": 1}}]
-    (tmp_path / "compare").mkdir()
+            {"system": "car", "ratio": 1.0, "contender": "bo-ddp", "J_fixed_by_seed": {"0": 1}},
+            {"system": "car", "ratio": 0.0, "contender": "ppo", "J_fixed_by_seed": {"0": 1}},   # too short to tell:
+            {"system": "car", "ratio": 0.0, "contender": "sbx-sac", "J_fixed_by_seed": {"0": 1}}]   # SAC names the cell
+    for learner, J in (("ppo", [9, 5]), ("sbx-sac", [9, 5, 4, 4.0, 4.0, 4.0])):
+        run = tmp_path / "compare" / "car" / "0" / learner / "seed_0"
+        _curve(run, [200_000, 400_000, 600_000, 800_000, 900_000, 1_000_000][:len(J)], J)
+        (run / "eval.json").write_text(json.dumps({"train": {"timesteps": 1_000_000}}))
+    (tmp_path / "compare").mkdir(exist_ok=True)
     (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
     steps = [200_000, 400_000, 600_000, 800_000, 900_000, 1_000_000, 1_100_000]
     for seed, J, end in ((0, [9, 5, 4, 10.1, 10.05, 10.0, 30.0], 1_000_000),   # flat (1 %); a raise's 30 past its end
@@ -221,7 +227,8 @@ def test_the_plateau_readings_block_reads_the_criterion_two_ways(tmp_path):
         (run / "eval.json").write_text(json.dumps({"train": {"timesteps": end}}))
     lines = plateau_readings(tmp_path).splitlines()
     assert lines[2] == "| car, w_t/w_e = 1 | ppo | 4 | 1 | 3 | 11.5 % (1-50 %) |"
-    assert len(lines) == 5 and lines[-1] == "Over all 4 runs: 1 flat; 3 pass the issue's words (the flat ones among them)."
+    assert lines[3] == "| car, w_t/w_e = 0 | sbx-sac | 1 | 1 | 1 | 0 % (0-0 %) |"
+    assert len(lines) == 6 and lines[-1] == "Over all 5 runs: 2 flat; 4 pass the issue's words (the flat ones among them)."
 
 
 def _curve(run, steps, J):
