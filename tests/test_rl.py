@@ -21,13 +21,26 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
     for name in ("model.zip", "vecnormalize.pkl", "config.json", "result.json", "evaluations.npz"):
         assert (out / name).exists(), name
     assert json.loads((out / "config.json").read_text())["hyperparams"]["gamma"] == 1.0
+    import pickle
+
+    def return_discount(run):   # the discount of the return whose spread VecNormalize scales the rewards by
+        return pickle.loads((run / "vecnormalize.pkl").read_bytes()).gamma
+
+    assert return_discount(out) == 1.0
     assert main(["evaluate", str(out), "--episodes", "2"]) == 0
     assert "random start" in capsys.readouterr().out
     other = tmp_path / "ppo-lr"   # --hyperparam overrides the YAML's entries, and the run records them
     assert main(["train", "ppo", "--env", "BODDP-Car-v0", "--timesteps", "512", "--out", str(other), "--no-progress",
-                 "--hyperparam", "learning_rate=lin_1e-4", "--hyperparam", "n_steps=128"]) == 0
+                 "--hyperparam", "learning_rate=lin_1e-4", "--hyperparam", "n_steps=128", "--hyperparam", "gamma=0.95"]) == 0
     hp = json.loads((other / "config.json").read_text())["hyperparams"]
-    assert hp["learning_rate"] == "lin_1e-4" and hp["n_steps"] == 128 and hp["gamma"] == 1.0
+    assert hp["learning_rate"] == "lin_1e-4" and hp["n_steps"] == 128 and hp["gamma"] == 0.95
+    assert return_discount(other) == 0.95   # the learner's gamma, as rl-zoo3 sets VecNormalize's
+    from planners.rl.setup import make_vec_env
+    from planners.rl.train import discount
+
+    assert discount("ppo", {}) == 0.99 and discount("sbx-sac", {"gamma": 0.5}) == 0.5   # SB3's default, else the YAML's
+    venv = make_vec_env("BODDP-Car-v0", {}, 1, 0, training=True, normalize={"gamma": 0.5, "clip_reward": 3.0}, gamma=0.9)
+    assert venv.gamma == 0.5 and venv.clip_reward == 3.0   # `normalize` overrides the learner's discount
     # an option the learner would not use is refused by name, not silently dropped
     demos = tmp_path / "d.npz"
     demos.write_bytes(b"")

@@ -63,11 +63,14 @@ def frozen_statistics(rms) -> FrozenRunningMeanStd:
 
 
 def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training: bool, monitor_dir: str | None = None,
-                 normalize: dict | None = None):
+                 normalize: dict | None = None, gamma: float = 1.0):
     """VecNormalize over the native vector env (`bo_ddp_gym.wrappers.make_sb3_vec_env`: n_envs copies
     stepped by one compiled call, normalized [-1, 1] actions, a VecMonitor writing monitor.monitor.csv into
     monitor_dir). Evaluation envs (training=False) do not update the statistics and report unnormalized
-    rewards. `normalize` passes VecNormalize options (clip_reward, clip_obs)."""
+    rewards. `normalize` passes VecNormalize options (clip_reward, clip_obs, and gamma, which overrides
+    `gamma`). `gamma`: the discount of the running return whose standard deviation scales the rewards, the
+    learner's own γ (as rl-zoo3 sets it; train() passes it), so a discounted learner sees rewards scaled by
+    its discounted return's spread."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     import bo_ddp_gym  # noqa: F401
@@ -75,4 +78,5 @@ def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, training
 
     monitor = None if monitor_dir is None else str(Path(monitor_dir) / "monitor")
     venv = make_sb3_vec_env(env_id, n_envs, monitor_file=monitor, seed=seed, **env_kwargs)
-    return VecNormalize(venv, norm_obs=True, norm_reward=training, gamma=1.0, training=training, **(normalize or {}))
+    options = {"gamma": gamma, **(normalize or {})}
+    return VecNormalize(venv, norm_obs=True, norm_reward=training, training=training, **options)

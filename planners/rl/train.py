@@ -41,6 +41,16 @@ def algo_class(algo: str):
     return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
 
 
+def discount(algo: str, hp: dict) -> float:
+    """The learner's γ: the hyperparameters' `gamma`, else the algorithm class's own default (SB3's and
+    sbx's 0.99), read from its signature so that it cannot drift from the library's."""
+    import inspect
+
+    if "gamma" in hp:
+        return float(hp["gamma"])
+    return float(inspect.signature(algo_class(algo).__init__).parameters["gamma"].default)
+
+
 def _build_model(algo: str, venv, hp: dict, seed: int, tensorboard: str | None):
     import torch
 
@@ -196,7 +206,8 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
     freeze_obs = init_from is not None and bool(hp.get("freeze_obs_stats", True))   # a BC-seeded run's statistics
     n_envs = int(hp.get("n_envs", 1))
     normalize = hp.get("normalize")
-    venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize)
+    venv = make_vec_env(env_id, kwargs, n_envs, seed, training=True, monitor_dir=str(out), normalize=normalize,
+                        gamma=discount(algo, hp))   # VecNormalize's return discount: the learner's γ
     demo_data = None
     if demos is not None and algo != "ppo":   # before anything is trained or saved
         demo_data = np.load(demos)
