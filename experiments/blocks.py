@@ -180,7 +180,7 @@ def headline_rl(results: Path) -> str:
             blocked = r.get("raise_blocked", 0)   # runs that were to be raised but whose saved state is gone
             again = r.get("retrained", 0)   # of the raised: trained again from step 0 (--raise-retrain)
             g = r["gap_to_bo_ddp"]
-            gap = "" if name == "bo-ddp-open_loop" else f"; {round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"; ×{1 + g:.3g}"
+            gap = "" if name == "bo-ddp-open_loop" else f"; {_gap(g)}"
             training = (f"{_steps(r['env_steps'])} env steps" if r["env_steps"] else "BO-DDP labels" if name == "dagger"
                         else "-" if name.startswith("bo-ddp") else "BO-DDP demonstrations")
             lines.append(f"| {cell} | {label} | {r['seeds']} | {r['J_fixed_iqm']:.5g}{gap} | "
@@ -278,6 +278,81 @@ def raises(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+MODEL_FREE = ("ppo", "sbx-sac", "sbx-td3", "bc-sac")   # the sweep's RL learners (BC and DAgger imitate the planner)
+LEARNER_NAMES = {"dagger": "DAgger", "bc": "BC", "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)",
+                 "bc-sac": "BC-seeded SAC"}
+
+
+def _gap(g: float) -> str:
+    """A relative gap J/J* − 1 as the tables print it: a percentage, or a factor when above 10×."""
+    return f"{round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"×{1 + g:.3g}"
+
+
+def comparison_in_short(results: Path) -> str:
+    """The comparison page's front door, from the sweep's table (results/compare/comparison.json) and its
+    CPU-hours line (results/compare/comparison.md): per cell the plan's J from the paper's start, DAgger's
+    and BC's gap to it and the best model-free learner's (lowest J IQM), with success over the random
+    starts; then whether any learner's J is below the plan's anywhere (issue 18.6), the plateau readings'
+    totals and the compute spent."""
+    rows = _json(results / "compare" / "comparison.json")
+    deferred = {(r["system"], r["ratio"], r["contender"]) for r in _json(results / "compare" / "plan.json")["rows"]
+                if r.get("deferred")}
+    lines = []
+    for system, ratio in dict.fromkeys((r["system"], r["ratio"]) for r in rows):
+        plan = _cell_row(rows, system, ratio, "bo-ddp-open_loop")
+        if plan is None:
+            continue
+        null = _null_cost(system, ratio)
+
+        def say(r):   # a learner's gap to the plan, its seeds and success, and how many of them never move
+            return (f"{LEARNER_NAMES[r['contender']]} {_gap(r['gap_to_bo_ddp'])} ({r['seeds']} seeds, success "
+                    f"{100 * r['success_random']:.0f} %{_never_move(r, null, r['contender'])})")
+
+        parts = []
+        for name in ("dagger", "bc"):
+            r = _cell_row(rows, system, ratio, name)
+            if r is not None:
+                parts.append(say(r))
+            elif (system, f"{ratio:g}", name) in deferred:
+                parts.append(f"{LEARNER_NAMES[name]} not run (deferred by decision, below)")
+        free = [r for name in MODEL_FREE if (r := _cell_row(rows, system, ratio, name)) is not None]
+        if free:
+            best = min(free, key=lambda r: r["J_fixed_iqm"])
+            parts.append(f"the best model-free learner {say(best)}"
+                         + (f", {_steps(best['env_steps'])} env steps" if best.get("env_steps") else ""))
+        lines.append(f"- **{system}, w_t/w_e = {_fmt_ratio(ratio)}**: BO-DDP's plan J {plan['J_fixed_iqm']:.5g}; "
+                     + "; ".join(parts) + ".")
+    below = [f"{LEARNER_NAMES.get(r['contender'], r['contender'])} on the {r['system']} at {_fmt_ratio(r['ratio'])} "
+             f"({_gap(r['gap_to_bo_ddp'])})" for r in rows
+             if r["contender"] in LEARNER_NAMES and r["gap_to_bo_ddp"] < 0]
+    lines.append("- A learner below the plan's J (IQM from the paper's start): "
+                 + (", ".join(below) if below else "none, in any cell") + ".")
+    n, flat, near = _plateau_totals(results)
+    lines.append(f"- Plateau (issue 18.3): {flat} of {n} PPO/SAC/TD3/BC-SAC runs flat at the end, {near} by the "
+                 "issue's looser words; the budgets of those not flat were raised where this machine's time allowed.")
+    spent = re.search(r"Training and planning time of these runs: ([\d.]+) CPU-hours",
+                      (results / "compare" / "comparison.md").read_text())
+    if spent:
+        lines.append(f"- Compute: {float(spent.group(1)):.1f} CPU-hours of training and planning (issue 18 planned ~25).")
+    return "\n".join(lines) + "\n"
+
+
+def _plateau_table(results: Path):
+    """Per sweep learner row (_sweep_learner_runs): (cell, learner, tail_plateau readings of its runs that
+    have one)."""
+    from experiments.rl_vs_ddp import tail_plateau
+
+    for cell, learner, _, runs in _sweep_learner_runs(results):
+        yield cell, learner, [p for _, run in runs if (p := tail_plateau(
+            run, up_to=int(_json(run / "eval.json")["train"]["timesteps"]))) is not None]
+
+
+def _plateau_totals(results: Path) -> tuple[int, int, int]:
+    """(runs read, flat, passing the issue's words) over every sweep learner run (_plateau_table)."""
+    readings = [p for *_, ps in _plateau_table(results) for p in ps]
+    return len(readings), sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
+
+
 def plateau_readings(results: Path) -> str:
     """Issue 18.3's plateau criterion read two ways on every sweep run of PPO/SAC/TD3/BC-SAC, cell by cell in
     the table's order: the verdict the tables use (rl_vs_ddp.tail_plateau's "flat": every evaluation of
@@ -287,25 +362,19 @@ def plateau_readings(results: Path) -> str:
     seeds, so a reader sees how far from flat the runs are."""
     from statistics import median
 
-    from experiments.rl_vs_ddp import tail_plateau
-
     lines = ["| cell | learner | runs | flat: every tail evaluation within 2 % of the final | the issue's words: "
              "the tail's best within 2 % of the final | tail spread, median (range) |", "|---|---|---:|---:|---:|---|"]
-    totals = [0, 0, 0]
     last = None
-    for cell, learner, _, runs in _sweep_learner_runs(results):
-        readings = [p for _, run in runs
-                    if (p := tail_plateau(run, up_to=int(_json(run / "eval.json")["train"]["timesteps"]))) is not None]
+    for cell, learner, readings in _plateau_table(results):
         if not readings:
             continue
         spreads = [p["spread"] for p in readings]
         flat, near = sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
-        totals = [totals[0] + len(readings), totals[1] + flat, totals[2] + near]
         cell, last = ("" if cell == last else cell), cell
         lines.append(f"| {cell} | {learner} | {len(readings)} | {flat} | {near} | {100 * median(spreads):.3g} % "
                      f"({100 * min(spreads):.3g}-{100 * max(spreads):.3g} %) |")
-    return ("\n".join(lines) + f"\n\nOver all {totals[0]} runs: {totals[1]} flat; {totals[2]} pass the issue's words "
-            "(the flat ones among them).\n")
+    n, flat, near = _plateau_totals(results)
+    return "\n".join(lines) + f"\n\nOver all {n} runs: {flat} flat; {near} pass the issue's words (the flat ones among them).\n"
 
 
 def _null_cost(system: str, ratio: float) -> float:
@@ -894,6 +963,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "stay-put": stay_put,
     "raises": raises,
     "plateau-readings": plateau_readings,
+    "comparison-in-short": comparison_in_short,
     "tuning": tuning_summary,
     "compare-plan-summary": plan_summary,
 }

@@ -1,4 +1,5 @@
 """Numbers in README.md and docs/ come from committed result files: every generated block is current."""
+import math
 from pathlib import Path
 
 import pytest
@@ -229,6 +230,50 @@ def test_the_plateau_readings_block_reads_the_criterion_two_ways(tmp_path):
     assert lines[2] == "| car, w_t/w_e = 1 | ppo | 4 | 1 | 3 | 11.5 % (1-50 %) |"
     assert lines[3] == "| car, w_t/w_e = 0 | sbx-sac | 1 | 1 | 1 | 0 % (0-0 %) |"
     assert len(lines) == 6 and lines[-1] == "Over all 5 runs: 2 flat; 4 pass the issue's words (the flat ones among them)."
+
+
+def test_the_comparison_in_short_block_names_each_cell_s_contenders_and_any_learner_below_the_plan(tmp_path):
+    """Per cell: the plan's J, DAgger's and BC's gaps (a deferred DAgger said so), the model-free learner with
+    the lowest J IQM (not the first listed), its seeds that never move; a learner below the plan named; the
+    plateau totals over the sweep's runs; the CPU-hours from the sweep's table."""
+    import json
+
+    from experiments.blocks import comparison_in_short
+
+    def row(ratio, contender, J, gap, seeds, success=1.0, steps=0, by_seed=None):
+        return {"system": "car", "ratio": ratio, "contender": contender, "J_fixed_iqm": J, "gap_to_bo_ddp": gap,
+                "seeds": seeds, "success_random": success, "env_steps": steps,
+                "J_fixed_by_seed": by_seed or {str(i): J for i in range(seeds)}}
+
+    null = 77337.0055013617   # the car at 1: the episode of tau = 0 steps (null_episode_cost)
+    rows = [row(1.0, "bo-ddp-open_loop", 7.0, 0.0, 1), row(1.0, "dagger", 7.07, 0.01, 10),
+            row(1.0, "ppo", 14.0, 1.0, 2, 0.5, 5_000_000, {"0": 14.0, "1": 14.0}),
+            row(1.0, "sbx-td3", 7000.0, 999.0, 3, 0.0, 300_000),
+            row(1.0, "sbx-sac", 10.5, 0.5, 2, 0.9, 450_000, {"0": 10.5, "1": null}),   # the lowest IQM; one never moves
+            row(math.inf, "bo-ddp-open_loop", 3.0, 0.0, 1), row(math.inf, "bc", 2.97, -0.01, 5, 0.2)]   # BC below
+    (tmp_path / "compare").mkdir()
+    (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
+    (tmp_path / "compare" / "plan.json").write_text(json.dumps({"rows": [
+        {"system": "car", "ratio": "inf", "contender": "dagger", "deferred": "too dear"}]}))
+    (tmp_path / "compare" / "comparison.md").write_text("| table |\n\nTraining and planning time of these runs: "
+                                                         "12.34 CPU-hours (single-thread runs).\n")
+    for seed, J in (("0", [9, 5, 4, 10.1, 10.05, 10.0]), ("1", [9, 5, 4, 12.0, 11.0, 10.0])):
+        run = tmp_path / "compare" / "car" / "1" / "ppo" / f"seed_{seed}"
+        _curve(run, [200_000, 400_000, 600_000, 800_000, 900_000, 1_000_000], J)
+        (run / "eval.json").write_text(json.dumps({"train": {"timesteps": 1_000_000}}))
+    for learner, seeds in (("sbx-td3", "012"), ("sbx-sac", "01")):
+        for seed in seeds:   # too short a curve to tell
+            run = tmp_path / "compare" / "car" / "1" / learner / f"seed_{seed}"
+            _curve(run, [300_000], [1.0])
+            (run / "eval.json").write_text(json.dumps({"train": {"timesteps": 300_000}}))
+    lines = comparison_in_short(tmp_path).splitlines()
+    assert lines[0] == ("- **car, w_t/w_e = 1**: BO-DDP's plan J 7; DAgger +1.00 % (10 seeds, success 100 %); the best "
+                        "model-free learner SAC (sbx) +50.00 % (2 seeds, success 90 %; 1 never moves), 450k env steps.")
+    assert lines[1] == ("- **car, w_t/w_e = ∞**: BO-DDP's plan J 3; DAgger not run (deferred by decision, below); "
+                        "BC -1.00 % (5 seeds, success 20 %).")
+    assert lines[2] == "- A learner below the plan's J (IQM from the paper's start): BC on the car at ∞ (-1.00 %)."
+    assert lines[3].startswith("- Plateau (issue 18.3): 1 of 2 PPO/SAC/TD3/BC-SAC runs flat at the end, 2 by the")
+    assert lines[4] == "- Compute: 12.3 CPU-hours of training and planning (issue 18 planned ~25)." and len(lines) == 5
 
 
 def _curve(run, steps, J):
