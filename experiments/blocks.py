@@ -22,6 +22,10 @@ BLOCK = re.compile(r"(<!-- (?P<name>[\w-]+):start -->\n)(?P<body>.*?)(<!-- (?P=n
 
 
 HEADLINE_CELLS = (("car", 1.0), ("quadcopter", 199.0))   # issue 18's headline cells, as the README lists them
+MODEL_FREE = ("ppo", "sbx-sac", "sbx-td3", "bc-sac")   # the sweep's RL learners (BC and DAgger imitate the planner)
+LEARNER_NAMES = {"dagger": "DAgger", "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)",
+                 "bc-sac": "BC-seeded SAC", "bc": "BC"}   # the sweep's learners, in the headline table's order
+TIE = 1e-9   # relative gaps to the plan within this count as ties (as the probability of improvement does)
 
 
 def _md(path: Path, drop_title: bool = False) -> str:
@@ -163,8 +167,7 @@ def headline_rl(results: Path) -> str:
     of its seeds never move: J within STAY_PUT_TOL of the episode of τ = 0 steps, the stay-put block's count,
     whose flat curve is no plateau of learning)."""
     rows = _json(results / "compare" / "comparison.json")
-    names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", "dagger": "DAgger",
-             "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)", "bc-sac": "BC-seeded SAC", "bc": "BC"}
+    names = {"bo-ddp-open_loop": "BO-DDP plan", "bo-ddp-mpc": "BO-DDP MPC", **LEARNER_NAMES}
     lines = ["| cell | contender | seeds | J from the paper's start (IQM; gap to the plan) | score J*/J, 50 random "
              "starts (IQM [95 % CI]) | success [95 %] | training | flat at the end |",
              "|---|---|---:|---|---|---|---|---|"]
@@ -278,11 +281,6 @@ def raises(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-MODEL_FREE = ("ppo", "sbx-sac", "sbx-td3", "bc-sac")   # the sweep's RL learners (BC and DAgger imitate the planner)
-LEARNER_NAMES = {"dagger": "DAgger", "bc": "BC", "ppo": "PPO", "sbx-sac": "SAC (sbx)", "sbx-td3": "TD3 (sbx)",
-                 "bc-sac": "BC-seeded SAC"}
-
-
 def _gap(g: float) -> str:
     """A relative gap J/J* − 1 as the tables print it: a percentage, or a factor when above 10×."""
     return f"{round(100 * g, 2) + 0.0:+.2f} %" if abs(g) < 10 else f"×{1 + g:.3g}"
@@ -324,7 +322,7 @@ def comparison_in_short(results: Path) -> str:
                      + "; ".join(parts) + ".")
     below = [f"{LEARNER_NAMES.get(r['contender'], r['contender'])} on the {r['system']} at {_fmt_ratio(r['ratio'])} "
              f"({_gap(r['gap_to_bo_ddp'])})" for r in rows
-             if r["contender"] in LEARNER_NAMES and r["gap_to_bo_ddp"] < 0]
+             if r["contender"] in LEARNER_NAMES and r["gap_to_bo_ddp"] < -TIE]
     lines.append("- A learner below the plan's J (IQM from the paper's start): "
                  + (", ".join(below) if below else "none, in any cell") + ".")
     n, flat, near = _plateau_totals(results)

@@ -247,6 +247,7 @@ def test_the_comparison_in_short_block_names_each_cell_s_contenders_and_any_lear
 
     null = 77337.0055013617   # the car at 1: the episode of tau = 0 steps (null_episode_cost)
     rows = [row(1.0, "bo-ddp-open_loop", 7.0, 0.0, 1), row(1.0, "dagger", 7.07, 0.01, 10),
+            row(1.0, "bc", 7.0, -1e-12, 4),   # a tie with the plan, not below it
             row(1.0, "ppo", 14.0, 1.0, 2, 0.5, 5_000_000, {"0": 14.0, "1": 14.0}),
             row(1.0, "sbx-td3", 7000.0, 999.0, 3, 0.0, 300_000),
             row(1.0, "sbx-sac", 10.5, 0.5, 2, 0.9, 450_000, {"0": 10.5, "1": null}),   # the lowest IQM; one never moves
@@ -267,7 +268,8 @@ def test_the_comparison_in_short_block_names_each_cell_s_contenders_and_any_lear
             _curve(run, [300_000], [1.0])
             (run / "eval.json").write_text(json.dumps({"train": {"timesteps": 300_000}}))
     lines = comparison_in_short(tmp_path).splitlines()
-    assert lines[0] == ("- **car, w_t/w_e = 1**: BO-DDP's plan J 7; DAgger +1.00 % (10 seeds, success 100 %); the best "
+    assert lines[0] == ("- **car, w_t/w_e = 1**: BO-DDP's plan J 7; DAgger +1.00 % (10 seeds, success 100 %); "
+                        "BC +0.00 % (4 seeds, success 100 %); the best "
                         "model-free learner SAC (sbx) +50.00 % (2 seeds, success 90 %; 1 never moves), 450k env steps.")
     assert lines[1] == ("- **car, w_t/w_e = ∞**: BO-DDP's plan J 3; DAgger not run (deferred by decision, below); "
                         "BC -1.00 % (5 seeds, success 20 %).")
