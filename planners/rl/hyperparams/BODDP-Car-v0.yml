@@ -40,8 +40,9 @@ sac: &sac
   # core); SB3's SAC, sbx's SAC/TQC and the BC-seeded SAC share the entry.
   # gamma 1.0 (not searched) checked against discounting 2026-12-24 (results/rl_long/car-1/sbx-sac-gamma0.99
   # and -gamma0.95: this entry with gamma 0.99 or 0.95, seed 0, 200k env steps; VecNormalize's reward scale
-  # unchanged, its return discount then fixed at 1.0, which now follows gamma unless normalize sets it): J from the paper's start at the end 2.3e4 and 3.2e4, against 2.0e3 for the sweep's gamma-1 seed
-  # 0 and 903-1.9e4 over its five seeds at the same 200k steps (before their plateau-rule retrains to 300k).
+  # unchanged, its return discount then fixed at 1.0, which now follows gamma unless normalize sets it): J from
+  # the paper's start at the end 2.3e4 and 3.2e4, against 2.0e3 for the sweep's gamma-1 seed 0 and 903-1.9e4
+  # over its five seeds at the same 200k steps (before their plateau-rule retrains to 300k).
   # Discounting does not rescue SAC here; gamma stays 1.0.
   env_kwargs: {reward_shaping: null}
   n_envs: 1
