@@ -27,6 +27,12 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
         return pickle.loads((run / "vecnormalize.pkl").read_bytes()).gamma
 
     assert return_discount(out) == 1.0
+    curve, end = np.load(out / "evaluations.npz"), json.loads((out / "result.json").read_text())["timesteps"]
+    assert curve["timesteps"][-1] == end and curve["timesteps"][-2] < end   # off the grid: evaluated at the end too
+    from planners.rl.evaluate import evaluate_run
+
+    final = evaluate_run(out, episodes=1)["return_mean"]   # the saved policy from the paper's start
+    assert curve["results"][-1] == pytest.approx(np.full(curve["results"].shape[1], final), rel=1e-5)
     assert main(["evaluate", str(out), "--episodes", "2"]) == 0
     assert "random start" in capsys.readouterr().out
     other = tmp_path / "ppo-lr"   # --hyperparam overrides the YAML's entries, and the run records them
@@ -203,8 +209,8 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     assert running.vecnorm.obs_rms.count == pytest.approx(bc.vecnorm.obs_rms.count + 1 + 64)
     from planners.rl.evaluate import evaluate_run
 
-    curve = np.load(tmp_path / "seeded" / "evaluations.npz")   # step 0: the clone itself, before any training
-    assert curve["timesteps"].tolist() == [0]
+    curve = np.load(tmp_path / "seeded" / "evaluations.npz")   # step 0: the clone itself, before any training;
+    assert curve["timesteps"].tolist() == [0, 64, 96]   # then each segment's end, off the 10k evaluation grid
     clone = evaluate_run(tmp_path / "bc", episodes=1, seed=10_000)   # train()'s evaluation env seed
     assert np.mean(curve["results"][0]) == pytest.approx(clone["return_mean"], rel=1e-6)
     behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc_torch", algo="sac", epochs=2, env_kwargs={"horizon": 20})

@@ -287,6 +287,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
                 reset_num_timesteps=not resumed_from)
     wall = time.perf_counter() - t0
     total, total_cpu = (wall_before or 0.0) + wall, elapsed_cpu()   # at the end of training
+    _evaluate_at_end(model, venv, eval_env, evaluation, n_eval_episodes)
     save_resume_state(model, venv, out, total, total_cpu)
     if evaluation.evaluations_timesteps:   # also when this segment evaluated nothing (a 0-step continuation)
         save_curve()
@@ -308,6 +309,25 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
               "resumed_from": resumed_from}
     (records / "result.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def _evaluate_at_end(model, venv, eval_env, evaluation, n_eval_episodes: int) -> None:
+    """Append an evaluation at the run's last step to the curve when the evaluation grid did not land there
+    (a budget that is not a multiple of the evaluation interval, or a raise that continues the grid), so
+    that the plateau criterion's "final" evaluation (planners.rl.stats.plateau) is the trained policy's,
+    the one eval.json evaluates, not one from up to an interval before. Outside training time."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    done = evaluation.evaluations_timesteps
+    if model.num_timesteps == 0 or (done and done[-1] >= model.num_timesteps):
+        return
+    sync_envs_normalization(venv, eval_env)
+    returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes, deterministic=True,
+                                       return_episode_rewards=True)
+    done.append(int(model.num_timesteps))
+    evaluation.evaluations_results.append(list(returns))
+    evaluation.evaluations_length.append(list(lengths))
 
 
 def _load_bc(model, algo: str, venv, bc_dir: Path, freeze_obs: bool = True) -> None:
