@@ -68,6 +68,20 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
     assert len(np.load(tmp_path / "bc" / "bc_losses.npy")) == 3   # --epochs reaches the clone's fit
 
 
+def test_the_curve_s_last_evaluation_is_of_the_trained_policy(tmp_path):
+    """SB3 evaluates during rollout collection, before that step's gradient updates: where the grid lands on
+    the last step, that evaluation is done again after them, so the curve ends with the saved policy's J."""
+    from planners.rl.evaluate import evaluate_run
+    from planners.rl.train import train
+
+    hp = {"learning_starts": 20, "batch_size": 16, "buffer_size": 1000}
+    train("sac", "BODDP-Car-v0", tmp_path / "sac", 100, hyperparams=hp, env_kwargs={"horizon": 20}, eval_freq=50)
+    curve = np.load(tmp_path / "sac" / "evaluations.npz")
+    assert curve["timesteps"].tolist() == [50, 100]
+    final = evaluate_run(tmp_path / "sac", episodes=1, seed=10_000)["return_mean"]   # train()'s evaluation env seed
+    assert curve["results"][-1].astype(float) == pytest.approx(np.full(curve["results"].shape[1], final), rel=1e-6)
+
+
 def test_bc_learns_the_demonstrations(tmp_path):
     import gymnasium as gym
 

@@ -312,19 +312,24 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
 
 
 def _evaluate_at_end(model, venv, eval_env, evaluation, n_eval_episodes: int) -> None:
-    """Append an evaluation at the run's last step to the curve when the evaluation grid did not land there
-    (a budget that is not a multiple of the evaluation interval, or a raise that continues the grid), so
-    that the plateau criterion's "final" evaluation (planners.rl.stats.plateau) is the trained policy's,
-    the one eval.json evaluates, not one from up to an interval before. Outside training time."""
+    """The curve's evaluation at the run's last step is of the trained policy, the one saved and evaluated
+    for eval.json, so that the plateau criterion's "final" evaluation (planners.rl.stats.plateau) is its:
+    appended when the evaluation grid did not land on the last step (a budget that is not a multiple of the
+    evaluation interval, or a raise that continues the grid), and done again when it did, since SB3
+    evaluates during rollout collection, before the gradient updates that follow (measured: the car's and
+    the quadcopter's SAC/TD3 curves at 300k were 0.1-19 % from their eval.json at the same step). Outside
+    training time."""
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     done = evaluation.evaluations_timesteps
-    if model.num_timesteps == 0 or (done and done[-1] >= model.num_timesteps):
+    if model.num_timesteps == 0 or (done and done[-1] > model.num_timesteps):
         return
     sync_envs_normalization(venv, eval_env)
     returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes, deterministic=True,
                                        return_episode_rewards=True)
+    if done and done[-1] == model.num_timesteps:   # the grid's evaluation there preceded the last updates
+        del done[-1], evaluation.evaluations_results[-1], evaluation.evaluations_length[-1]
     done.append(int(model.num_timesteps))
     evaluation.evaluations_results.append(list(returns))
     evaluation.evaluations_length.append(list(lengths))
