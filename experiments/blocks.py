@@ -347,7 +347,11 @@ def _plateau_table(results: Path):
 
 def _plateau_totals(results: Path) -> tuple[int, int, int]:
     """(runs read, flat, passing the issue's words) over every sweep learner run (_plateau_table)."""
-    readings = [p for *_, ps in _plateau_table(results) for p in ps]
+    return _totals([p for *_, ps in _plateau_table(results) for p in ps])
+
+
+def _totals(readings: list[dict]) -> tuple[int, int, int]:
+    """(runs, flat, passing the issue's words) of tail_plateau readings."""
     return len(readings), sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
 
 
@@ -362,16 +366,17 @@ def plateau_readings(results: Path) -> str:
 
     lines = ["| cell | learner | runs | flat: every tail evaluation within 2 % of the final | the issue's words: "
              "the tail's best within 2 % of the final | tail spread, median (range) |", "|---|---|---:|---:|---:|---|"]
-    last = None
+    last, everyone = None, []
     for cell, learner, readings in _plateau_table(results):
+        everyone += readings
         if not readings:
             continue
         spreads = [p["spread"] for p in readings]
-        flat, near = sum(p["flat"] for p in readings), sum(p["best_near_final"] for p in readings)
+        _, flat, near = _totals(readings)
         cell, last = ("" if cell == last else cell), cell
         lines.append(f"| {cell} | {learner} | {len(readings)} | {flat} | {near} | {100 * median(spreads):.3g} % "
                      f"({100 * min(spreads):.3g}-{100 * max(spreads):.3g} %) |")
-    n, flat, near = _plateau_totals(results)
+    n, flat, near = _totals(everyone)
     return "\n".join(lines) + f"\n\nOver all {n} runs: {flat} flat; {near} pass the issue's words (the flat ones among them).\n"
 
 

@@ -258,15 +258,7 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         evaluation.evaluations_results = earlier["results"][keep].tolist()
         evaluation.evaluations_length = earlier["ep_lengths"][keep].tolist()
     elif init_from is not None:   # the seeded policy before any training: the curve shows what training does to it
-        from stable_baselines3.common.evaluation import evaluate_policy
-        from stable_baselines3.common.vec_env import sync_envs_normalization
-
-        sync_envs_normalization(venv, eval_env)
-        returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes, deterministic=True,
-                                           return_episode_rewards=True)
-        evaluation.evaluations_timesteps.append(0)
-        evaluation.evaluations_results.append(list(returns))
-        evaluation.evaluations_length.append(list(lengths))
+        _append_evaluation(model, venv, eval_env, evaluation, n_eval_episodes)
         save_curve()
     t0, c0 = time.perf_counter(), time.process_time()
 
@@ -319,18 +311,24 @@ def _evaluate_at_end(model, venv, eval_env, evaluation, n_eval_episodes: int) ->
     evaluates during rollout collection, before the gradient updates that follow (measured: the car's and
     the quadcopter's SAC/TD3 curves at 300k were 0.1-19 % from their eval.json at the same step). Outside
     training time."""
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.vec_env import sync_envs_normalization
-
     done = evaluation.evaluations_timesteps
     if model.num_timesteps == 0 or (done and done[-1] > model.num_timesteps):
         return
+    if done and done[-1] == model.num_timesteps:   # the grid's evaluation there preceded the last updates
+        del done[-1], evaluation.evaluations_results[-1], evaluation.evaluations_length[-1]
+    _append_evaluation(model, venv, eval_env, evaluation, n_eval_episodes)
+
+
+def _append_evaluation(model, venv, eval_env, evaluation, n_eval_episodes: int) -> None:
+    """Evaluate the policy as it is now (the training statistics synced into the evaluation env) and append
+    it to the EvalCallback's curve at the model's current step."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
     sync_envs_normalization(venv, eval_env)
     returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes, deterministic=True,
                                        return_episode_rewards=True)
-    if done and done[-1] == model.num_timesteps:   # the grid's evaluation there preceded the last updates
-        del done[-1], evaluation.evaluations_results[-1], evaluation.evaluations_length[-1]
-    done.append(int(model.num_timesteps))
+    evaluation.evaluations_timesteps.append(int(model.num_timesteps))
     evaluation.evaluations_results.append(list(returns))
     evaluation.evaluations_length.append(list(lengths))
 
