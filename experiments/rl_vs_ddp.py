@@ -670,6 +670,32 @@ def _dagger_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return rounds_curve(json.loads(f.read_text()))
 
 
+def seed_median(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, median J, seeds counted) of a learner's seeds, (t, J) per seed with t increasing: at every step
+    where some seed was evaluated, the median over the seeds whose training reached that step of each one's
+    latest evaluation at or before it. On the sweep's common grid (every budget/10 steps) that is the median of
+    the seeds' evaluations at each grid point, of all seeds up to the shortest seed's end and then of the
+    raised seeds alone (count < len(curves)); no grid is assumed, so a run's end-of-run evaluation off the grid
+    (train._evaluate_at_end) counts where it lies. A run counts up to 5 % of its evaluation interval past its
+    last evaluation, so runs of one budget whose ends differ by n_envs rounding count together to the last."""
+    if not curves:
+        raise ValueError("seed_median needs at least one curve")
+    for t, J in curves:
+        if len(t) == 0 or len(t) != len(J) or np.any(np.diff(t) <= 0):
+            raise ValueError(f"a curve needs increasing steps and one J per step, got steps {np.asarray(t)[:5]}... "
+                             f"({len(t)}) and {len(J)} J")
+    steps = np.unique(np.concatenate([t for t, _ in curves]))
+    steps = steps[steps >= max(t[0] for t, _ in curves)]   # where every seed has a first evaluation
+    # a run reaches a step within 5 % of its evaluation interval past its end: runs of one budget end a few
+    # hundred steps apart (n_envs × n_steps rounding), and each counts to the latest of those ends
+    reach = [t[-1] + 0.05 * (float(np.median(np.diff(t))) if len(t) > 1 else 0.0) for t, _ in curves]
+    med, count = np.empty(steps.size), np.empty(steps.size, dtype=int)
+    for i, s in enumerate(steps):
+        Js = [J[np.searchsorted(t, s, side="right") - 1] for (t, J), end in zip(curves, reach) if end >= s]
+        med[i], count[i] = np.median(Js), len(Js)
+    return steps, med, count
+
+
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     """learning_curves.png: per cell, J from the paper's start over env steps of every learner; `jobs` are
     the evaluated runs of `records` (the ones the tables count)."""
@@ -688,15 +714,20 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     for (system, ratio), ax in place.items():
         for contender in RL + ("bc-sac",):
             # each seed's curve in full: a raised run's extension shows (a band over the common prefix alone
-            # hid it); the median where all have points
+            # hid it); the median of all seeds, then (dashed) of the raised ones past the shortest seed
             curves = [c for j in jobs if (j["system"], j["ratio"], j["contender"]) == (system, ratio, contender)
                       for c in [_curve(j["dir"])] if c is not None]
             if not curves:
                 continue
-            n = min(len(c[0]) for c in curves)
-            Jc = np.array([c[1][:n] for c in curves])  # cost J per seed over the common prefix
-            line, = ax.plot(curves[0][0][:n], np.median(Jc, 0), lw=2,
+            t_med, J_med, count = seed_median(curves)
+            everyone = count == len(curves)
+            line, = ax.plot(t_med[everyone], J_med[everyone], lw=2,
                             label=f"{contender} (median of {len(curves)} seeds; thin: each seed)")
+            if not everyone.all():   # past the shortest curve (raised runs, mostly: a median that selects on the
+                k = int(everyone.sum()) - 1   # plateau rule, so it is drawn apart)
+                ax.plot(t_med[k:], J_med[k:], lw=1.5, ls="--", color=line.get_color(),
+                        label=f"{contender} past the shortest curve: median of the seeds evaluated there "
+                              f"({count[k + 1]}" + ("" if count[k + 1] == count[-1] else f" down to {count[-1]}") + ")")
             for t, J in curves:
                 ax.plot(t, J, color=line.get_color(), lw=0.7, alpha=0.45)
         for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):

@@ -1278,3 +1278,29 @@ def test_only_seeds_runs_the_named_seeds_of_a_cell_and_still_tabulates_the_whole
     with pytest.raises(SystemExit, match="--only-seeds 7: not a training seed"):
         rl_vs_ddp.main(base + ["--only-seeds", "3", "7"])
     assert ran == []
+
+
+def test_the_learning_curve_median_counts_the_raised_seeds_past_the_shortest():
+    from experiments.rl_vs_ddp import seed_median
+
+    grid = np.arange(1, 11) * 100_000.0
+    short = (grid, np.linspace(10.0, 1.0, 10))                       # 1M steps
+    raised = (np.r_[grid, 1_100_000, 1_200_000, 1_250_752], np.r_[np.full(10, 20.0), 5.0, 4.0, 3.0])
+    other = (np.r_[grid, 1_100_000], np.r_[np.full(10, 30.0), 6.0])  # raised, stopped earlier
+    t, J, n = seed_median([short, raised, other])
+    # all three seeds up to 1M (the median is the short seed's value only where it lies between the others)
+    assert np.array_equal(t[:10], grid) and np.all(n[:10] == 3) and np.array_equal(J[:10], np.full(10, 20.0))
+    # past it only the raised seeds, each counted while its training lasted; the end-of-run point off the grid
+    assert np.array_equal(t[10:], [1_100_000, 1_200_000, 1_250_752]) and list(n[10:]) == [2, 1, 1]
+    assert J[10] == 5.5 and J[11] == 4.0 and J[12] == 3.0
+    # a seed evaluated off another's grid contributes its latest evaluation at or before each step
+    t2, J2, n2 = seed_median([(np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.0])),
+                              (np.array([1.0, 2.5, 3.0]), np.array([5.0, 7.0, 9.0]))])
+    assert list(t2) == [1.0, 2.0, 2.5, 3.0] and list(J2) == [3.0, 3.5, 4.5, 6.0] and list(n2) == [2, 2, 2, 2]
+    with pytest.raises(ValueError, match="increasing steps"):
+        seed_median([(np.array([1.0, 1.0]), np.array([2.0, 3.0]))])
+    # runs of one budget whose ends differ by n_envs rounding are counted together to the later end
+    a = (np.array([100_000.0, 200_000.0]), np.array([4.0, 2.0]))
+    b = (np.array([100_160.0, 200_160.0]), np.array([6.0, 8.0]))
+    t3, J3, n3 = seed_median([a, b])
+    assert list(n3) == [2, 2, 2] and list(J3) == [5.0, 4.0, 5.0] and t3[-1] == 200_160.0
