@@ -614,12 +614,21 @@ def dagger_cost(results: Path, cell: str = "quadcopter-199") -> str:
             f"{np.sum(expert) / np.sum(wall):.0%} of it, the rest rollouts and fits).\n")
 
 
-SWEEP_DAGGER_CELLS = (("car", "0"), ("car", "inf"), ("quadcopter", "0"))   # trained by the sweep itself
+def sweep_dagger_cells(results: Path) -> tuple[tuple[str, str], ...]:
+    """The cells outside issue 18's headline ones (rl_vs_ddp.HEADLINE, whose DAgger seeds are the studies')
+    with DAgger seeds of the sweep's own (results/compare/<system>/<ratio>/dagger/seed_*/rounds.json), as
+    (system, ratio directory) by system, then ratio."""
+    from experiments.rl_vs_ddp import HEADLINE
+
+    found = {(f.parents[3].name, f.parents[2].name)
+             for f in (results / "compare").glob("*/*/dagger/seed_*/rounds.json")}
+    return tuple(sorted((c for c in found if (c[0], float(c[1])) not in HEADLINE),
+                        key=lambda c: (c[0], float(c[1]))))
 
 
-def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
+def dagger_sweep_seeds(results: Path, cells: tuple[tuple[str, str], ...] | None = None) -> str:
     """The DAgger seeds the sweep trained itself (results/compare/<system>/<ratio>/dagger/seed_*: rounds.json,
-    result.json, eval.json), one row per finished seed: its rounds and labels, J from the paper's start after
+    result.json, eval.json) in `cells` (default: sweep_dagger_cells), one row per finished seed: its rounds and labels, J from the paper's start after
     round 0, at its highest and after the last round (the planner's J beside it), issue 18.3's plateau rule
     on that curve as the sweep's table counts it (flat_at_end), success over the sweep's 50 random starts, the last round's share of converged labels
     and its fit error (mean squared, normalized actions), and what the seed cost: process CPU-hours (labels
@@ -634,7 +643,7 @@ def dagger_sweep_seeds(results: Path, cells=SWEEP_DAGGER_CELLS) -> str:
     lines = ["| cell | seed | rounds | labels | J, paper's start: round 0 → highest → last (planner) | flat | "
              "success, 50 random starts | last round: labels converged | fit MSE | CPU-hours | wall [min] |",
              "|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"]
-    for system, ratio in cells:
+    for system, ratio in sweep_dagger_cells(results) if cells is None else cells:
         cell = results / "compare" / system / ratio
         planner = cell / "bo-ddp-open_loop" / "seed_0" / "eval.json"
         J_star = -_json(planner)["fixed_start"]["return_mean"] if planner.exists() else float("nan")

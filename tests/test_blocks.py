@@ -386,6 +386,15 @@ def test_the_sweep_dagger_table_reads_each_finished_seed_in_seed_order(tmp_path)
     assert rows == ["| quadcopter, 0 | 2 | 4 | 5,000 | 3.5e7 → 3.5e7 → 100.8 (100.39) | no | 100 % | 75 % | 0.0002 "
                     "| - | 25 |",
                     "|  | 10 | 4 | 5,000 | 1.2e5 → 7.1e5 → 100.9 (100.39) | yes | 96 % | 100 % | 0.0002 | 1.00 | 25 |"]
+    # the default cells: those with the sweep's own DAgger seeds, outside the headline cells, ratios by value
+    from experiments.blocks import sweep_dagger_cells
+
+    for c in ("car/inf", "car/1", "car/0", "quadcopter/199", "car/10", "car/2"):
+        (tmp_path / "compare" / c / "dagger" / "seed_0").mkdir(parents=True)
+        (tmp_path / "compare" / c / "dagger" / "seed_0" / "rounds.json").write_text("[]")
+    (tmp_path / "compare" / "quadcopter" / "inf" / "dagger" / "seed_0").mkdir(parents=True)   # no rounds.json
+    assert sweep_dagger_cells(tmp_path) == (("car", "0"), ("car", "2"), ("car", "10"), ("car", "inf"), ("quadcopter", "0"))
+    assert dagger_sweep_seeds(tmp_path).splitlines()[2:4] == rows
 
 
 def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_below_a_mode(tmp_path):
