@@ -628,11 +628,12 @@ def sweep_dagger_cells(results: Path) -> tuple[tuple[str, str], ...]:
 
 def dagger_sweep_seeds(results: Path, cells: tuple[tuple[str, str], ...] | None = None) -> str:
     """The DAgger seeds the sweep trained itself (results/compare/<system>/<ratio>/dagger/seed_*: rounds.json,
-    result.json, eval.json) in `cells` (default: sweep_dagger_cells), one row per finished seed: its rounds and labels, J from the paper's start after
-    round 0, at its highest and after the last round (the planner's J beside it), issue 18.3's plateau rule
-    on that curve as the sweep's table counts it (flat_at_end), success over the sweep's 50 random starts, the last round's share of converged labels
-    and its fit error (mean squared, normalized actions), and what the seed cost: process CPU-hours (labels
-    in worker processes included) where recorded, and wall minutes."""
+    result.json, eval.json) in `cells` (default: sweep_dagger_cells), one row per finished seed: its rounds
+    and labels, J from the paper's start after round 0, at its highest and after the last round (the
+    planner's J beside it), issue 18.3's plateau rule on that curve as the sweep's table counts it
+    (flat_at_end), success over the sweep's 50 random starts, the last round's share of converged labels and
+    its fit error (mean squared, normalized actions), and what the seed cost: process CPU-hours (labels in
+    worker processes included) where recorded, and wall minutes."""
     import numpy as np
 
     from experiments.rl_vs_ddp import flat_at_end   # the sweep table's own plateau count, seed by seed

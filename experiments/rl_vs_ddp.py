@@ -724,7 +724,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
             line, = ax.plot(t_med[everyone], J_med[everyone], lw=2,
                             label=f"{contender} (median of {len(curves)} seeds; thin: each seed)")
             if not everyone.all():   # past the shortest curve (raised runs, mostly: a median that selects on the
-                k = int(everyone.sum()) - 1   # plateau rule, so it is drawn apart)
+                k = max(int(everyone.sum()) - 1, 0)   # plateau rule, so it is drawn apart)
                 ax.plot(t_med[k:], J_med[k:], lw=1.5, ls="--", color=line.get_color(),
                         label=f"{contender} past the shortest curve: median of the seeds evaluated there "
                               f"({count[k + 1]}" + ("" if count[k + 1] == count[-1] else f" down to {count[-1]}") + ")")
