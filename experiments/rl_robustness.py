@@ -188,7 +188,7 @@ def run(args) -> list[dict]:
     from planners.rollouts import progress
 
     if args.runs is not None:
-        runs = trained_runs(args)   # learner → run directories, in the sweep's order
+        runs = args.trained = trained_runs(args)   # learner → run directories, in the sweep's order
         print("trained runs: " + ", ".join(f"{name} {len(dirs)}" for name, dirs in runs.items()))
     else:
         jobs = train_jobs(args)
@@ -222,10 +222,54 @@ def run(args) -> list[dict]:
     return rows
 
 
+RUNS = "runs.json"   # with --runs: which run directories the table read, and their OFF_NOMINAL files' digests
+
+
+def _digest(run_dir: str | Path) -> str | None:
+    import hashlib
+
+    path = Path(run_dir) / OFF_NOMINAL
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+
+
+def provenance(args) -> dict:
+    """What a --runs table was made from (written to RUNS beside it): the cell and evaluation settings, and per
+    learner the run directories read with the SHA-256 of each one's OFF_NOMINAL file, so `stale` can tell
+    when the sweep's runs have moved on (a raise or a retrain rebuilds a run's file; a new seed finishes)."""
+    keys = ("runs", "dagger_runs", "system", "ratio", "quick", "episodes", "tol")
+    return {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k in keys},
+            "learners": {name: [{"dir": d, "off_nominal_sha256": _digest(d)} for d in dirs]
+                         for name, dirs in args.trained.items()}}
+
+
+def stale(out: Path) -> list[str]:
+    """How a --runs table in `out` differs from what the runs it names would give today ([]: it is current):
+    a learner's run directories (trained_runs on the recorded settings; paths as recorded, relative to the
+    working directory) or a run's OFF_NOMINAL digest. A table without RUNS is reported as such."""
+    path = Path(out) / RUNS
+    if not path.exists():
+        return [f"{out}: no {RUNS} (a --runs table records what it read since session 34)"]
+    made = json.loads(path.read_text())
+    a = argparse.Namespace(**made["args"])
+    a.runs = Path(a.runs)
+    a.dagger_runs = None if a.dagger_runs is None else Path(a.dagger_runs)
+    now, diffs = trained_runs(a), []
+    for name in sorted(set(now) | set(made["learners"])):
+        then = {r["dir"]: r["off_nominal_sha256"] for r in made["learners"].get(name, [])}
+        if sorted(then) != sorted(now.get(name, [])):
+            diffs.append(f"{out}: {name} read {len(then)} runs, today's are {len(now.get(name, []))} "
+                         f"(added {sorted(set(now.get(name, [])) - set(then))}, gone {sorted(set(then) - set(now.get(name, [])))})")
+        diffs += [f"{out}: {d}/{OFF_NOMINAL} changed since the table was made" for d in sorted(then)
+                  if d in now.get(name, []) and _digest(d) != then[d]]
+    return diffs
+
+
 def write(rows: list[dict], args) -> None:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "rl_robustness.json").write_text(json.dumps(rows, indent=2))
+    if getattr(args, "trained", None) is not None:
+        (out / RUNS).write_text(json.dumps(provenance(args), indent=1) + "\n")
     lines = [f"| plant | contender | return (mean ± std) | J / J_feedback − 1 | terminal error | success (< {args.tol:g}) "
              "| inference ms/step |", "|---|---|---|---|---|---|---:|"]
     for r in rows:

@@ -17,6 +17,18 @@ def test_generated_blocks_match_the_committed_results(page):
     assert not stale, f"{page.name}: blocks {stale} differ from results/; run `python -m experiments.blocks {page.name}`"
 
 
+@pytest.mark.parametrize("table", sorted((ROOT / "results" / "rl_robustness" / "trained").iterdir()),
+                         ids=lambda p: p.name)
+def test_the_trained_off_nominal_tables_read_the_sweeps_current_runs(table, monkeypatch):
+    # a raise or a retrain rebuilds a run's off_nominal.json and a finishing seed adds one: the committed
+    # table must have been made from the runs as they are committed (it was stale from session 31 to 33)
+    from experiments.rl_robustness import stale
+
+    monkeypatch.chdir(ROOT)   # the recorded run directories are relative to the repository
+    diffs = stale(table)
+    assert not diffs, "\n".join(diffs) + f"\nrun the command of docs/comparison.md with --out {table.relative_to(ROOT)}"
+
+
 def test_the_readme_carries_the_blocks_and_an_edited_result_shows_up(tmp_path):
     import shutil
 

@@ -781,6 +781,17 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     before.update({(p, "sbx-sac"): J for (p, c), J in before.items() if c == "ppo"})
     assert all(r["return_mean"] == pytest.approx(before[r["plant"], r["contender"]], rel=1e-9) for r in again)
     assert "not in the table: bc, sbx-td3, bc-sac." in (tmp_path / "again" / "rl_robustness.md").read_text()
+    # the table records what it read, and says when the runs have moved on since
+    assert rl_robustness.stale(tmp_path / "again") == []
+    made = json.loads((tmp_path / "again" / rl_robustness.RUNS).read_text())
+    assert [r["dir"] for r in made["learners"]["dagger"]] == [str(study)] and made["args"]["quick"] is True
+    cache = cell / "sbx-sac" / "seed_0" / rl_robustness.OFF_NOMINAL
+    cache.write_text(cache.read_text() + " ")                                  # a raise rebuilt the run's file
+    assert rl_robustness.stale(tmp_path / "again") == [
+        f"{tmp_path / 'again'}: {cell / 'sbx-sac' / 'seed_0'}/{rl_robustness.OFF_NOMINAL} changed since the table was made"]
+    shutil.copytree(cell / "ppo" / "seed_0", cell / "ppo" / "seed_1")              # a seed finished
+    assert any("ppo read 1 runs, today's are 2" in d for d in rl_robustness.stale(tmp_path / "again"))
+    shutil.rmtree(cell / "ppo" / "seed_1")
     shutil.rmtree(cell / "sbx-sac")
     direct = rl_robustness.main(["--quick", "--out", str(tmp_path / "direct"), "--runs", str(tmp_path),
                                  "--dagger-runs", str(tmp_path / "study" / "car-1")])   # a study's own directory
