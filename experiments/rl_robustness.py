@@ -256,11 +256,12 @@ def stale(out: Path) -> list[str]:
     now, diffs = trained_runs(a), []
     for name in sorted(set(now) | set(made["learners"])):
         then = {r["dir"]: r["off_nominal_sha256"] for r in made["learners"].get(name, [])}
-        if sorted(then) != sorted(now.get(name, [])):
-            diffs.append(f"{out}: {name} read {len(then)} runs, today's are {len(now.get(name, []))} "
-                         f"(added {sorted(set(now.get(name, [])) - set(then))}, gone {sorted(set(then) - set(now.get(name, [])))})")
+        today = now.get(name, [])
+        if sorted(then) != sorted(today):
+            diffs.append(f"{out}: {name} read {len(then)} runs, today's are {len(today)} "
+                         f"(added {sorted(set(today) - set(then))}, gone {sorted(set(then) - set(today))})")
         diffs += [f"{out}: {d}/{OFF_NOMINAL} changed since the table was made" for d in sorted(then)
-                  if d in now.get(name, []) and _digest(d) != then[d]]
+                  if d in today and _digest(d) != then[d]]
     return diffs
 
 

@@ -405,7 +405,8 @@ def test_the_sweep_dagger_table_reads_each_finished_seed_in_seed_order(tmp_path)
         (tmp_path / "compare" / c / "dagger" / "seed_0").mkdir(parents=True)
         (tmp_path / "compare" / c / "dagger" / "seed_0" / "rounds.json").write_text("[]")
     (tmp_path / "compare" / "quadcopter" / "inf" / "dagger" / "seed_0").mkdir(parents=True)   # no rounds.json
-    assert sweep_dagger_cells(tmp_path) == (("car", "0"), ("car", "2"), ("car", "10"), ("car", "inf"), ("quadcopter", "0"))
+    assert sweep_dagger_cells(tmp_path) == (("car", "0"), ("car", "2"), ("car", "10"), ("car", "inf"),
+                                            ("quadcopter", "0"))
     assert dagger_sweep_seeds(tmp_path).splitlines()[2:4] == rows
 
 

@@ -787,8 +787,8 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     assert [r["dir"] for r in made["learners"]["dagger"]] == [str(study)] and made["args"]["quick"] is True
     cache = cell / "sbx-sac" / "seed_0" / rl_robustness.OFF_NOMINAL
     cache.write_text(cache.read_text() + " ")                                  # a raise rebuilt the run's file
-    assert rl_robustness.stale(tmp_path / "again") == [
-        f"{tmp_path / 'again'}: {cell / 'sbx-sac' / 'seed_0'}/{rl_robustness.OFF_NOMINAL} changed since the table was made"]
+    assert rl_robustness.stale(tmp_path / "again") == [f"{tmp_path / 'again'}: {cell / 'sbx-sac' / 'seed_0'}/"
+                                                       f"{rl_robustness.OFF_NOMINAL} changed since the table was made"]
     shutil.copytree(cell / "ppo" / "seed_0", cell / "ppo" / "seed_1")              # a seed finished
     assert any("ppo read 1 runs, today's are 2" in d for d in rl_robustness.stale(tmp_path / "again"))
     shutil.rmtree(cell / "ppo" / "seed_1")
