@@ -17,8 +17,8 @@ def test_generated_blocks_match_the_committed_results(page):
     assert not stale, f"{page.name}: blocks {stale} differ from results/; run `python -m experiments.blocks {page.name}`"
 
 
-@pytest.mark.parametrize("table", sorted((ROOT / "results" / "rl_robustness" / "trained").iterdir()),
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize("table", sorted(p for p in (ROOT / "results" / "rl_robustness" / "trained").iterdir()
+                                          if p.is_dir()), ids=lambda p: p.name)
 def test_the_trained_off_nominal_tables_read_the_sweeps_current_runs(table, monkeypatch):
     # a raise or a retrain rebuilds a run's off_nominal.json and a finishing seed adds one: the committed
     # table must have been made from the runs as they are committed (it was stale from session 31 to 33)
