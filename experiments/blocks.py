@@ -239,6 +239,19 @@ def _sweep_learner_runs(results: Path):
             yield cell, learner, row, runs
 
 
+def _raise_marks(chain: list[dict]) -> str:
+    """How a raised run came to its budget, for the raises block (`chain`: its raises, the latest first): ""
+    for one continuation, "trained again" for one retrain (--raise-retrain), "raised again" for continuations
+    only, else each raise in order, e.g. "trained again, then raised again" or "raised, then trained again"."""
+    kinds = [r.get("retrained", False) for r in reversed(chain)]   # oldest first
+    if len(kinds) == 1:
+        return "trained again" if kinds[0] else ""
+    if not any(kinds):
+        return "raised again"
+    return ", then ".join("trained again" if k else ("raised" if i == 0 else "raised again")
+                          for i, k in enumerate(kinds))
+
+
 def raises(results: Path) -> str:
     """What the budget raises of the sweep did, cell by cell in the table's order (issue 18.3: a run not flat
     at the end of its budget is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
@@ -246,8 +259,7 @@ def raises(results: Path) -> str:
     evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
     many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end). A run raised a second time
-    shows its latest raise (from the earlier one's end), marked so, and still marked "trained again" when an
-    earlier raise was a retrain."""
+    shows its latest raise (from the earlier one's end), its raises named in order (_raise_marks)."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
     lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
@@ -265,9 +277,7 @@ def raises(results: Path) -> str:
                 before = [latest["J_before"]]
             else:
                 before = [J for t, J in _curve(run).items() if t <= latest["from"]]
-            marks = (["trained again"] if any(r.get("retrained") for r in chain) else []) \
-                + (["raised again"] if len(chain) > 1 else [])   # a retrain stays marked when raised after
-            label = seed + (f" ({', '.join(marks)})" if marks else "")
+            label = seed + (f" ({_raise_marks(chain)})" if _raise_marks(chain) else "")
             done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
                          flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
         if not done:

@@ -199,7 +199,13 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
         (run / "eval.json").write_text(json.dumps(record))
     lines = raises(tmp_path).splitlines()
     assert len(lines) == 4 and lines[2] == ("| car, w_t/w_e = 0 | ppo | 2 of 2 | 1M → 1.5M | 1 (raised again): 7 → 6, "
-                                                 "2 (trained again, raised again): 8 → 5 | 2 | 0 |")
+                                                 "2 (trained again, then raised again): 8 → 5 | 2 | 0 |")
+    # a run continued first and trained again after names its raises in that order
+    from experiments.blocks import _raise_marks
+
+    assert _raise_marks([{"retrained": True}, {}]) == "raised, then trained again"
+    assert _raise_marks([{}, {}, {"retrained": True}]) == "trained again, then raised again, then raised again"
+    assert _raise_marks([{}]) == "" and _raise_marks([{"retrained": True}]) == "trained again"
     assert lines[3] == ("| quadcopter, w_t/w_e = 199 | ppo | 5 of 6 | 1M → 7.5M, 1.5M → 7.5M, 5M → 7.5M | 0: 4e+06 → 2e+06, "
                         "2: 8e+06 → 1.3e+07, 6 (trained again): 5e+06 → 2e+06, 11: 9e+06 → 4e+06, 12: 8e+06 → 4e+06 | 4 | 4 |")
 
