@@ -277,7 +277,8 @@ def raises(results: Path) -> str:
                 before = [latest["J_before"]]
             else:
                 before = [J for t, J in _curve(run).items() if t <= latest["from"]]
-            label = seed + (f" ({_raise_marks(chain)})" if _raise_marks(chain) else "")
+            marks = _raise_marks(chain)
+            label = seed + (f" ({marks})" if marks else "")
             done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
                          flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
         if not done:
