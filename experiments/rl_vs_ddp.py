@@ -689,11 +689,11 @@ def seed_median(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray
     # a run reaches a step within 5 % of its evaluation interval past its end: runs of one budget end a few
     # hundred steps apart (n_envs × n_steps rounding), and each counts to the latest of those ends
     reach = [t[-1] + 0.05 * (float(np.median(np.diff(t))) if len(t) > 1 else 0.0) for t, _ in curves]
-    med, count = np.empty(steps.size), np.empty(steps.size, dtype=int)
-    for i, s in enumerate(steps):
-        Js = [J[np.searchsorted(t, s, side="right") - 1] for (t, J), end in zip(curves, reach) if end >= s]
-        med[i], count[i] = np.median(Js), len(Js)
-    return steps, med, count
+    from planners.rl.stats import latest_at
+
+    reached = np.array([steps <= end for end in reach])              # (seeds, steps)
+    Y = np.where(reached, [latest_at(t, J, steps) for t, J in curves], np.nan)
+    return steps, np.nanmedian(Y, axis=0), reached.sum(axis=0)
 
 
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:

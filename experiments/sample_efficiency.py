@@ -85,12 +85,13 @@ def read_learner(path: Path, finished_only: bool = False) -> list[dict]:
 
 def _band(x_runs: list[np.ndarray], y_runs: list[np.ndarray], grid: np.ndarray) -> tuple[np.ndarray, ...]:
     """Median and quartiles over runs of y interpolated (step-wise: the last evaluation so far) onto grid."""
+    from planners.rl.stats import latest_at
+
     Y = np.full((len(x_runs), grid.size), np.nan)
     for i, (x, y) in enumerate(zip(x_runs, y_runs)):
         ok = np.isfinite(x)
         if ok.any():
-            idx = np.searchsorted(x[ok], grid, side="right") - 1
-            Y[i] = np.where(idx >= 0, y[ok][np.clip(idx, 0, None)], np.nan)
+            Y[i] = latest_at(x[ok], np.asarray(y)[ok], grid)
     with np.errstate(all="ignore"):
         return tuple(np.nanpercentile(Y, q, axis=0) if np.isfinite(Y).any() else np.full(grid.size, np.nan)
                      for q in (50, 25, 75))

@@ -90,6 +90,14 @@ def performance_profile(scores: dict, taus: np.ndarray) -> dict:
     return {k: np.array([(np.asarray(v) > t).mean() for t in taus]) for k, v in scores.items()}
 
 
+def latest_at(t: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """A learning curve read step-wise: at each step of `at`, y at the latest evaluation t ≤ that step (t
+    increasing), NaN before the first; past the last evaluation its value stays. Shapes (n,), (n,), (k,) → (k,)."""
+    t, y, at = np.asarray(t, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(at, dtype=np.float64)
+    idx = np.searchsorted(t, at, side="right") - 1
+    return np.where(idx >= 0, y[np.clip(idx, 0, None)], np.nan)
+
+
 def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     """Issue 18's plateau criterion on a learning curve of J (lower is better) over env steps, read strictly:
     every evaluation of the last `fraction` of training lies within `tol` (relative) of the final one. (The
