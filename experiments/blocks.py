@@ -783,28 +783,32 @@ def dagger_same_start(results: Path, a: str = "quadcopter-199", b: str = "quadco
 
 def learners_vs_planner(results: Path, cell: str) -> str:
     """Issue 18.6's "if a learner beats BO-DDP anywhere, say so", from a trained off-nominal table
-    (results/rl_robustness/trained/<cell>/rl_robustness.json): per plant, every learner whose mean J is
-    below that of a BO-DDP mode (open loop, feedback, MPC) on the same plant, with its success and terminal
-    error there; then the plants where none is."""
+    (results/rl_robustness/trained/<cell>/rl_robustness.json): per plant, every learner whose J (the IQM
+    over its training seeds, so that one collapsed seed neither hides nor makes a win) is below that of a
+    BO-DDP mode (open loop, feedback, MPC) on the same plant, with its success and terminal error there;
+    then the plants where none is."""
     rows = _json(results / "rl_robustness" / "trained" / cell / "rl_robustness.json")
+    if any("J_iqm" not in r for r in rows):
+        raise ValueError(f"results/rl_robustness/trained/{cell}: made before the table had the J IQM over training "
+                         "seeds; remake it (experiments/rl_robustness.py --runs ..., docs/comparison.md)")
     modes = ("open_loop", "feedback", "mpc")
     plants = list(dict.fromkeys(r["plant"] for r in rows))
     lines, clean, under_mpc = [], [], []
     for plant in plants:
         here = [r for r in rows if r["plant"] == plant]
-        planner = {r["contender"].removeprefix("bo-ddp-"): -r["return_mean"] for r in here
+        planner = {r["contender"].removeprefix("bo-ddp-"): r["J_iqm"] for r in here
                    if r["contender"].startswith("bo-ddp-")}
         found = []
         for r in here:
             if r["contender"].startswith("bo-ddp-"):
                 continue
-            J = -r["return_mean"]
+            J = r["J_iqm"]
             below = [m for m in modes if m in planner and J < planner[m]]
             if "mpc" in below:
                 under_mpc.append(f"{r['contender']} ({plant})")
             if below:
                 seeds = f" ({r['training_seeds']} seeds)" if r.get("training_seeds") else ""
-                found.append(f"{r['contender']}{seeds}: J {J:.4g} below the plan's " + ", ".join(
+                found.append(f"{r['contender']}{seeds}: J IQM {J:.4g} below the plan's " + ", ".join(
                     f"{m.replace('_', '-')} {planner[m]:.4g}" for m in below)
                     + f"; success {100 * r['success_rate']:.0f} %, terminal error {r['terminal_error_mean']:.3g}"
                     + (f" (the MPC's {next(x['terminal_error_mean'] for x in here if x['contender'] == 'bo-ddp-mpc'):.3g})"
@@ -814,7 +818,7 @@ def learners_vs_planner(results: Path, cell: str) -> str:
         else:
             clean.append(plant)
     if clean:
-        lines.append(f"- No learner's mean J is below any BO-DDP mode's on: {', '.join(clean)}.")
+        lines.append(f"- No learner's J IQM is below any BO-DDP mode's on: {', '.join(clean)}.")
     lines.append(f"- Below the MPC's J: {', '.join(under_mpc) if under_mpc else 'no learner on any plant'}.")
     return "\n".join(lines) + "\n"
 

@@ -168,14 +168,24 @@ def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int],
     keys = ("return_mean", "return_std", "terminal_error_mean", "terminal_error_std", "success_rate", "episodes",
             "inference_ms_per_step")
     stats = summarize(trajs, tol)
-    return {k: stats[k] for k in keys} | {"wall_s": time.perf_counter() - t0}
+    J = -stats["return_mean"]   # one policy: its IQM and range over "seeds" are its own J
+    return {k: stats[k] for k in keys} | {"J_seeds": [J], "J_iqm": J, "J_min": J, "J_max": J,
+                                          "wall_s": time.perf_counter() - t0}
 
 
 def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:
-    """Each training seed on every evaluation seed; success and errors pooled, return std over seeds."""
+    """Each training seed on every evaluation seed; success and errors pooled, return std over seeds.
+
+    Besides the pooled mean (which one collapsed seed can own: a car PPO seed at J 3.8e4 among seeds near
+    10 moves the mean 400-fold), each training seed's J (its mean over the evaluation seeds) and their
+    interquartile mean and range, the statistic issue 18 asks for ("mean ± std misleads")."""
+    from planners.rl.stats import iqm
+
     per_seed = [learner_on_plant(d, overrides, seeds, tol) for d in run_dirs]
     R = np.concatenate([r["returns"] for r in per_seed])
-    return {"return_mean": float(R.mean()), "return_std": float(R.std()),
+    J = [-float(r["return_mean"]) for r in per_seed]
+    return {"J_seeds": J, "J_iqm": iqm(J), "J_min": min(J), "J_max": max(J),
+            "return_mean": float(R.mean()), "return_std": float(R.std()),
             "return_std_over_training_seeds": float(np.std([r["return_mean"] for r in per_seed])),
             "terminal_error_mean": float(np.mean([r["terminal_error_mean"] for r in per_seed])),
             "terminal_error_std": float(np.std([r["terminal_error_mean"] for r in per_seed])),
@@ -219,6 +229,7 @@ def run(args) -> list[dict]:
     for r in rows:  # the gap to BO-DDP feedback on the same plant
         ref = next(x for x in rows if x["plant"] == r["plant"] and x["contender"] == "bo-ddp-feedback")
         r["J_over_feedback_minus_1"] = r["return_mean"] / ref["return_mean"] - 1.0
+        r["J_iqm_over_feedback_minus_1"] = r["J_iqm"] / ref["J_iqm"] - 1.0
     return rows
 
 
@@ -271,12 +282,15 @@ def write(rows: list[dict], args) -> None:
     (out / "rl_robustness.json").write_text(json.dumps(rows, indent=2))
     if getattr(args, "trained", None) is not None:
         (out / RUNS).write_text(json.dumps(provenance(args), indent=1) + "\n")
-    lines = [f"| plant | contender | return (mean ± std) | J / J_feedback − 1 | terminal error | success (< {args.tol:g}) "
-             "| inference ms/step |", "|---|---|---|---|---|---|---:|"]
+    lines = [f"| plant | contender | J: IQM over training seeds (range) | J IQM / J_feedback − 1 | return (mean ± std, "
+             f"all episodes) | terminal error | success (< {args.tol:g}) | inference ms/step |",
+             "|---|---|---|---|---|---|---|---:|"]
     for r in rows:
         seeds = f" ({r['training_seeds']} seeds)" if "training_seeds" in r else ""
-        lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
-                     f"{r['J_over_feedback_minus_1']:+.2g} | {r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
+        spread = f" ({r['J_min']:.3g}-{r['J_max']:.3g})" if "training_seeds" in r else ""
+        lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['J_iqm']:.4g}{spread} | "
+                     f"{r['J_iqm_over_feedback_minus_1']:+.2g} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
+                     f"{r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
     skipped = getattr(args, "unevaluable", {})
     missing = [name for name in getattr(args, "learners", LEARNERS)
@@ -292,7 +306,8 @@ def write(rows: list[dict], args) -> None:
 
 
 def plot(rows: list[dict], tol: float, path: Path) -> None:
-    """Mean J and terminal error per plant and contender (log scales; the cell named from the rows), the
+    """J (IQM over training seeds, whiskers their range; the mean for tables made before the IQM) and
+    terminal error per plant and contender (log scales; the cell named from the rows), the
     contenders' legend above the panels (inside one it would cover bars)."""
     from planners.plotting import pyplot, save_figure
 
@@ -304,10 +319,13 @@ def plot(rows: list[dict], tol: float, path: Path) -> None:
     for i, name in enumerate(names):
         sub = [next(r for r in rows if r["plant"] == p and r["contender"] == name) for p in plant_names]
         x = np.arange(len(plant_names)) + (i - (len(names) - 1) / 2) * width
-        axes[0].bar(x, [-s["return_mean"] for s in sub], width, label=name)
+        J = np.array([s.get("J_iqm", -s["return_mean"]) for s in sub])   # tables before the IQM: the mean
+        lo = np.array([s.get("J_min", j) for s, j in zip(sub, J)])
+        hi = np.array([s.get("J_max", j) for s, j in zip(sub, J)])
+        axes[0].bar(x, J, width, yerr=[J - lo, hi - J], capsize=2, label=name)
         axes[1].bar(x, [s["terminal_error_mean"] for s in sub], width, yerr=[s["terminal_error_std"] for s in sub],
                     capsize=2, label=name)
-    for ax, ylabel in zip(axes, ("cost J = −return (mean)", "terminal error |x_N − x_target|")):
+    for ax, ylabel in zip(axes, ("cost J: IQM over training seeds (bars: range)", "terminal error |x_N − x_target|")):
         ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8, rotation=25, ha="right")
         ax.set_yscale("log")
         ax.set_ylabel(ylabel)

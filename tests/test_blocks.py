@@ -421,21 +421,22 @@ def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_be
 
     from experiments.blocks import learners_vs_planner
 
-    def row(plant, contender, J, seeds=None):
-        r = {"plant": plant, "contender": contender, "return_mean": -J, "success_rate": 0.5, "terminal_error_mean": 0.2}
+    def row(plant, contender, J, seeds=None, mean=None):   # mean: the pooled mean J, when not J (one seed collapsed)
+        r = {"plant": plant, "contender": contender, "J_iqm": J, "return_mean": -(J if mean is None else mean),
+             "success_rate": 0.5, "terminal_error_mean": 0.2}
         return r | ({"training_seeds": seeds} if seeds else {})
 
     rows = [row("nominal", "bo-ddp-open_loop", 10), row("nominal", "bo-ddp-feedback", 10),
             row("nominal", "bo-ddp-mpc", 10), row("nominal", "ppo", 12, 3),
             row("noise", "bo-ddp-open_loop", 50), row("noise", "bo-ddp-feedback", 30), row("noise", "bo-ddp-mpc", 20),
-            row("noise", "ppo", 40, 3), row("noise", "dagger", 19, 2)]
+            row("noise", "ppo", 40, 3, mean=4000), row("noise", "dagger", 19, 2)]
     d = tmp_path / "rl_robustness" / "trained" / "car-1"
     d.mkdir(parents=True)
     (d / "rl_robustness.json").write_text(json.dumps(rows))
     lines = learners_vs_planner(tmp_path, "car-1").splitlines()
-    assert lines[0].startswith("- **noise**: ppo (3 seeds): J 40 below the plan's open-loop 50;")
-    assert "dagger (2 seeds): J 19 below the plan's open-loop 50, feedback 30, mpc 20;" in lines[0]
-    assert lines[1] == "- No learner's mean J is below any BO-DDP mode's on: nominal."
+    assert lines[0].startswith("- **noise**: ppo (3 seeds): J IQM 40 below the plan's open-loop 50;")
+    assert "dagger (2 seeds): J IQM 19 below the plan's open-loop 50, feedback 30, mpc 20;" in lines[0]
+    assert lines[1] == "- No learner's J IQM is below any BO-DDP mode's on: nominal."
     assert lines[2] == "- Below the MPC's J: dagger (noise)."
 
 

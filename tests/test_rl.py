@@ -739,6 +739,26 @@ def test_bad_algo_and_missing_hyperparameters():
         load_hyperparams("BODDP-CartPole-v0", "ppo")
 
 
+def test_the_off_nominal_learner_row_summarizes_training_seeds_by_their_iqm(monkeypatch):
+    """One collapsed seed owns the pooled mean; the IQM over training seeds (each seed's mean J over the
+    evaluation starts) and the range say what a typical seed does, as the headline table does."""
+    from experiments import rl_robustness
+
+    J = {"a": [10.0, 10.0], "b": [11.0, 13.0], "c": [12.0, 12.0], "d": [13.0, 13.0], "e": [3.8e4, 3.8e4]}
+
+    def fake(run_dir, plant_kw, seeds, tol):
+        R = -np.array(J[run_dir])
+        return {"returns": R, "return_mean": R.mean(), "terminal_error_mean": 0.1, "success_rate": 1.0,
+                "inference_ms_per_step": 0.3}
+
+    monkeypatch.setattr(rl_robustness, "learner_on_plant", fake)
+    row = rl_robustness.evaluate_learner(list(J), {}, [0, 1], 0.1)
+    assert row["J_seeds"] == [10.0, 12.0, 12.0, 13.0, 3.8e4]
+    assert row["J_iqm"] == pytest.approx(37.0 / 3)                    # the middle three of five seeds
+    assert (row["J_min"], row["J_max"]) == (10.0, 3.8e4)
+    assert row["return_mean"] == pytest.approx(-np.mean(sum(J.values(), [])))   # pooled: 7611.5
+
+
 def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     from experiments import rl_robustness
 
@@ -753,6 +773,8 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     saved = json.loads((tmp_path / "rl_robustness.json").read_text())
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
+    assert all(r["J_iqm"] == pytest.approx(-r["return_mean"]) for r in rows)   # one training seed: its own J
+    assert nominal["bo-ddp-feedback"]["J_iqm_over_feedback_minus_1"] == 0.0
     (tmp_path / "rl_robustness.png").unlink()   # --replot redraws the figure from the JSON alone
     assert rl_robustness.main(["--replot", "--out", str(tmp_path)]) == saved
     assert (tmp_path / "rl_robustness.png").stat().st_size > 10_000
