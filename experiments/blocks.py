@@ -757,7 +757,7 @@ def dagger_seed_runs(results: Path, runs=SEED7_RUNS, tol: float = 0.1) -> str:
         rounds = _json(d / "rounds.json")
         flat = plateau(*rounds_curve(rounds))["flat"]
         lines.append(f"| {name} | {rounds[-1]['round']} | {J_fixed:.6g} | {100 * np.mean(err < tol):.0f} % | "
-                     f"{np.median(err):.3f} | {'yes' if flat else 'no'} |")
+                     f"{np.median(err):.3f} | {'too short to tell' if flat is None else 'yes' if flat else 'no'} |")
     return "\n".join(lines) + "\n"
 
 

@@ -31,7 +31,7 @@ def runs(root: Path) -> list[dict]:
         hp = json.loads(cfg.read_text()).get("hyperparams", {}) if cfg.exists() else {}
         out.append({"cell": run.parent.parent.name, "variant": run.parent.name, "seed": run.name,
                     "steps": steps.tolist(), "J": J.tolist(), "last_J": float(J[-1]), "best_J": float(J.min()),
-                    "flat": plateau(steps, J)["flat"] if np.sum(steps >= 0.8 * steps[-1]) >= 2 else None,
+                    "flat": plateau(steps, J)["flat"],   # None: one evaluation in the last 20 %
                     "finished": cfg.exists(), "learning_rate": hp.get("learning_rate")})
     return out
 

@@ -96,7 +96,7 @@ def write(records: list[dict], out: Path, J_star: float) -> None:
         lines.append(f"| {config} | {len(rows)} | {np.median(J):.4g} ({', '.join(f'{j:.3g}' for j in J)}) | "
                      f"{np.median(J) / J_star:.3g} | {np.median([r['J_random_median'] for r in rows]):.4g} | "
                      f"{100 * np.mean([r['success_random'] for r in rows]):.0f} % | "
-                     f"{sum(flats)} of {len(flats)} |")
+                     f"{sum(f is True for f in flats)} of {len(flats)} |")
         for i, r in enumerate(rows):
             path = out / slug(config) / f"seed{r['seed']}" / "evaluations.npz"
             if path.exists():

@@ -107,7 +107,7 @@ def summarize(learners: dict, reference: float) -> list[dict]:
         cpu = [r["cpu_total_s"] for r in runs]
         rows.append({"learner": name, "runs": len(runs), "finished": sum(r["finished"] for r in runs),
                      "final_score_median": float(np.median(finals)), "final_score_min": float(np.min(finals)),
-                     "final_score_max": float(np.max(finals)), "flat": int(sum(flats)),
+                     "final_score_max": float(np.max(finals)), "flat": int(sum(f is True for f in flats)),
                      "steps_max": float(max(r["steps"][-1] for r in runs)),
                      "cpu_hours": float(np.nansum(cpu) / 3600), "cpu_known": int(np.sum(np.isfinite(cpu))),
                      "timed_by": {k: n for k in ("process", "wall", "labels")

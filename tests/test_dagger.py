@@ -263,6 +263,9 @@ def test_the_plateau_criterion():
     assert not oscillating["best_near_final"] and flat["best_near_final"]
     assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.79, 12.0, 10.0])["best_near_final"] is False   # 2.1 % below
     assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.81, 12.0, 10.0])["best_near_final"] is True    # 1.9 % below
+    # a tail of the final evaluation alone shows no plateau: "cannot tell", not "flat"
+    assert plateau([1e5, 1e6], [50.0, 10.0])["flat"] is None and plateau([1e5, 1e6], [50.0, 10.0])["spread"] == 0.0
+    assert plateau([8e5, 1e6], [10.1, 10.0])["flat"] is True
 
 
 def test_an_interrupted_dagger_run_resumes_after_its_last_round_and_ends_as_an_uninterrupted_one(run, tmp_path,

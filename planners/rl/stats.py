@@ -104,7 +104,8 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     issue's wording — the best evaluation of the tail within 2 % of the final one — alone would pass a curve
     that is still improving, whose final point is its best.) A run that fails was stopped while still
     improving or oscillating, and its budget must be raised. "best_near_final" is the issue's wording read
-    literally (the tail's best evaluation within `tol` of the final one), reported beside the verdict."""
+    literally (the tail's best evaluation within `tol` of the final one), reported beside the verdict.
+    A tail of one evaluation (the final one alone) cannot show a plateau: "flat" is then None, not True."""
     t, j = np.asarray(timesteps, dtype=np.float64), np.asarray(J, dtype=np.float64)
     if t.size == 0 or t.shape != j.shape:
         raise ValueError(f"timesteps and J must be non-empty and of one shape, got {t.shape} and {j.shape}")
@@ -113,5 +114,5 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     spread = float(np.max(np.abs(tail - final)) / abs(final)) if final != 0 else 0.0
     best = float(np.min(tail))
     near = (final - best) / abs(final) <= tol if final != 0 else True
-    return {"flat": bool(spread <= tol), "final": final, "best_in_tail": best, "spread": spread,
+    return {"flat": bool(spread <= tol) if tail.size >= 2 else None, "final": final, "best_in_tail": best, "spread": spread,
             "best_near_final": bool(near)}
