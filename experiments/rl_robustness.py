@@ -176,8 +176,8 @@ def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int],
 def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:
     """Each training seed on every evaluation seed; success and errors pooled, return std over seeds.
 
-    Besides the pooled mean (which one collapsed seed can own: a car PPO seed at J 3.8e4 among seeds near
-    10 moves the mean 400-fold), each training seed's J (its mean over the evaluation seeds) and their
+    Besides the pooled mean (which one collapsed seed can own: one car PPO seed at J ~1e4 among seeds near
+    10 moves the mean by orders of magnitude), each training seed's J (its mean over the evaluation seeds) and their
     interquartile mean and range, the statistic issue 18 asks for ("mean ± std misleads")."""
     from planners.rl.stats import iqm
 

@@ -264,7 +264,8 @@ def test_the_plateau_criterion():
     assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.79, 12.0, 10.0])["best_near_final"] is False   # 2.1 % below
     assert plateau(t, [100, 50, 30, 20, 15, 12, 11, 9.81, 12.0, 10.0])["best_near_final"] is True    # 1.9 % below
     # a tail of the final evaluation alone shows no plateau: "cannot tell", not "flat"
-    assert plateau([1e5, 1e6], [50.0, 10.0])["flat"] is None and plateau([1e5, 1e6], [50.0, 10.0])["spread"] == 0.0
+    short = plateau([1e5, 1e6], [50.0, 10.0])
+    assert short["flat"] is None and short["best_near_final"] is None and short["spread"] == 0.0
     assert plateau([8e5, 1e6], [10.1, 10.0])["flat"] is True
 
 

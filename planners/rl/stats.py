@@ -105,7 +105,8 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     that is still improving, whose final point is its best.) A run that fails was stopped while still
     improving or oscillating, and its budget must be raised. "best_near_final" is the issue's wording read
     literally (the tail's best evaluation within `tol` of the final one), reported beside the verdict.
-    A tail of one evaluation (the final one alone) cannot show a plateau: "flat" is then None, not True."""
+    A tail of one evaluation (the final one alone) cannot show a plateau: "flat" and "best_near_final" are
+    then None, not True."""
     t, j = np.asarray(timesteps, dtype=np.float64), np.asarray(J, dtype=np.float64)
     if t.size == 0 or t.shape != j.shape:
         raise ValueError(f"timesteps and J must be non-empty and of one shape, got {t.shape} and {j.shape}")
@@ -115,4 +116,4 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     best = float(np.min(tail))
     near = (final - best) / abs(final) <= tol if final != 0 else True
     return {"flat": bool(spread <= tol) if tail.size >= 2 else None, "final": final, "best_in_tail": best, "spread": spread,
-            "best_near_final": bool(near)}
+            "best_near_final": bool(near) if tail.size >= 2 else None}
