@@ -686,14 +686,11 @@ def seed_median(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray
                              f"({len(t)}) and {len(J)} J")
     steps = np.unique(np.concatenate([t for t, _ in curves]))
     steps = steps[steps >= max(t[0] for t, _ in curves)]   # where every seed has a first evaluation
-    # a run reaches a step within 5 % of its evaluation interval past its end: runs of one budget end a few
-    # hundred steps apart (n_envs × n_steps rounding), and each counts to the latest of those ends
-    reach = [t[-1] + 0.05 * (float(np.median(np.diff(t))) if len(t) > 1 else 0.0) for t, _ in curves]
-    from planners.rl.stats import latest_at
+    from planners.rl.stats import latest_at, reached
 
-    reached = np.array([steps <= end for end in reach])              # (seeds, steps)
-    Y = np.where(reached, [latest_at(t, J, steps) for t, J in curves], np.nan)
-    return steps, np.nanmedian(Y, axis=0), reached.sum(axis=0)
+    counted = np.array([reached(t, steps) for t, _ in curves])              # (seeds, steps)
+    Y = np.where(counted, [latest_at(t, J, steps) for t, J in curves], np.nan)
+    return steps, np.nanmedian(Y, axis=0), counted.sum(axis=0)
 
 
 def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:

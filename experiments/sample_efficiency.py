@@ -84,17 +84,21 @@ def read_learner(path: Path, finished_only: bool = False) -> list[dict]:
 
 
 def _band(x_runs: list[np.ndarray], y_runs: list[np.ndarray], grid: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Median and quartiles over runs of y interpolated (step-wise: the last evaluation so far) onto grid."""
-    from planners.rl.stats import latest_at
+    """(median, lower quartile, upper quartile, runs counted) over runs of y read step-wise (the last
+    evaluation so far) onto grid, each run counted only up to where it trained (stats.reached), as the
+    sweep's learning-curve median is: a run's final score is not carried past its end, and past the shortest
+    run's end the statistics are of fewer runs (counted < len(x_runs); the figure draws them dashed)."""
+    from planners.rl.stats import latest_at, reached
 
     Y = np.full((len(x_runs), grid.size), np.nan)
     for i, (x, y) in enumerate(zip(x_runs, y_runs)):
         ok = np.isfinite(x)
         if ok.any():
-            Y[i] = latest_at(x[ok], np.asarray(y)[ok], grid)
+            Y[i] = np.where(reached(x[ok], grid), latest_at(x[ok], np.asarray(y)[ok], grid), np.nan)
     with np.errstate(all="ignore"):
-        return tuple(np.nanpercentile(Y, q, axis=0) if np.isfinite(Y).any() else np.full(grid.size, np.nan)
-                     for q in (50, 25, 75))
+        med, lo, hi = (np.nanpercentile(Y, q, axis=0) if np.isfinite(Y).any() else np.full(grid.size, np.nan)
+                       for q in (50, 25, 75))
+    return med, lo, hi, np.isfinite(Y).sum(axis=0)
 
 
 def summarize(learners: dict, reference: float) -> list[dict]:
@@ -160,9 +164,15 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
                 continue
             grid = np.geomspace(finite.min(), finite.max(), 200)
             ys = [normalized_score(r["J"], reference) for r in runs]
-            med, lo, hi = _band(xs, ys, grid)
+            med, lo, hi, counted = _band(xs, ys, grid)
             final = next(r["final_score_median"] for r in rows if r["learner"] == name)   # a score near 0 is
-            line, = ax.plot(grid, med, label=f"{name} ({len(runs)} runs; final score {final:.3g})")   # on the axis
+            every = counted == len(runs)                                                   # on the axis
+            line, = ax.plot(np.where(every, grid, np.nan), med, label=f"{name} ({len(runs)} runs; final score {final:.3g})")
+            if not every.all():   # past the shortest run's end (or before a run's first evaluation): fewer runs
+                some = ~every.copy()                     # dashed from where the solid line ends
+                some[1:] |= ~every[:-1]
+                some[:-1] |= ~every[1:]
+                ax.plot(np.where(some & (counted > 0), grid, np.nan), med, color=line.get_color(), ls="--", lw=1)
             ax.fill_between(grid, lo, hi, color=line.get_color(), alpha=0.2)
     for ax, xlabel in zip(axes, ("env steps (DAgger: labels)", "CPU-seconds (DAgger: planner labels + fits)")):
         ax.axhline(1.0, color="k", ls="--", lw=1, label="BO-DDP plan (J*)")
@@ -177,7 +187,8 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
         ax.set_ylabel("normalized score J*/J (paper's start)")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].set_title("sample efficiency: median over runs, interquartile band")
+    axes[0].set_title("sample efficiency: median over runs, interquartile band (dashed: not every run reached there)",
+                      fontsize=9)
     axes[1].set_title("compute efficiency")
     save_figure(fig, out / "efficiency.png")
 

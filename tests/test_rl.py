@@ -1114,6 +1114,19 @@ def test_sample_efficiency_reads_sb3_and_dagger_runs_and_reports_scores_and_cpu(
     assert every[0]["runs"] == len(finals) and every[0]["finished"] == len(finals) - 1
 
 
+def test_the_efficiency_band_counts_each_run_only_where_it_trained():
+    """A run's final score is not carried past its end: past the shorter run's end (3, within 5 % of an
+    evaluation interval) the median is the longer run's alone and says so by its count."""
+    from experiments.sample_efficiency import _band
+
+    grid = np.array([1.0, 2.0, 3.0, 3.04, 4.0, 6.0])
+    med, lo, hi, counted = _band([np.array([1.0, 2.0, 3.0]), np.arange(1.0, 7.0)],
+                                 [np.array([0.1, 0.2, 0.9]), np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])], grid)
+    assert counted.tolist() == [2, 2, 2, 2, 1, 1]
+    assert med.tolist() == pytest.approx([0.1, 0.2, 0.6, 0.6, 0.4, 0.6])
+    assert lo[-1] == hi[-1] == pytest.approx(0.6)
+
+
 def test_sample_efficiency_counts_process_cpu_time_where_a_run_recorded_it(tmp_path):
     import shutil
 

@@ -98,6 +98,15 @@ def latest_at(t: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
     return np.where(idx >= 0, y[np.clip(idx, 0, None)], np.nan)
 
 
+def reached(t: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Which steps of `at` a run whose evaluations are at `t` (increasing) trained to: those up to its last
+    evaluation and 5 % of its evaluation interval past it, so that runs of one budget whose ends differ by
+    n_envs rounding (a few hundred steps) count together to the last. Shapes (n,), (k,) -> bool (k,)."""
+    t, at = np.asarray(t, dtype=np.float64), np.asarray(at, dtype=np.float64)
+    end = t[-1] + 0.05 * (float(np.median(np.diff(t))) if t.size > 1 else 0.0)
+    return at <= end
+
+
 def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     """Issue 18's plateau criterion on a learning curve of J (lower is better) over env steps, read strictly:
     every evaluation of the last `fraction` of training lies within `tol` (relative) of the final one. (The
