@@ -282,8 +282,8 @@ def write(rows: list[dict], args) -> None:
     (out / "rl_robustness.json").write_text(json.dumps(rows, indent=2))
     if getattr(args, "trained", None) is not None:
         (out / RUNS).write_text(json.dumps(provenance(args), indent=1) + "\n")
-    lines = [f"| plant | contender | J: IQM over training seeds (range) | J IQM / J_feedback − 1 | return (mean ± std, "
-             f"all episodes) | terminal error | success (< {args.tol:g}) | inference ms/step |",
+    lines = [f"| plant | contender | J: IQM over training seeds (range) | J IQM / J_feedback − 1 "
+             f"| return (mean ± std, all episodes) | terminal error | success (< {args.tol:g}) | inference ms/step |",
              "|---|---|---|---|---|---|---|---:|"]
     for r in rows:
         seeds = f" ({r['training_seeds']} seeds)" if "training_seeds" in r else ""

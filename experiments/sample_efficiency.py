@@ -167,9 +167,10 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
             med, lo, hi, counted = _band(xs, ys, grid)
             final = next(r["final_score_median"] for r in rows if r["learner"] == name)   # a score near 0 is
             every = counted == len(runs)                                                   # on the axis
-            line, = ax.plot(np.where(every, grid, np.nan), med, label=f"{name} ({len(runs)} runs; final score {final:.3g})")
+            line, = ax.plot(np.where(every, grid, np.nan), med,
+                            label=f"{name} ({len(runs)} runs; final score {final:.3g})")
             if not every.all():   # past the shortest run's end (or before a run's first evaluation): fewer runs
-                some = ~every.copy()                     # dashed from where the solid line ends
+                some = ~every                            # dashed from where the solid line ends
                 some[1:] |= ~every[:-1]
                 some[:-1] |= ~every[1:]
                 ax.plot(np.where(some & (counted > 0), grid, np.nan), med, color=line.get_color(), ls="--", lw=1)
