@@ -130,7 +130,7 @@ def write(summary: dict, out: Path, system: str, ratio: float, runs_dir: Path, s
              f"(BO-DDP {100 * s['planner_success_random']:.0f} %) |",
              f"| success per seed | {', '.join(f'{100 * x:.0f} %' for x in s['success_per_seed'])} |",
              f"| learning curve flat at the end (J within 2 % over the last 20 % of labels) | "
-             f"{sum(s['flat_seeds'])} of {len(s['flat_seeds'])} seeds |"]
+             f"{sum(f is True for f in s['flat_seeds'])} of {len(s['flat_seeds'])} seeds |"]   # None: too short
     if s.get("not_continued"):
         lines += ["", f"Not in the table: seeds {', '.join(map(str, s['not_continued']))}, finished with fewer rounds "
                   f"than these settings' {settings['rounds']} and without the saved state to continue from."]
