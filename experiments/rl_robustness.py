@@ -186,7 +186,7 @@ def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol
     J = [-float(r["return_mean"]) for r in per_seed]
     return {"J_seeds": J, "J_iqm": iqm(J), "J_min": min(J), "J_max": max(J),
             "return_mean": float(R.mean()), "return_std": float(R.std()),
-            "return_std_over_training_seeds": float(np.std([r["return_mean"] for r in per_seed])),
+            "return_std_over_training_seeds": float(np.std(J)),
             "terminal_error_mean": float(np.mean([r["terminal_error_mean"] for r in per_seed])),
             "terminal_error_std": float(np.std([r["terminal_error_mean"] for r in per_seed])),
             "success_rate": float(np.mean([r["success_rate"] for r in per_seed])), "episodes": int(R.size),

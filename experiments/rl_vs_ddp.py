@@ -759,9 +759,10 @@ def tail_plateau(run_dir: Path, up_to: int | None = None) -> dict | None:
     t, J = curve
     if up_to and sb3 is not None:
         t, J = t[t <= up_to], J[t <= up_to]
-    if t.size == 0 or np.sum(t >= 0.8 * t[-1]) < 2:
+    if t.size == 0:
         return None
-    return plateau(t, J)
+    p = plateau(t, J)
+    return None if p["flat"] is None else p   # plateau's own verdict on a tail too short to tell
 
 
 def flat_at_end(run_dir: Path, up_to: int | None = None) -> bool | None:

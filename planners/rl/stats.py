@@ -124,5 +124,6 @@ def plateau(timesteps, J, fraction: float = 0.2, tol: float = 0.02) -> dict:
     spread = float(np.max(np.abs(tail - final)) / abs(final)) if final != 0 else 0.0
     best = float(np.min(tail))
     near = (final - best) / abs(final) <= tol if final != 0 else True
-    return {"flat": bool(spread <= tol) if tail.size >= 2 else None, "final": final, "best_in_tail": best, "spread": spread,
-            "best_near_final": bool(near) if tail.size >= 2 else None}
+    enough = tail.size >= 2
+    return {"flat": bool(spread <= tol) if enough else None, "final": final, "best_in_tail": best,
+            "spread": spread, "best_near_final": bool(near) if enough else None}
