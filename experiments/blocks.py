@@ -788,9 +788,10 @@ def learners_vs_planner(results: Path, cell: str) -> str:
     BO-DDP mode (open loop, feedback, MPC) on the same plant, with its success and terminal error there;
     then the plants where none is."""
     rows = _json(results / "rl_robustness" / "trained" / cell / "rl_robustness.json")
-    if any("J_iqm" not in r for r in rows):
-        raise ValueError(f"results/rl_robustness/trained/{cell}: made before the table had the J IQM over training "
-                         "seeds; remake it (experiments/rl_robustness.py --runs ..., docs/comparison.md)")
+    if any("J_iqm" not in r or "terminal_error_iqm" not in r for r in rows):
+        raise ValueError(f"results/rl_robustness/trained/{cell}: made before the table had the J and terminal-error "
+                         "IQMs over training seeds; remake it (experiments/rl_robustness.py --runs ..., "
+                         "docs/comparison.md)")
     modes = ("open_loop", "feedback", "mpc")
     plants = list(dict.fromkeys(r["plant"] for r in rows))
     lines, clean, under_mpc = [], [], []
@@ -810,8 +811,8 @@ def learners_vs_planner(results: Path, cell: str) -> str:
                 seeds = f" ({r['training_seeds']} seeds)" if r.get("training_seeds") else ""
                 found.append(f"{r['contender']}{seeds}: J IQM {J:.4g} below the plan's " + ", ".join(
                     f"{m.replace('_', '-')} {planner[m]:.4g}" for m in below)
-                    + f"; success {100 * r['success_rate']:.0f} %, terminal error {r['terminal_error_mean']:.3g}"
-                    + (f" (the MPC's {next(x['terminal_error_mean'] for x in here if x['contender'] == 'bo-ddp-mpc'):.3g})"
+                    + f"; success {100 * r['success_rate']:.0f} %, terminal error IQM {r['terminal_error_iqm']:.3g}"
+                    + (f" (the MPC's {next(x['terminal_error_iqm'] for x in here if x['contender'] == 'bo-ddp-mpc'):.3g})"
                        if "mpc" in planner else ""))
         if found:
             lines.append(f"- **{plant}**: " + "; ".join(found) + ".")

@@ -168,9 +168,18 @@ def evaluate_planner(mode: str, env_id: str, env_kwargs: dict, seeds: list[int],
     keys = ("return_mean", "return_std", "terminal_error_mean", "terminal_error_std", "success_rate", "episodes",
             "inference_ms_per_step")
     stats = summarize(trajs, tol)
-    J = -stats["return_mean"]   # one policy: its IQM and range over "seeds" are its own J
-    return {k: stats[k] for k in keys} | {"J_seeds": [J], "J_iqm": J, "J_min": J, "J_max": J,
-                                          "wall_s": time.perf_counter() - t0}
+    J = -stats["return_mean"]   # one policy: its IQM and range over "seeds" are its own J and error
+    return ({k: stats[k] for k in keys} | _over_seeds("J", [J])
+            | _over_seeds("terminal_error", [stats["terminal_error_mean"]]) | {"wall_s": time.perf_counter() - t0})
+
+
+def _over_seeds(name: str, values: list[float]) -> dict:
+    """A per-training-seed quantity (each seed's mean over the evaluation starts) as the tables report it: the
+    values, their interquartile mean and their range (name_seeds, name_iqm, name_min, name_max)."""
+    from planners.rl.stats import iqm
+
+    values = [float(v) for v in values]
+    return {f"{name}_seeds": values, f"{name}_iqm": iqm(values), f"{name}_min": min(values), f"{name}_max": max(values)}
 
 
 def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol: float) -> dict:
@@ -178,17 +187,16 @@ def evaluate_learner(run_dirs: list[str], overrides: dict, seeds: list[int], tol
 
     Besides the pooled mean (which one collapsed seed can own: one car PPO seed at J ~1e4 among seeds near
     10 moves the mean by orders of magnitude), each training seed's J (its mean over the evaluation seeds) and their
-    interquartile mean and range, the statistic issue 18 asks for ("mean ± std misleads")."""
-    from planners.rl.stats import iqm
-
+    interquartile mean and range, the statistic issue 18 asks for ("mean ± std misleads"); the terminal error
+    likewise (its IQM and range over the seeds' mean errors; the mean ± std over seeds stays beside it)."""
     per_seed = [learner_on_plant(d, overrides, seeds, tol) for d in run_dirs]
     R = np.concatenate([r["returns"] for r in per_seed])
     J = [-float(r["return_mean"]) for r in per_seed]
-    return {"J_seeds": J, "J_iqm": iqm(J), "J_min": min(J), "J_max": max(J),
+    err = [float(r["terminal_error_mean"]) for r in per_seed]
+    return {**_over_seeds("J", J), **_over_seeds("terminal_error", err),
             "return_mean": float(R.mean()), "return_std": float(R.std()),
             "return_std_over_training_seeds": float(np.std(J)),
-            "terminal_error_mean": float(np.mean([r["terminal_error_mean"] for r in per_seed])),
-            "terminal_error_std": float(np.std([r["terminal_error_mean"] for r in per_seed])),
+            "terminal_error_mean": float(np.mean(err)), "terminal_error_std": float(np.std(err)),
             "success_rate": float(np.mean([r["success_rate"] for r in per_seed])), "episodes": int(R.size),
             "training_seeds": len(run_dirs),
             "inference_ms_per_step": float(np.mean([r["inference_ms_per_step"] for r in per_seed]))}
@@ -215,6 +223,7 @@ def run(args) -> list[dict]:
     env_id, _ = rl_vs_ddp.SYSTEMS[args.system]
     base = {"w_t_over_w_e": args.ratio} | ({"horizon": 30} if args.quick else {})
     seeds = _eval_seeds(args.episodes)
+    args.load = os.getloadavg()[0]   # the inference column is one unpaired timing: say how busy the machine was
     rows, todo = [], plants(args.quick, args.system)
     total, done = len(todo) * (len(PLANNERS) + len(learners)), 0
     for plant_name, plant_kw in todo:
@@ -283,15 +292,20 @@ def write(rows: list[dict], args) -> None:
     if getattr(args, "trained", None) is not None:
         (out / RUNS).write_text(json.dumps(provenance(args), indent=1) + "\n")
     lines = [f"| plant | contender | J: IQM over training seeds (range) | J IQM / J_feedback − 1 "
-             f"| return (mean ± std, all episodes) | terminal error | success (< {args.tol:g}) | inference ms/step |",
+             f"| return (mean ± std, all episodes) | terminal error: IQM over training seeds (range) "
+             f"| success (< {args.tol:g}) | inference ms/step |",
              "|---|---|---|---|---|---|---|---:|"]
     for r in rows:
         seeds = f" ({r['training_seeds']} seeds)" if "training_seeds" in r else ""
         spread = f" ({r['J_min']:.3g}-{r['J_max']:.3g})" if "training_seeds" in r else ""
+        err_spread = f" ({r['terminal_error_min']:.3g}-{r['terminal_error_max']:.3g})" if "training_seeds" in r else ""
         lines.append(f"| {r['plant']} | {r['contender']}{seeds} | {r['J_iqm']:.4g}{spread} | "
                      f"{r['J_iqm_over_feedback_minus_1']:+.2g} | {r['return_mean']:.4g} ± {r['return_std']:.2g} | "
-                     f"{r['terminal_error_mean']:.3g} ± {r['terminal_error_std']:.2g} | "
+                     f"{r['terminal_error_iqm']:.3g}{err_spread} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
+    if getattr(args, "load", None) is not None:
+        lines += ["", f"Inference ms/step: one timing per row, made with a 1-minute load average of {args.load:.1f} "
+                  f"on this machine's {os.cpu_count()} cores (a busy machine times the planners up to ~2x slower)."]
     skipped = getattr(args, "unevaluable", {})
     missing = [name for name in getattr(args, "learners", LEARNERS)
                if name not in {r["contender"] for r in rows} and name not in skipped]
@@ -306,9 +320,9 @@ def write(rows: list[dict], args) -> None:
 
 
 def plot(rows: list[dict], tol: float, path: Path) -> None:
-    """J (IQM over training seeds, whiskers their range; the mean for tables made before the IQM) and
-    terminal error per plant and contender (log scales; the cell named from the rows), the
-    contenders' legend above the panels (inside one it would cover bars)."""
+    """J and terminal error per plant and contender, each the IQM over training seeds with their range as
+    whiskers (tables made before the IQM: J's mean, the error's mean ± std over seeds); log scales, the cell
+    named from the rows, the contenders' legend above the panels (inside one it would cover bars)."""
     from planners.plotting import pyplot, save_figure
 
     plt = pyplot()
@@ -316,16 +330,25 @@ def plot(rows: list[dict], tol: float, path: Path) -> None:
     names = list(dict.fromkeys(r["contender"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
     width = 0.8 / len(names)
+    err_iqm = all("terminal_error_iqm" in r for r in rows)
     for i, name in enumerate(names):
         sub = [next(r for r in rows if r["plant"] == p and r["contender"] == name) for p in plant_names]
         x = np.arange(len(plant_names)) + (i - (len(names) - 1) / 2) * width
         J = np.array([s.get("J_iqm", -s["return_mean"]) for s in sub])   # tables before the IQM: the mean
         lo = np.array([s.get("J_min", j) for s, j in zip(sub, J)])
         hi = np.array([s.get("J_max", j) for s, j in zip(sub, J)])
-        axes[0].bar(x, J, width, yerr=[J - lo, hi - J], capsize=2, label=name)
-        axes[1].bar(x, [s["terminal_error_mean"] for s in sub], width, yerr=[s["terminal_error_std"] for s in sub],
-                    capsize=2, label=name)
-    for ax, ylabel in zip(axes, ("cost J: IQM over training seeds (bars: range)", "terminal error |x_N − x_target|")):
+        # whiskers from the range; clipped at 0, as an IQM of equal values can land a round-off outside them
+        axes[0].bar(x, J, width, yerr=np.maximum(0.0, [J - lo, hi - J]), capsize=2, label=name)
+        if err_iqm:
+            e = np.array([s["terminal_error_iqm"] for s in sub])
+            e_err = np.maximum(0.0, [e - [s["terminal_error_min"] for s in sub],
+                                     [s["terminal_error_max"] for s in sub] - e])
+        else:   # tables before the error's IQM: mean ± std over seeds
+            e, e_err = [s["terminal_error_mean"] for s in sub], [s["terminal_error_std"] for s in sub]
+        axes[1].bar(x, e, width, yerr=e_err, capsize=2, label=name)
+    err_label = "IQM over training seeds (bars: range)" if err_iqm else "mean over training seeds (bars: std)"
+    for ax, ylabel in zip(axes, ("cost J: IQM over training seeds (bars: range)",
+                                 "terminal error |x_N − x_target|\n" + err_label)):
         ax.set_xticks(np.arange(len(plant_names)), plant_names, fontsize=8, rotation=25, ha="right")
         ax.set_yscale("log")
         ax.set_ylabel(ylabel)

@@ -155,7 +155,9 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
     lines += ["", f"CPU-hours in these runs: {total:.2f}."]
     (out / "efficiency.md").write_text("\n".join(lines) + "\n")
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig = plt.figure(figsize=(12, 5.1))
+    grid_spec = fig.add_gridspec(2, 2, height_ratios=[1, 0.13])   # the bottom row: one legend for both panels
+    axes = [fig.add_subplot(grid_spec[0, 0]), fig.add_subplot(grid_spec[0, 1])]
     for name, runs in learners.items():
         for ax, key in zip(axes, ("steps", "cpu_s")):
             xs = [r[key] for r in runs]
@@ -186,8 +188,11 @@ def write(learners: dict, rows: list[dict], reference: float, mpc: float | None,
         ax.set_ylim(0, 1.1)
         ax.set_xlabel(xlabel)
         ax.set_ylabel("normalized score J*/J (paper's start)")
-        ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
+    # one legend for both panels, below them: inside either it covered a band (the quadcopter's DAgger CPU band)
+    legend_ax = fig.add_subplot(grid_spec[1, :])
+    legend_ax.axis("off")
+    legend_ax.legend(*axes[0].get_legend_handles_labels(), loc="center", ncol=3, fontsize=8, frameon=False)
     axes[0].set_title("sample efficiency: median over runs, interquartile band (dashed: not every run reached there)",
                       fontsize=9)
     axes[1].set_title("compute efficiency")

@@ -423,7 +423,8 @@ def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_be
 
     def row(plant, contender, J, seeds=None, mean=None):   # mean: the pooled mean J, when not J (one seed collapsed)
         r = {"plant": plant, "contender": contender, "J_iqm": J, "return_mean": -(J if mean is None else mean),
-             "success_rate": 0.5, "terminal_error_mean": 0.2}
+             "success_rate": 0.5, "terminal_error_iqm": 0.05 if contender.startswith("bo-ddp") else 0.2,
+             "terminal_error_mean": 0.2 if mean is None else 3.0}   # the collapsed seed's error owns the mean too
         return r | ({"training_seeds": seeds} if seeds else {})
 
     rows = [row("nominal", "bo-ddp-open_loop", 10), row("nominal", "bo-ddp-feedback", 10),
@@ -434,7 +435,8 @@ def test_the_learner_versus_planner_lines_name_every_plant_where_a_learner_is_be
     d.mkdir(parents=True)
     (d / "rl_robustness.json").write_text(json.dumps(rows))
     lines = learners_vs_planner(tmp_path, "car-1").splitlines()
-    assert lines[0].startswith("- **noise**: ppo (3 seeds): J IQM 40 below the plan's open-loop 50;")
+    assert lines[0].startswith("- **noise**: ppo (3 seeds): J IQM 40 below the plan's open-loop 50; "
+                               "success 50 %, terminal error IQM 0.2 (the MPC's 0.05);")
     assert "dagger (2 seeds): J IQM 19 below the plan's open-loop 50, feedback 30, mpc 20;" in lines[0]
     assert lines[1] == "- No learner's J IQM is below any BO-DDP mode's on: nominal."
     assert lines[2] == "- Below the MPC's J: dagger (noise)."

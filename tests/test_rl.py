@@ -746,9 +746,11 @@ def test_the_off_nominal_learner_row_summarizes_training_seeds_by_their_iqm(monk
 
     J = {"a": [10.0, 10.0], "b": [11.0, 13.0], "c": [12.0, 12.0], "d": [13.0, 13.0], "e": [3.8e4, 3.8e4]}
 
+    err = {"a": 0.02, "b": 0.05, "c": 0.04, "d": 0.06, "e": 4.0}   # the collapsed seed never gets near the target
+
     def fake(run_dir, plant_kw, seeds, tol):
         R = -np.array(J[run_dir])
-        return {"returns": R, "return_mean": R.mean(), "terminal_error_mean": 0.1, "success_rate": 1.0,
+        return {"returns": R, "return_mean": R.mean(), "terminal_error_mean": err[run_dir], "success_rate": 1.0,
                 "inference_ms_per_step": 0.3}
 
     monkeypatch.setattr(rl_robustness, "learner_on_plant", fake)
@@ -757,6 +759,9 @@ def test_the_off_nominal_learner_row_summarizes_training_seeds_by_their_iqm(monk
     assert row["J_iqm"] == pytest.approx(37.0 / 3)                    # the middle three of five seeds
     assert (row["J_min"], row["J_max"]) == (10.0, 3.8e4)
     assert row["return_mean"] == pytest.approx(-np.mean(sum(J.values(), [])))   # pooled: 7611.5
+    assert row["terminal_error_iqm"] == pytest.approx(0.05)                   # middle three: 0.04, 0.05, 0.06
+    assert (row["terminal_error_min"], row["terminal_error_max"]) == (0.02, 4.0)
+    assert row["terminal_error_mean"] == pytest.approx(0.834)                 # the mean the collapsed seed owns
 
 
 def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
@@ -772,7 +777,9 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     assert nominal["bo-ddp-open_loop"]["return_mean"] == pytest.approx(nominal["bo-ddp-feedback"]["return_mean"], rel=1e-9)
     saved = json.loads((tmp_path / "rl_robustness.json").read_text())
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
-    assert (tmp_path / "rl_robustness.md").read_text().count("\n") == len(rows) + 2
+    md = (tmp_path / "rl_robustness.md").read_text()
+    assert sum(line.startswith("|") for line in md.splitlines()) == len(rows) + 2
+    assert "made with a 1-minute load average of " in md   # the inference column says how busy the machine was
     assert all(r["J_iqm"] == pytest.approx(-r["return_mean"]) for r in rows)   # one training seed: its own J
     assert nominal["bo-ddp-feedback"]["J_iqm_over_feedback_minus_1"] == 0.0
     (tmp_path / "rl_robustness.png").unlink()   # --replot redraws the figure from the JSON alone
@@ -1350,3 +1357,21 @@ def test_the_learning_curve_median_counts_the_raised_seeds_past_the_shortest():
     b = (np.array([100_160.0, 200_160.0]), np.array([6.0, 8.0]))
     t3, J3, n3 = seed_median([a, b])
     assert list(n3) == [2, 2, 2] and list(J3) == [5.0, 4.0, 5.0] and t3[-1] == 200_160.0
+
+
+def test_the_off_nominal_figure_draws_seeds_that_all_ended_alike(tmp_path):
+    """Five TD3 seeds at the episode that never moves share one J and one terminal error; their IQM can land a
+    round-off outside their range, and the figure's whiskers (IQM to min and max) must not go negative."""
+    from experiments import rl_robustness
+
+    same = [3.7416573867739418] * 5
+    rows = []
+    for contender, err in (("bo-ddp-feedback", [0.09]), ("sbx-td3", same)):
+        rows.append({"system": "quadcopter", "ratio": 199.0, "plant": "nominal", "contender": contender,
+                     "return_mean": -7.0e4,
+                     **rl_robustness._over_seeds("J", [7.0e4 + 1e-11 * i for i in range(len(err))]),
+                     **rl_robustness._over_seeds("terminal_error", err)})
+    td3 = rows[1]
+    assert td3["terminal_error_iqm"] != td3["terminal_error_min"]     # the round-off the clip is for
+    rl_robustness.plot(rows, 0.1, tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 10_000
