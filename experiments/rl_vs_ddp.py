@@ -70,8 +70,11 @@ DAGGER_VARIANT: dict[tuple[str, float], dict] = {("quadcopter", 199.0): {"fit_tu
 # The quadcopter at w_t/w_e = inf: its labels are the project's dearest (w_e = 0: warm solves ~1.4 CPU-s, cold
 # ~2.6-3.4; results/dagger/label_check), so a 16-round seed is ~14 CPU-hours with warm labels that still end
 # ~0.4 % above the cold J (median; scratch measurement at the iteration limit 1000) and ~27 with cold ones,
-# which issue 18.4's 1e-3 asks for. A run cannot outlast a session here: a new checkout keeps committed files
-# only, not the resume state.
+# which issue 18.4's 1e-3 asks for: ~70-135 CPU-hours for the cell's 5 seeds, more than the whole sweep so far.
+# The resume state is not committed, so a run spans sessions only where the next finds the same working tree
+# (session 35's did). A smoothed expert is no way out here (scratch, session 36, 5 starts): at w_e = 0.001 its
+# cold labels still take ~1,400-2,000 iterations (2.4-4.3 CPU-s, beside two training runs) and its plans,
+# scored at inf, end ~55 % above the optimum's J (the car's w_e = 0.01 expert: +0.3 %, results/dagger/tau_labels).
 DEFERRED: dict[tuple[str, float, str], str] = {
     ("quadcopter", math.inf, "dagger"): "its labels cost ~1.4 CPU-s warm and ~2.6-3.4 cold (results/dagger/"
     "label_check), ~14-27 CPU-hours per seed, more than this machine's sessions can finish in one run"}
