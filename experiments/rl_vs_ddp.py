@@ -707,7 +707,8 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     keys = sorted({(r["system"], r["ratio"]) for r in records}, key=lambda k: (k[0], k[1]))
     systems = sorted({k[0] for k in keys})   # one row per system, its ratios left to right
     cols = max(sum(k[0] == s for k in keys) for s in systems)
-    fig, grid = plt.subplots(len(systems), cols, figsize=(5.5 * cols, 4 * len(systems)), squeeze=False)
+    # each panel's legend below it (inside, it covered the car-1 PPO seeds' curves and the quadcopter-199 SAC's)
+    fig, grid = plt.subplots(len(systems), cols, figsize=(5.5 * cols, 5.6 * len(systems)), squeeze=False)
     place = {k: grid[systems.index(k[0])][[q for q in keys if q[0] == k[0]].index(k)] for k in keys}
     for ax in grid.flat:
         ax.set_visible(any(ax is a for a in place.values()))
@@ -742,7 +743,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
         ax.set_ylabel("cost J = −return, fixed start")
         ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
     save_figure(fig, out / "learning_curves.png")
 
 
