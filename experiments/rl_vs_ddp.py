@@ -867,15 +867,26 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
 
 
 def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
-    """Performance profiles (rliable): the fraction of (seed, random start) scores J*/J above τ, per cell."""
+    """Performance profiles (rliable): the fraction of (seed, random start) scores J*/J above τ, per cell; one
+    row per system, its ratios left to right, each contender one colour in every panel and one legend below."""
     from planners.plotting import pyplot, save_figure
     from planners.rl.stats import performance_profile
 
     cells = sorted({(r["system"], r["ratio"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    systems = sorted({c[0] for c in cells})
+    cols = max(sum(c[0] == s for c in cells) for s in systems)
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 3.8), squeeze=False)
+    fig = plt.figure(figsize=(5 * cols, 3.8 * len(systems) + 0.8))
+    grid_spec = fig.add_gridspec(len(systems) + 1, cols, height_ratios=[1] * len(systems) + [0.18])
+    axes = [fig.add_subplot(grid_spec[systems.index(c[0]), [q for q in cells if q[0] == c[0]].index(c)])
+            for c in cells]
+    # the planner's modes black and grey (they overlap at score 1), each learner a tab10 colour but its grey
+    styles = {"bo-ddp-open_loop": ("k", "-"), "bo-ddp-feedback": ("0.45", "--"), "bo-ddp-mpc": ("0.7", ":")}
+    tab10 = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]
+    styles |= dict(zip([c for c in CONTENDERS if c not in styles], [(c, "-") for c in tab10]))
     taus = np.linspace(0.0, 1.05, 106)
-    for ax, (system, ratio) in zip(axes[0], cells):
+    shown = {}
+    for ax, (system, ratio) in zip(axes, cells):
         ddp = [x for x in records if (x["system"], x["ratio"], x["contender"]) == (system, ratio, "bo-ddp-open_loop")]
         if not ddp:
             continue
@@ -886,12 +897,16 @@ def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
             if rs:
                 scores[contender] = _scores(rs, J_star)
         for name, frac in performance_profile(scores, taus).items():
-            ax.plot(taus, frac, label=name)
+            shown[name], = ax.plot(taus, frac, color=styles[name][0], ls=styles[name][1], label=name)
         ax.set_xlabel("normalized score τ (J*/J)")
         ax.set_ylabel("fraction of runs × starts with score > τ")
         ax.set_title(f"{system}, w_t/w_e = {_ratio_name(ratio)}", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    legend_ax = fig.add_subplot(grid_spec[len(systems), :])
+    legend_ax.axis("off")
+    names = [n for n in CONTENDERS if n in shown]
+    legend_ax.legend([shown[n] for n in names], names, loc="center", ncol=min(len(names), 6), fontsize=8,
+                     frameon=False)
     save_figure(fig, out / "profiles.png")
 
 

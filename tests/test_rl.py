@@ -1375,3 +1375,33 @@ def test_the_off_nominal_figure_draws_seeds_that_all_ended_alike(tmp_path):
     assert td3["terminal_error_iqm"] != td3["terminal_error_min"]     # the round-off the clip is for
     rl_robustness.plot(rows, 0.1, tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 10_000
+
+
+def test_the_performance_profiles_draw_each_contender_in_one_colour_in_every_cell(tmp_path, monkeypatch):
+    """One row per system, one legend: a contender's colour must not depend on which others a cell has (the
+    car at 1 has off-policy learners the car at 0 lacks; colour by position in a cell gave DAgger two)."""
+    from experiments import rl_vs_ddp
+    from planners import plotting
+
+    def rec(system, ratio, contender, J):
+        return {"system": system, "ratio": ratio, "contender": contender, "random_start": {"returns": [-J, -J]}}
+
+    records = [rec("car", 0.0, "bo-ddp-open_loop", 1.0), rec("car", 0.0, "dagger", 1.1),
+               rec("car", 1.0, "bo-ddp-open_loop", 1.0), rec("car", 1.0, "ppo", 2.0), rec("car", 1.0, "sbx-sac", 9.0),
+               rec("car", 1.0, "dagger", 1.2), rec("quadcopter", 199.0, "bo-ddp-open_loop", 1.0),
+               rec("quadcopter", 199.0, "dagger", 1.0)]
+    rows = [{"system": s, "ratio": r} for s, r in {(x["system"], x["ratio"]) for x in records}]
+    figures = []
+    monkeypatch.setattr(plotting, "save_figure", lambda fig, path: figures.append(fig))
+    rl_vs_ddp.profiles(rows, records, tmp_path)
+    fig, = figures
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 3 and len({ax.get_subplotspec().rowspan.start for ax in panels}) == 2   # car, quadcopter
+    colour = {}
+    for ax in panels:
+        for line in ax.get_lines():
+            colour.setdefault(line.get_label(), set()).add(line.get_color())
+    assert set(colour) == {"bo-ddp-open_loop", "dagger", "ppo", "sbx-sac"}
+    assert all(len(c) == 1 for c in colour.values()), colour
+    legend, = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert [t.get_text() for t in legend.get_texts()] == ["bo-ddp-open_loop", "ppo", "sbx-sac", "dagger"]
