@@ -703,6 +703,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
     from planners.rl.stats import iqm
 
     plt = pyplot()
+    styles = contender_styles(plt)
 
     keys = sorted({(r["system"], r["ratio"]) for r in records}, key=lambda k: (k[0], k[1]))
     systems = sorted({k[0] for k in keys})   # one row per system, its ratios left to right
@@ -722,7 +723,7 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
                 continue
             t_med, J_med, count = seed_median(curves)
             everyone = count == len(curves)
-            line, = ax.plot(t_med[everyone], J_med[everyone], lw=2,
+            line, = ax.plot(t_med[everyone], J_med[everyone], lw=2, color=styles[contender][0],
                             label=f"{contender} (median of {len(curves)} seeds; thin: each seed)")
             if not everyone.all():   # past the shortest curve (raised runs, mostly: a median that selects on the
                 k = max(int(everyone.sum()) - 1, 0)   # plateau rule, so it is drawn apart)
@@ -731,12 +732,12 @@ def learning_curves(records: list[dict], jobs: list[dict], out: Path) -> None:
                               f"({count[k + 1]}" + ("" if count[k + 1] == count[-1] else f" down to {count[-1]}") + ")")
             for t, J in curves:
                 ax.plot(t, J, color=line.get_color(), lw=0.7, alpha=0.45)
-        for name, style in (("bo-ddp-open_loop", "k--"), ("bc", "m:")):
+        for name, ls in (("bo-ddp-open_loop", "--"), ("bc", ":")):
             hit = [r for r in records if (r["system"], r["ratio"], r["contender"]) == (system, ratio, name)]
             if hit:
                 J = iqm([-r["fixed_start"]["return_mean"] for r in hit])    # the table's statistic
                 label = "BO-DDP J" if name.startswith("bo") else f"BC J (IQM of {len(hit)} seeds)"
-                ax.axhline(J, color=style[0], ls=style[1:], label=f"{label} = {J:.4g}")
+                ax.axhline(J, color=styles[name][0], ls=ls, label=f"{label} = {J:.4g}")
         ax.set_yscale("log")
         ax.set_xscale("log")   # the off-policy learners' 200k-450k steps beside PPO's 5M+ (every curve starts at B/10)
         ax.set_xlabel("environment steps")
@@ -866,6 +867,15 @@ def table(records: list[dict], reps: int = 2000) -> tuple[list[dict], str]:
     return rows, "\n".join(lines) + "\n"
 
 
+def contender_styles(plt) -> dict[str, tuple]:
+    """(colour, line style) per contender, the same in every panel of the comparison's figures (the axes'
+    colour cycle would follow a contender's place among those a cell has): the planner's modes black and
+    grey (they overlap where a learner is compared with them), each learner a tab10 colour other than grey."""
+    styles = {"bo-ddp-open_loop": ("k", "-"), "bo-ddp-feedback": ("0.45", "--"), "bo-ddp-mpc": ("0.7", ":")}
+    tab10 = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]
+    return styles | dict(zip([c for c in CONTENDERS if c not in styles], [(c, "-") for c in tab10]))
+
+
 def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
     """Performance profiles (rliable): the fraction of (seed, random start) scores J*/J above τ, per cell; one
     row per system, its ratios left to right, each contender one colour in every panel and one legend below."""
@@ -880,10 +890,7 @@ def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
     grid_spec = fig.add_gridspec(len(systems) + 1, cols, height_ratios=[1] * len(systems) + [0.18])
     axes = [fig.add_subplot(grid_spec[systems.index(c[0]), [q for q in cells if q[0] == c[0]].index(c)])
             for c in cells]
-    # the planner's modes black and grey (they overlap at score 1), each learner a tab10 colour but its grey
-    styles = {"bo-ddp-open_loop": ("k", "-"), "bo-ddp-feedback": ("0.45", "--"), "bo-ddp-mpc": ("0.7", ":")}
-    tab10 = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]
-    styles |= dict(zip([c for c in CONTENDERS if c not in styles], [(c, "-") for c in tab10]))
+    styles = contender_styles(plt)
     taus = np.linspace(0.0, 1.05, 106)
     shown = {}
     for ax, (system, ratio) in zip(axes, cells):
