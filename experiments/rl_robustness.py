@@ -304,8 +304,9 @@ def write(rows: list[dict], args) -> None:
                      f"{r['terminal_error_iqm']:.3g}{err_spread} | "
                      f"{100 * r['success_rate']:.0f}% | {r['inference_ms_per_step']:.3g} |")
     if getattr(args, "load", None) is not None:
-        lines += ["", f"Inference ms/step: one timing per row, made with a 1-minute load average of {args.load:.1f} "
-                  f"on this machine's {os.cpu_count()} cores (a busy machine times the planners up to ~2x slower)."]
+        lines += ["", "Inference ms/step: one unpaired timing per row, the planners' made with this table at a "
+                  f"1-minute load average of {args.load:.1f} on this machine's {os.cpu_count()} cores, a learner's when its "
+                  f"run's evaluation was cached ({OFF_NOMINAL}); a busy machine times the planners up to ~2x slower."]
     skipped = getattr(args, "unevaluable", {})
     missing = [name for name in getattr(args, "learners", LEARNERS)
                if name not in {r["contender"] for r in rows} and name not in skipped]

@@ -779,7 +779,7 @@ def test_rl_robustness_quick_evaluates_every_contender_on_every_plant(tmp_path):
     assert len(saved) == len(rows) and (tmp_path / "rl_robustness.png").stat().st_size > 10_000
     md = (tmp_path / "rl_robustness.md").read_text()
     assert sum(line.startswith("|") for line in md.splitlines()) == len(rows) + 2
-    assert "made with a 1-minute load average of " in md   # the inference column says how busy the machine was
+    assert "made with this table at a 1-minute load average of " in md   # the inference column says how busy the machine was
     assert all(r["J_iqm"] == pytest.approx(-r["return_mean"]) for r in rows)   # one training seed: its own J
     assert nominal["bo-ddp-feedback"]["J_iqm_over_feedback_minus_1"] == 0.0
     (tmp_path / "rl_robustness.png").unlink()   # --replot redraws the figure from the JSON alone
