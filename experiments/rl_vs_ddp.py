@@ -318,6 +318,13 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
         (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
         return done
+    if name == "bc-sac" and not _continuable(job):
+        # trained again from step 0 below, a BC-seeded run would lose its seeding: train_rl without init_from
+        # and demos is plain SAC (the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn)
+        done["raise_blocked"] = {"to": target, "why": "a BC-seeded SAC run trained again from step 0 would need its "
+                                 "demonstrations and BC fit again, which --raise-retrain does not redo"}
+        (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
+        return done
     if not _continuable(job):   # --raise-retrain: a new run from step 0; records what it replaces, first
         stage.mkdir(parents=True, exist_ok=True)
         mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
@@ -911,9 +918,10 @@ def profiles(rows: list[dict], records: list[dict], out: Path) -> None:
         ax.grid(alpha=0.3)
     legend_ax = fig.add_subplot(grid_spec[len(systems), :])
     legend_ax.axis("off")
-    names = [n for n in CONTENDERS if n in shown]
-    legend_ax.legend([shown[n] for n in names], names, loc="center", ncol=min(len(names), 6), fontsize=8,
-                     frameon=False)
+    names = [n for n in CONTENDERS if n in shown]   # none without the planner's runs (a sweep of one learner)
+    if names:
+        legend_ax.legend([shown[n] for n in names], names, loc="center", ncol=min(len(names), 6), fontsize=8,
+                         frameon=False)
     save_figure(fig, out / "profiles.png")
 
 

@@ -1405,3 +1405,28 @@ def test_the_performance_profiles_draw_each_contender_in_one_colour_in_every_cel
     assert all(len(c) == 1 for c in colour.values()), colour
     legend, = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
     assert [t.get_text() for t in legend.get_texts()] == ["bo-ddp-open_loop", "ppo", "sbx-sac", "dagger"]
+
+
+def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(tmp_path):
+    """A BC-seeded SAC run trained again from step 0 by --raise-retrain was plain SAC (train() without its BC
+    fit and demonstrations): the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn. Until the
+    retrain redoes the seeding, such a raise is blocked and says why; the finished run is kept as it is."""
+    import shutil
+
+    from experiments import rl_vs_ddp
+
+    args = ["--quick", "--systems", "car", "--contenders", "bc-sac", "--out", str(tmp_path), "--workers", "1"]
+    rl_vs_ddp.main(args)
+    run = tmp_path / "car" / "1" / "bc-sac" / "seed_0"
+    assert json.loads((run / "config.json").read_text())["init_from"] is not None   # the run is BC-seeded
+    old = json.loads((run / "eval.json").read_text())
+    steps = old["train"]["timesteps"]
+    t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
+    np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None],
+             5, 1), ep_lengths=np.ones((6, 5)))   # not flat at the end
+    shutil.rmtree(run / "resume")
+    rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
+    record = json.loads((run / "eval.json").read_text())
+    assert "BC-seeded SAC run trained again from step 0" in record["raise_blocked"]["why"]
+    assert record["train"] == old["train"] and "raise" not in record
+    assert json.loads((run / "config.json").read_text())["init_from"] is not None
