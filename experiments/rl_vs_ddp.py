@@ -256,6 +256,12 @@ def _raise_blocks(job: dict) -> bool:
     return not job.get("raise_retrain") and not _continuable(job)
 
 
+def _retrain_unseeded(job: dict) -> bool:
+    """Whether a raise of the job's run would be a retrain from step 0 that --raise-retrain cannot do faithfully:
+    a BC-seeded SAC run without its saved state (the retrain does not redo its demonstrations and BC fit)."""
+    return job["contender"] == "bc-sac" and not _continuable(job)
+
+
 def raise_target(job: dict, done: dict) -> int | None:
     """Issue 18.3: a learner whose curve is not flat at the end must have its budget raised. With the sweep's
     --raise-budget F, a PPO/SAC/TD3/BC-SAC run finished at its cell's budget B whose curve fails the plateau
@@ -318,7 +324,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
         (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
         return done
-    if name == "bc-sac" and not _continuable(job):
+    if _retrain_unseeded(job):
         # trained again from step 0 below, a BC-seeded run would lose its seeding: train_rl without init_from
         # and demos is plain SAC (the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn)
         done["raise_blocked"] = {"to": target, "why": "a BC-seeded SAC run trained again from step 0 would need its "
@@ -1027,7 +1033,8 @@ def main(argv=None) -> list[dict]:
     # what this invocation's --raise-budget leaves to run: printed, not written into comparison.md, which
     # is of the whole sweep whatever the invocation (a --summarize without --raise-budget would drop it)
     gone = [j for j in pending if _raise_blocks(j)]
-    pending = [j for j in pending if j not in gone]
+    unseeded = [j for j in pending if j not in gone and _retrain_unseeded(j)]
+    pending = [j for j in pending if j not in gone and j not in unseeded]
     to_raise = ""
     if pending:
         to_raise += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
@@ -1036,6 +1043,10 @@ def main(argv=None) -> list[dict]:
         to_raise += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be "
                      f"continued to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
                      f"{names(gone)}.\n")
+    if unseeded:
+        to_raise += (f"\nNot flat at the end, BC-seeded and without their saved state: not trained again to "
+                     f"{args.raise_budget:g}× their budget (--raise-retrain does not redo their demonstrations and "
+                     f"BC fit): {names(unseeded)}.\n")
     spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))

@@ -1407,7 +1407,7 @@ def test_the_performance_profiles_draw_each_contender_in_one_colour_in_every_cel
     assert [t.get_text() for t in legend.get_texts()] == ["bo-ddp-open_loop", "ppo", "sbx-sac", "dagger"]
 
 
-def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(tmp_path):
+def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(tmp_path, capsys):
     """A BC-seeded SAC run trained again from step 0 by --raise-retrain was plain SAC (train() without its BC
     fit and demonstrations): the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn. Until the
     retrain redoes the seeding, such a raise is blocked and says why; the finished run is kept as it is."""
@@ -1430,3 +1430,7 @@ def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(
     assert "BC-seeded SAC run trained again from step 0" in record["raise_blocked"]["why"]
     assert record["train"] == old["train"] and "raise" not in record
     assert json.loads((run / "config.json").read_text())["init_from"] is not None
+    capsys.readouterr()
+    rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2", "--raise-retrain"])   # nor listed as still to run
+    text = capsys.readouterr().out
+    assert "still to be continued" not in text and "BC-seeded and without their saved state" in text
