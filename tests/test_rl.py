@@ -546,23 +546,32 @@ def test_raise_budget_continues_a_run_that_is_not_flat_and_only_that(tmp_path, c
     assert rl_vs_ddp._done({**jobs[0], "raise_budget": 4.0})   # nothing left to run for it
 
 
-def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path, capsys):
-    """--raise-retrain: a run to be raised whose resume state is gone is trained again from step 0 to the raised
-    budget with its seed, recorded as such (the replaced run's J and CPU kept), also across an interruption."""
+def _finished_quick_run_not_flat(tmp_path, contender: str):
+    """A quick car-1 sweep run of `contender`, its curve rewritten to fail the plateau rule and its resume state
+    removed (a run to raise whose state is gone): (sweep args, run dir, its eval.json, its steps, curve steps)."""
     import shutil
 
     from experiments import rl_vs_ddp
-    from planners.rl import train as train_module
 
-    args = ["--quick", "--systems", "car", "--contenders", "ppo", "--out", str(tmp_path), "--workers", "1"]
+    args = ["--quick", "--systems", "car", "--contenders", contender, "--out", str(tmp_path), "--workers", "1"]
     rl_vs_ddp.main(args)
-    run = tmp_path / "car" / "1" / "ppo" / "seed_0"
+    run = tmp_path / "car" / "1" / contender / "seed_0"
     old = json.loads((run / "eval.json").read_text())
     steps = old["train"]["timesteps"]
     t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
     np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None],
              5, 1), ep_lengths=np.ones((6, 5)))   # not flat at the end
     shutil.rmtree(run / "resume")
+    return args, run, old, steps, t
+
+
+def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path, capsys):
+    """--raise-retrain: a run to be raised whose resume state is gone is trained again from step 0 to the raised
+    budget with its seed, recorded as such (the replaced run's J and CPU kept), also across an interruption."""
+    from experiments import rl_vs_ddp
+    from planners.rl import train as train_module
+
+    args, run, old, steps, t = _finished_quick_run_not_flat(tmp_path, "ppo")
     with pytest.raises(SystemExit):
         rl_vs_ddp.main(args + ["--raise-retrain"])   # needs --raise-budget
     capsys.readouterr()
@@ -1411,20 +1420,10 @@ def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(
     """A BC-seeded SAC run trained again from step 0 by --raise-retrain was plain SAC (train() without its BC
     fit and demonstrations): the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn. Until the
     retrain redoes the seeding, such a raise is blocked and says why; the finished run is kept as it is."""
-    import shutil
-
     from experiments import rl_vs_ddp
 
-    args = ["--quick", "--systems", "car", "--contenders", "bc-sac", "--out", str(tmp_path), "--workers", "1"]
-    rl_vs_ddp.main(args)
-    run = tmp_path / "car" / "1" / "bc-sac" / "seed_0"
+    args, run, old, steps, t = _finished_quick_run_not_flat(tmp_path, "bc-sac")
     assert json.loads((run / "config.json").read_text())["init_from"] is not None   # the run is BC-seeded
-    old = json.loads((run / "eval.json").read_text())
-    steps = old["train"]["timesteps"]
-    t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
-    np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None],
-             5, 1), ep_lengths=np.ones((6, 5)))   # not flat at the end
-    shutil.rmtree(run / "resume")
     rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
     record = json.loads((run / "eval.json").read_text())
     assert "BC-seeded SAC run trained again from step 0" in record["raise_blocked"]["why"]
