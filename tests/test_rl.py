@@ -217,6 +217,12 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     assert json.loads((tmp_path / "seeded" / "config.json").read_text())["obs_stats"] == "frozen at the BC run's"
     train(algo, "BODDP-Car-v0", tmp_path / "seeded", 96, init_from=tmp_path / "bc", resume=True, **kw)
     assert SB3Agent(tmp_path / "seeded").vecnorm.obs_rms.count == bc.vecnorm.obs_rms.count   # frozen across a resume
+    # continued without naming its seeding, as a budget raise continues it: the statistics stay frozen (they
+    # come back from the saved state) and config.json says so, and still names the BC run it was seeded from
+    train(algo, "BODDP-Car-v0", tmp_path / "seeded", 128, resume=True, **kw)
+    assert SB3Agent(tmp_path / "seeded").vecnorm.obs_rms.count == bc.vecnorm.obs_rms.count
+    continued = json.loads((tmp_path / "seeded" / "config.json").read_text())
+    assert continued["obs_stats"] == "frozen at the BC run's" and continued["init_from"] == str(tmp_path / "bc")
     train(algo, "BODDP-Car-v0", tmp_path / "running", 64, init_from=tmp_path / "bc",
           **(kw | {"hyperparams": kw["hyperparams"] | {"freeze_obs_stats": False}}))
     running = SB3Agent(tmp_path / "running")   # its count: the BC data's plus the first reset and 64 steps since
@@ -224,7 +230,7 @@ def test_bc_clones_into_an_sbx_actor_that_seeds_its_learner(tmp_path, algo):
     from planners.rl.evaluate import evaluate_run
 
     curve = np.load(tmp_path / "seeded" / "evaluations.npz")   # step 0: the clone itself, before any training;
-    assert curve["timesteps"].tolist() == [0, 64, 96]   # then each segment's end, off the 10k evaluation grid
+    assert curve["timesteps"].tolist() == [0, 64, 96, 128]   # then each segment's end, off the 10k evaluation grid
     clone = evaluate_run(tmp_path / "bc", episodes=1, seed=10_000)   # train()'s evaluation env seed
     assert np.mean(curve["results"][0]) == pytest.approx(clone["return_mean"], rel=1e-6)
     behaviour_cloning("BODDP-Car-v0", demos, tmp_path / "bc_torch", algo="sac", epochs=2, env_kwargs={"horizon": 20})

@@ -285,10 +285,15 @@ def train(algo: str, env_id: str, out: str | Path, timesteps: int, seed: int = 0
         save_curve()
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
+    from planners.rl.setup import FrozenRunningMeanStd
+
+    seeding = {"init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None}
+    if resumed_from and init_from is None and demos is None:   # a continuation keeps the seeding it started from
+        seeding = _earlier_seeding(records, out) or seeding
     config = {"algo": algo, "env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": eval_kwargs, "seed": seed,
-              "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()},
-              "init_from": str(init_from) if init_from else None, "demos": str(demos) if demos else None,
-              "obs_stats": "frozen at the BC run's" if freeze_obs else "running"}
+              "timesteps": timesteps, "hyperparams": {k: v for k, v in hp.items()}, **seeding,
+              # what the statistics are, not what this call asked for: a resumed run's come from its saved state
+              "obs_stats": "frozen at the BC run's" if isinstance(venv.obs_rms, FrozenRunningMeanStd) else "running"}
     (records / "config.json").write_text(json.dumps(config, indent=2, default=str))
     # train_wall_s counts every segment of a resumed run (the time since its last checkpoint before a kill
     # is lost); train_wall_known is False when a segment's time was never recorded (older runs); the same for
@@ -331,6 +336,17 @@ def _append_evaluation(model, venv, eval_env, evaluation, n_eval_episodes: int) 
     evaluation.evaluations_timesteps.append(int(model.num_timesteps))
     evaluation.evaluations_results.append(list(returns))
     evaluation.evaluations_length.append(list(lengths))
+
+
+def _earlier_seeding(records: Path, out: Path) -> dict | None:
+    """The BC seeding ("init_from", "demos") in the config.json of the run a continuation resumes (its records
+    dir's, else the run's own): a run seeded at step 0 and continued later (a budget raise calls train() with
+    neither) is still a BC-seeded run. None without such a file."""
+    for config in (records / "config.json", out / "config.json"):
+        if config.exists():
+            earlier = json.loads(config.read_text())
+            return {"init_from": earlier.get("init_from"), "demos": earlier.get("demos")}
+    return None
 
 
 def _load_bc(model, algo: str, venv, bc_dir: Path, freeze_obs: bool = True) -> None:
