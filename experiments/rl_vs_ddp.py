@@ -222,16 +222,14 @@ def run_one(job: dict) -> dict:
                            **_dagger_settings(job))
         else:
             learner = "ppo" if name == "bc" else BC_SAC   # whose network BC fits
-            demos = out / "demos.npz"   # from the training env of the learner they seed (its rewards)
+            demos = out / DEMOS   # from the training env of the learner they seed (its rewards)
             _demos(env_id, env_kwargs, b["bc_demos"], seed, demos, algo=learner)
             if name == "bc":
                 train = behaviour_cloning(env_id, demos, out, algo=learner, epochs=b["bc_epochs"], seed=seed,
                                           env_kwargs=env_kwargs)
             else:  # BC on SAC's actor, then SAC from it with a replay buffer seeded by the demonstrations
-                behaviour_cloning(env_id, demos, out / "bc", algo=learner, epochs=b["bc_epochs"], seed=seed,
-                                  env_kwargs=env_kwargs)
                 train = train_rl(learner, env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
-                                 init_from=out / "bc", demos=demos, resume=True)
+                                 init_from=_bc_fit(job, demos, out / "bc"), demos=demos, resume=True)
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
         _off_nominal(job, out)
@@ -242,6 +240,28 @@ def run_one(job: dict) -> dict:
 
 
 RAISE_STAGE = "raise"   # under a run's resume/: a budget raise's records until the continued run is evaluated
+DEMOS, BC_DIR = "demos.npz", "bc"   # a BC-seeded SAC run's demonstrations and BC fit, in its directory
+
+
+def _bc_fit(job: dict, demos: Path, bc_dir: Path) -> Path:
+    """BC on the BC-seeded SAC's actor (BC_SAC's network) from `demos`, into `bc_dir`: the policy its SAC
+    starts from (run_one's and a --raise-retrain's seeding, the same fit for the same seed)."""
+    from planners.rl.train import behaviour_cloning
+
+    behaviour_cloning(job["env_id"], demos, bc_dir, algo=BC_SAC, epochs=job["budgets"]["bc_epochs"], seed=job["seed"],
+                      env_kwargs={"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})})
+    return bc_dir
+
+
+def _reseed(job: dict, stage: Path) -> tuple[Path, Path]:
+    """A BC-seeded SAC run trained again from step 0 (--raise-retrain) is seeded again as run_one seeded it:
+    BO-DDP demonstrations on the learner's training env with the run's seed, and BC on them, into the raise's
+    stage (the run directory keeps the replaced run's BC record until the retrain is evaluated). Returns
+    (BC run, demonstrations) for train()'s init_from and demos."""
+    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    demos = stage / DEMOS
+    _demos(job["env_id"], env_kwargs, job["budgets"]["bc_demos"], job["seed"], demos, algo=BC_SAC)
+    return _bc_fit(job, demos, stage / BC_DIR), demos
 
 
 def _continuable(job: dict) -> bool:
@@ -254,12 +274,6 @@ def _continuable(job: dict) -> bool:
 def _raise_blocks(job: dict) -> bool:
     """Whether a raise of the job's run would find itself blocked: no saved state, and no --raise-retrain."""
     return not job.get("raise_retrain") and not _continuable(job)
-
-
-def _retrain_unseeded(job: dict) -> bool:
-    """Whether a raise of the job's run would be a retrain from step 0 that --raise-retrain cannot do faithfully:
-    a BC-seeded SAC run without its saved state (the retrain does not redo its demonstrations and BC fit)."""
-    return job["contender"] == "bc-sac" and not _continuable(job)
 
 
 def raise_target(job: dict, done: dict) -> int | None:
@@ -299,7 +313,9 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     continued: eval.json records that (raise_blocked; an earlier raise stays in raise) and the table counts it,
     unless the sweep runs with --raise-retrain (job["raise_retrain"]): then the run is trained again from step 0
     to `target` with its seed (a new run at the raised budget, not a continuation: its curve is all new, its
-    learning-rate schedule runs over `target` from the start). Its raise record says so ("retrained") and
+    learning-rate schedule runs over `target` from the start); a BC-seeded SAC run is seeded again first, as
+    run_one seeded it (_reseed: its demonstrations and BC fit, in the stage until the retrain is evaluated, then
+    over the old run's), else it would be plain SAC. Its raise record says so ("retrained") and
     keeps what the replaced run was ("J_before", its J from the paper's start; "replaced_train_cpu_s", its
     training CPU, which the sweep's CPU-hours still count); RETRAIN_MARK in the stage carries that across an
     interruption, since the retrain's own checkpoints then make it look like a continuation. A run raised again
@@ -313,6 +329,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     rewrote evaluations.npz in place once got its half-raised curve committed beside the old eval.json).
     An interrupted raise resumes from the staged curve."""
     import os
+    import shutil
 
     from planners.rl.evaluate import evaluate_run
     from planners.rl.train import RESUME, train as train_rl
@@ -324,20 +341,19 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         done["raise_blocked"] = {"to": target, "why": "the run's resume state (out/resume) is not on this machine"}
         (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
         return done
-    if _retrain_unseeded(job):
-        # trained again from step 0 below, a BC-seeded run would lose its seeding: train_rl without init_from
-        # and demos is plain SAC (the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn)
-        done["raise_blocked"] = {"to": target, "why": "a BC-seeded SAC run trained again from step 0 would need its "
-                                 "demonstrations and BC fit again, which --raise-retrain does not redo"}
-        (out / "eval.json").write_text(json.dumps(done, indent=2, default=float))
-        return done
+    seeding = {}   # train()'s init_from and demos: a continuation resumes its seeded state and names none
     if not _continuable(job):   # --raise-retrain: a new run from step 0; records what it replaces, first
         stage.mkdir(parents=True, exist_ok=True)
         mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
                                     "replaced_train_cpu_s": _train_seconds(done["train"])}))
+        if name == "bc-sac":   # without its seeding it would be plain SAC (sessions 35-36's retrains were)
+            seeding = dict(zip(("init_from", "demos"), _reseed(job, stage)))
+    elif name == "bc-sac" and mark.exists():   # a seeded retrain resumed after an interruption
+        seeding = {"init_from": stage / BC_DIR, "demos": stage / DEMOS}
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
     train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
-                     env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage)
+                     env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage,
+                     **seeding)
     train["raised_from"] = int(done["train"].get("timesteps", budget))
     n_eval = job["budgets"]["eval"]
     done.pop("raise_blocked", None)
@@ -351,9 +367,24 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     _off_nominal(job, out)
     for f in ("evaluations.npz", "config.json", "result.json"):   # the continued run's records, then its eval.json
         os.replace(stage / f, out / f)
+    if seeding:   # a seeded retrain's BC fit and demonstrations replace the old run's, their paths with them
+        shutil.rmtree(out / BC_DIR, ignore_errors=True)
+        os.replace(stage / BC_DIR, out / BC_DIR)
+        os.replace(stage / DEMOS, out / DEMOS)
+        for config in (out / "config.json", out / BC_DIR / "config.json"):
+            _moved_paths(config, stage, out)
     (out / "eval.json").write_text(json.dumps(record, indent=2, default=float))
     mark.unlink(missing_ok=True)   # a later raise of this run continues it
     return record
+
+
+def _moved_paths(config: Path, old: Path, new: Path) -> None:
+    """Rewrite the paths under `old` among a config.json's top-level strings to the same paths under `new`."""
+    record = json.loads(config.read_text())
+    for k, v in record.items():
+        if isinstance(v, str) and Path(v).is_relative_to(old):
+            record[k] = str(new / Path(v).relative_to(old))
+    config.write_text(json.dumps(record, indent=2, default=str))
 
 
 def _train_seconds(train: dict) -> float:
@@ -1033,8 +1064,7 @@ def main(argv=None) -> list[dict]:
     # what this invocation's --raise-budget leaves to run: printed, not written into comparison.md, which
     # is of the whole sweep whatever the invocation (a --summarize without --raise-budget would drop it)
     gone = [j for j in pending if _raise_blocks(j)]
-    unseeded = [j for j in pending if j not in gone and _retrain_unseeded(j)]
-    pending = [j for j in pending if j not in gone and j not in unseeded]
+    pending = [j for j in pending if j not in gone]
     to_raise = ""
     if pending:
         to_raise += (f"\nNot flat at the end, so still to be continued to {args.raise_budget:g}× their budget "
@@ -1043,10 +1073,6 @@ def main(argv=None) -> list[dict]:
         to_raise += (f"\nNot flat at the end, but their saved state is not on this machine, so they cannot be "
                      f"continued to {args.raise_budget:g}× their budget (--raise-retrain trains them again from step 0): "
                      f"{names(gone)}.\n")
-    if unseeded:
-        to_raise += (f"\nNot flat at the end, BC-seeded and without their saved state: not trained again to "
-                     f"{args.raise_budget:g}× their budget (--raise-retrain does not redo their demonstrations and "
-                     f"BC fit): {names(unseeded)}.\n")
     spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))

@@ -614,7 +614,7 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
                     raise Killed
                 return True
 
-        return real_train(*a, **kw, after_eval=Kill())
+        return real_train(*a, **kw, after_eval=Kill(), checkpoint_freq=500)
 
     train_module.train = killed_after_one_evaluation
     try:
@@ -1422,20 +1422,57 @@ def test_the_performance_profiles_draw_each_contender_in_one_colour_in_every_cel
     assert [t.get_text() for t in legend.get_texts()] == ["bo-ddp-open_loop", "ppo", "sbx-sac", "dagger"]
 
 
-def test_raise_retrain_does_not_train_a_bc_seeded_run_again_without_its_seeding(tmp_path, capsys):
-    """A BC-seeded SAC run trained again from step 0 by --raise-retrain was plain SAC (train() without its BC
-    fit and demonstrations): the quadcopter-199 retrains of sessions 35-36 were, and were withdrawn. Until the
-    retrain redoes the seeding, such a raise is blocked and says why; the finished run is kept as it is."""
+def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_0(tmp_path):
+    """A BC-seeded SAC run trained again from step 0 by --raise-retrain is seeded again as the sweep seeded it
+    (the quadcopter-199 retrains of sessions 35-36 were not: plain SAC, withdrawn): the same demonstrations and
+    BC fit for its seed, the clone evaluated at step 0, observation statistics frozen at the BC data's; staged
+    until the retrain is evaluated, then over the old run's with their paths; also across an interruption."""
     from experiments import rl_vs_ddp
+    from planners.rl import train as train_module
+    from planners.rl.evaluate import SB3Agent
 
     args, run, old, steps, t = _finished_quick_run_not_flat(tmp_path, "bc-sac")
-    assert json.loads((run / "config.json").read_text())["init_from"] is not None   # the run is BC-seeded
-    rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
+    bc_text = (run / "bc" / "result.json").read_text()
+    bc_before = json.loads(bc_text)
+    demos_before = dict(np.load(run / "demos.npz"))
+    (run / "demos.npz").unlink()   # neither is in git: the retrain must make them again
+    real_train, stage = train_module.train, run / "resume" / rl_vs_ddp.RAISE_STAGE
+
+    class Killed(Exception):
+        pass
+
+    def killed_after_one_evaluation(*a, **kw):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Kill(BaseCallback):   # at the first evaluation (step 1000), after a checkpoint at step 500
+            def _on_step(self) -> bool:
+                raise Killed
+
+        assert kw["init_from"] == stage / "bc" and kw["demos"] == stage / "demos.npz"   # seeded from the stage
+        assert (run / "bc" / "result.json").read_text() == bc_text   # the old run's record, until the retrain ends
+        return real_train(*a, **kw, after_eval=Kill(), checkpoint_freq=500)
+
+    train_module.train = killed_after_one_evaluation
+    try:
+        with pytest.raises(Killed):
+            rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
+    finally:
+        train_module.train = real_train
+    assert (run / "resume" / "state.json").exists() and json.loads((run / "eval.json").read_text()) == old
+    rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])   # resumed: still the seeded retrain
     record = json.loads((run / "eval.json").read_text())
-    assert "BC-seeded SAC run trained again from step 0" in record["raise_blocked"]["why"]
-    assert record["train"] == old["train"] and "raise" not in record
-    assert json.loads((run / "config.json").read_text())["init_from"] is not None
-    capsys.readouterr()
-    rl_vs_ddp.main(args + ["--summarize", "--raise-budget", "2", "--raise-retrain"])   # nor listed as still to run
-    text = capsys.readouterr().out
-    assert "still to be continued" not in text and "BC-seeded and without their saved state" in text
+    target = 2 * rl_vs_ddp.budgets(True)["bc-sac"]
+    assert "raise_blocked" not in record and record["train"]["timesteps"] >= target and record["raise"]["retrained"]
+    assert 0 < json.loads((run / "result.json").read_text())["resumed_from"] < target   # continued the killed one
+    config = json.loads((run / "config.json").read_text())
+    assert config["init_from"] == str(run / "bc") and config["demos"] == str(run / "demos.npz")
+    assert config["obs_stats"] == "frozen at the BC run's"
+    bc_after = json.loads((run / "bc" / "result.json").read_text())
+    assert bc_after["final_mse"] == pytest.approx(bc_before["final_mse"], rel=1e-6)   # the same fit for the seed
+    assert json.loads((run / "bc" / "config.json").read_text())["demos"] == str(run / "demos.npz")
+    demos_after = np.load(run / "demos.npz")
+    np.testing.assert_allclose(demos_after["actions"], demos_before["actions"], rtol=1e-9)   # the same demos
+    assert SB3Agent(run).vecnorm.obs_rms.count == SB3Agent(run / "bc").vecnorm.obs_rms.count   # frozen throughout
+    curve = np.load(run / "evaluations.npz")
+    assert curve["timesteps"][0] == 0   # the clone, before any training, as the seeded run's curve starts
+    assert not stage.exists() or not any(stage.iterdir())
