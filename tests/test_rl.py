@@ -571,11 +571,45 @@ def _finished_quick_run_not_flat(tmp_path, contender: str):
     return args, run, old, steps, t
 
 
+def _raise_killed_at_evaluation(args: list, calls: int, check=None, **train_kw) -> None:
+    """Run the sweep `args` with --raise-budget 2 --raise-retrain, its train() killed (an exception, as a kill
+    would stop it) at its `calls`-th evaluation; `check(kw)` first sees train()'s keyword arguments."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from experiments import rl_vs_ddp
+    from planners.rl import train as train_module
+
+    real_train = train_module.train
+
+    class Killed(Exception):
+        pass
+
+    class Kill(BaseCallback):
+        n = 0
+
+        def _on_step(self) -> bool:
+            Kill.n += 1
+            if Kill.n == calls:
+                raise Killed
+            return True
+
+    def killed(*a, **kw):
+        if check is not None:
+            check(kw)
+        return real_train(*a, **kw, after_eval=Kill(), **train_kw)
+
+    train_module.train = killed
+    try:
+        with pytest.raises(Killed):
+            rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
+    finally:
+        train_module.train = real_train
+
+
 def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_path, capsys):
     """--raise-retrain: a run to be raised whose resume state is gone is trained again from step 0 to the raised
     budget with its seed, recorded as such (the replaced run's J and CPU kept), also across an interruption."""
     from experiments import rl_vs_ddp
-    from planners.rl import train as train_module
 
     args, run, old, steps, t = _finished_quick_run_not_flat(tmp_path, "ppo")
     with pytest.raises(SystemExit):
@@ -597,31 +631,7 @@ def test_raise_retrain_trains_a_run_whose_state_is_gone_again_from_step_0(tmp_pa
         out=tmp_path, ratios=None, raise_budget=2.0, raise_retrain=True))[0]
     target = 2 * rl_vs_ddp.budgets(True)["ppo"]
     assert not rl_vs_ddp._done(job) and rl_vs_ddp.cpu_hours(job, left=True) > target / rl_vs_ddp.rate(job) / 3600
-    real_train = train_module.train
-
-    class Killed(Exception):
-        pass
-
-    def killed_after_one_evaluation(*a, **kw):
-        from stable_baselines3.common.callbacks import BaseCallback
-
-        class Kill(BaseCallback):   # at the second evaluation: after the first checkpoint
-            calls = 0
-
-            def _on_step(self) -> bool:
-                Kill.calls += 1
-                if Kill.calls == 2:
-                    raise Killed
-                return True
-
-        return real_train(*a, **kw, after_eval=Kill(), checkpoint_freq=500)
-
-    train_module.train = killed_after_one_evaluation
-    try:
-        with pytest.raises(Killed):
-            rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
-    finally:
-        train_module.train = real_train
+    _raise_killed_at_evaluation(args, 2)   # at the second evaluation: after the first checkpoint
     assert (run / "resume" / "state.json").exists()   # the retrain's own checkpoint: it now looks continuable
     rows = rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])   # continued, still a retrain
     record = json.loads((run / "eval.json").read_text())
@@ -1428,7 +1438,6 @@ def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_
     BC fit for its seed, the clone evaluated at step 0, observation statistics frozen at the BC data's; staged
     until the retrain is evaluated, then over the old run's with their paths; also across an interruption."""
     from experiments import rl_vs_ddp
-    from planners.rl import train as train_module
     from planners.rl.evaluate import SB3Agent
 
     args, run, old, steps, t = _finished_quick_run_not_flat(tmp_path, "bc-sac")
@@ -1436,28 +1445,17 @@ def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_
     bc_before = json.loads(bc_text)
     demos_before = dict(np.load(run / "demos.npz"))
     (run / "demos.npz").unlink()   # neither is in git: the retrain must make them again
-    real_train, stage = train_module.train, run / "resume" / rl_vs_ddp.RAISE_STAGE
+    stage = run / "resume" / rl_vs_ddp.RAISE_STAGE
+    seen = []
 
-    class Killed(Exception):
-        pass
-
-    def killed_after_one_evaluation(*a, **kw):
-        from stable_baselines3.common.callbacks import BaseCallback
-
-        class Kill(BaseCallback):   # at the first evaluation (step 1000), after a checkpoint at step 500
-            def _on_step(self) -> bool:
-                raise Killed
-
-        assert kw["init_from"] == stage / "bc" and kw["demos"] == stage / "demos.npz"   # seeded from the stage
+    def seeded_from_the_stage(kw: dict) -> None:
+        assert kw["init_from"] == stage / "bc" and kw["demos"] == stage / "demos.npz"
         assert (run / "bc" / "result.json").read_text() == bc_text   # the old run's record, until the retrain ends
-        return real_train(*a, **kw, after_eval=Kill(), checkpoint_freq=500)
+        seen.append(kw)
 
-    train_module.train = killed_after_one_evaluation
-    try:
-        with pytest.raises(Killed):
-            rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])
-    finally:
-        train_module.train = real_train
+    # killed at the first evaluation (step 1000 of 1200), after a checkpoint at step 500
+    _raise_killed_at_evaluation(args, 1, seeded_from_the_stage, checkpoint_freq=500)
+    assert len(seen) == 1
     assert (run / "resume" / "state.json").exists() and json.loads((run / "eval.json").read_text()) == old
     rl_vs_ddp.main(args + ["--raise-budget", "2", "--raise-retrain"])   # resumed: still the seeded retrain
     record = json.loads((run / "eval.json").read_text())
