@@ -347,7 +347,9 @@ def _raise(job: dict, done: dict, target: int) -> dict:
         mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
                                     "replaced_train_cpu_s": _train_seconds(done["train"])}))
         if name == "bc-sac":   # without its seeding it would be plain SAC (sessions 35-36's retrains were)
+            c0 = time.process_time()
             seeding = dict(zip(("init_from", "demos"), _reseed(job, stage)))
+            mark.write_text(json.dumps({**json.loads(mark.read_text()), "seeding_cpu_s": time.process_time() - c0}))
     elif name == "bc-sac" and mark.exists():   # a seeded retrain resumed after an interruption
         seeding = {"init_from": stage / BC_DIR, "demos": stage / DEMOS}
     env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
@@ -405,9 +407,11 @@ def raises(record: dict) -> list[dict]:
 
 def cpu_hours_spent(records: list[dict]) -> float:
     """The training and planning CPU-hours of finished runs' eval.json records (_train_seconds), the runs a
-    --raise-retrain replaced included, at any of a run's raises."""
+    --raise-retrain replaced included, at any of a run's raises, and a seeded retrain's demonstrations and BC
+    fit (seeding_cpu_s; a BC or BC-seeded run's first demonstrations and fit are not recorded, so not counted)."""
     return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0)
-               + sum(x.get("replaced_train_cpu_s", 0.0) for x in raises(r)) for r in records) / 3600
+               + sum(x.get("replaced_train_cpu_s", 0.0) + x.get("seeding_cpu_s", 0.0) for x in raises(r))
+               for r in records) / 3600
 
 
 def _dagger_settings(job: dict) -> dict:

@@ -1462,6 +1462,9 @@ def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_
     target = 2 * rl_vs_ddp.budgets(True)["bc-sac"]
     assert "raise_blocked" not in record and record["train"]["timesteps"] >= target and record["raise"]["retrained"]
     assert 0 < json.loads((run / "result.json").read_text())["resumed_from"] < target   # continued the killed one
+    seeding = record["raise"]["seeding_cpu_s"]   # its demonstrations and BC fit, counted in the sweep's CPU
+    assert seeding > 0 and rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx(
+        (record["train"]["train_cpu_s"] + old["train"]["train_cpu_s"] + seeding) / 3600)
     config = json.loads((run / "config.json").read_text())
     assert config["init_from"] == str(run / "bc") and config["demos"] == str(run / "demos.npz")
     assert config["obs_stats"] == "frozen at the BC run's"
