@@ -246,8 +246,9 @@ DEMOS, BC_DIR = "demos.npz", "bc"   # a BC-seeded SAC run's demonstrations and B
 def _bc_fit(job: dict, demos: Path, bc_dir: Path) -> Path:
     """BC on the BC-seeded SAC's actor (BC_SAC's network) from `demos`, into `bc_dir`: the policy its SAC
     starts from (run_one's and a --raise-retrain's seeding: the same procedure and seed, the same fit within
-    one installation — not across sessions: quadcopter 199 seed 0's retrain fitted to BC loss 1.180e-4 against
-    its first run's 1.186e-4, and its clone's J from the paper's start was 4.95e5 against 3.21e7)."""
+    one installation — not bit for bit across sessions: quadcopter 199 seed 0's retrain had the first run's
+    epoch losses to 7 digits at the start (the same demonstrations and initialization) and drifted by round-off
+    to a final 1.180e-4 against 1.186e-4; its clone's J from the paper's start was 4.95e5 against 3.21e7)."""
     from planners.rl.train import behaviour_cloning
 
     behaviour_cloning(job["env_id"], demos, bc_dir, algo=BC_SAC, epochs=job["budgets"]["bc_epochs"], seed=job["seed"],
