@@ -161,12 +161,17 @@ def cpu_hours(job: dict, left: bool = False) -> float:
     return extra if left else base + extra
 
 
+def job_env_kwargs(job: dict) -> dict:
+    """The env settings of a job's cell: its w_t/w_e and the sweep's extra env kwargs."""
+    return {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+
+
 def run_one(job: dict) -> dict:
     """Train (if needed) and evaluate one contender; idempotent on its directory."""
     from planners.rl.evaluate import evaluate_run, summarize
 
     out = Path(job["dir"])
-    env_id, ratio, seed, b = job["env_id"], job["ratio"], job["seed"], job["budgets"]
+    env_id, seed, b = job["env_id"], job["seed"], job["budgets"]
     budget = b.get(job["contender"])
     stale = stale_settings(job)
     if stale:   # neither retrained in place nor continued: its directory holds the old settings' run
@@ -192,7 +197,7 @@ def run_one(job: dict) -> dict:
         if adopted is not None:
             return adopted
     out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = {"w_t_over_w_e": ratio, **job.get("env_kwargs", {})}
+    env_kwargs = job_env_kwargs(job)
     name = job["contender"]
     n_eval = b["eval"]
     if name.startswith("bo-ddp"):
@@ -252,7 +257,7 @@ def _bc_fit(job: dict, demos: Path, bc_dir: Path) -> Path:
     from planners.rl.train import behaviour_cloning
 
     behaviour_cloning(job["env_id"], demos, bc_dir, algo=BC_SAC, epochs=job["budgets"]["bc_epochs"], seed=job["seed"],
-                      env_kwargs={"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})})
+                      env_kwargs=job_env_kwargs(job))
     return bc_dir
 
 
@@ -261,7 +266,7 @@ def _reseed(job: dict, stage: Path) -> tuple[Path, Path]:
     BO-DDP demonstrations on the learner's training env with the run's seed, and BC on them, into the raise's
     stage (the run directory keeps the replaced run's BC record until the retrain is evaluated). Returns
     (BC run, demonstrations) for train()'s init_from and demos."""
-    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    env_kwargs = job_env_kwargs(job)
     demos = stage / DEMOS
     _demos(job["env_id"], env_kwargs, job["budgets"]["bc_demos"], job["seed"], demos, algo=BC_SAC)
     return _bc_fit(job, demos, stage / BC_DIR), demos
@@ -355,7 +360,7 @@ def _raise(job: dict, done: dict, target: int) -> dict:
             mark.write_text(json.dumps({**json.loads(mark.read_text()), "seeding_cpu_s": time.process_time() - c0}))
     elif name == "bc-sac" and mark.exists():   # a seeded retrain resumed after an interruption
         seeding = {"init_from": stage / BC_DIR, "demos": stage / DEMOS}
-    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    env_kwargs = job_env_kwargs(job)
     train = train_rl(BC_SAC if name == "bc-sac" else name, job["env_id"], out, target, seed=job["seed"],
                      env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage,
                      **seeding)
@@ -457,7 +462,7 @@ def _from_dagger_study(job: dict) -> dict | None:
     if not all(p.exists() for p in paths.values()):
         return None
     config, ev = json.loads(paths["config"].read_text()), json.loads(paths["final_eval"].read_text())
-    env_kwargs = {"w_t_over_w_e": job["ratio"], **job.get("env_kwargs", {})}
+    env_kwargs = job_env_kwargs(job)
     same = not _dagger_mismatch(job, config) and config.get("seed") == job["seed"] \
         and all(config["env_kwargs"].get(k) == v for k, v in env_kwargs.items()) \
         and (dagger_study.EVAL_FIXED, dagger_study.EVAL_RANDOM) == (EVAL_SEED_FIXED, EVAL_SEED_RANDOM) \
