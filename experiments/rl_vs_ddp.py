@@ -228,13 +228,18 @@ def run_one(job: dict) -> dict:
         else:
             learner = "ppo" if name == "bc" else BC_SAC   # whose network BC fits
             demos = out / DEMOS   # from the training env of the learner they seed (its rewards)
+            c0 = time.process_time()   # the seeding's CPU: the demonstrations (and BC-SAC's BC fit)
             _demos(env_id, env_kwargs, b["bc_demos"], seed, demos, algo=learner)
-            if name == "bc":
+            if name == "bc":   # its fit is its training (train_wall_s)
+                seeding_cpu_s = time.process_time() - c0
                 train = behaviour_cloning(env_id, demos, out, algo=learner, epochs=b["bc_epochs"], seed=seed,
                                           env_kwargs=env_kwargs)
             else:  # BC on SAC's actor, then SAC from it with a replay buffer seeded by the demonstrations
+                bc = _bc_fit(job, demos, out / BC_DIR)
+                seeding_cpu_s = time.process_time() - c0
                 train = train_rl(learner, env_id, out, b["bc-sac"], seed=seed, env_kwargs=env_kwargs,
-                                 init_from=_bc_fit(job, demos, out / "bc"), demos=demos, resume=True)
+                                 init_from=bc, demos=demos, resume=True)
+            train["seeding_cpu_s"] = seeding_cpu_s   # counted by cpu_hours_spent
         fixed = evaluate_run(out, episodes=1, seed=EVAL_SEED_FIXED)
         rand = evaluate_run(out, episodes=n_eval, seed=EVAL_SEED_RANDOM, randomize_start=True)
         _off_nominal(job, out)
@@ -352,8 +357,10 @@ def _raise(job: dict, done: dict, target: int) -> dict:
     seeding = {}   # train()'s init_from and demos: a continuation resumes its seeded state and names none
     if not _continuable(job):   # --raise-retrain: a new run from step 0; records what it replaces, first
         stage.mkdir(parents=True, exist_ok=True)
-        mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]),
-                                    "replaced_train_cpu_s": _train_seconds(done["train"])}))
+        replaced = {"replaced_train_cpu_s": _train_seconds(done["train"]),
+                    **({"replaced_seeding_cpu_s": done["train"]["seeding_cpu_s"]} if "seeding_cpu_s" in done["train"]
+                       else {})}   # the replaced run's first seeding, where run_one timed it
+        mark.write_text(json.dumps({"J_before": -float(done["fixed_start"]["return_mean"]), **replaced}))
         if name == "bc-sac":   # without its seeding it would be plain SAC (sessions 35-36's retrains were)
             c0 = time.process_time()
             seeding = dict(zip(("init_from", "demos"), _reseed(job, stage)))
@@ -365,6 +372,8 @@ def _raise(job: dict, done: dict, target: int) -> dict:
                      env_kwargs=env_kwargs, resume=True, eval_freq=max(budget // 10, 1000), records_dir=stage,
                      **seeding)
     train["raised_from"] = int(done["train"].get("timesteps", budget))
+    if "seeding_cpu_s" in done["train"] and not mark.exists():   # a continuation keeps its run's seeding CPU
+        train["seeding_cpu_s"] = done["train"]["seeding_cpu_s"]
     n_eval = job["budgets"]["eval"]
     done.pop("raise_blocked", None)
     retrain = json.loads(mark.read_text()) if mark.exists() else None
@@ -415,11 +424,24 @@ def raises(record: dict) -> list[dict]:
 
 def cpu_hours_spent(records: list[dict]) -> float:
     """The training and planning CPU-hours of finished runs' eval.json records (_train_seconds), the runs a
-    --raise-retrain replaced included, at any of a run's raises, and a seeded retrain's demonstrations and BC
-    fit (seeding_cpu_s; a BC or BC-seeded run's first demonstrations and fit are not recorded, so not counted)."""
-    return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0)
-               + sum(x.get("replaced_train_cpu_s", 0.0) + x.get("seeding_cpu_s", 0.0) for x in raises(r))
+    --raise-retrain replaced included, at any of a run's raises, and a BC or BC-seeded run's demonstrations and
+    BC fit (seeding_cpu_s: run_one's in "train", a seeded retrain's in its raise, a replaced run's as
+    replaced_seeding_cpu_s; runs finished before run_one timed their seeding have none: their first seeding is
+    not counted)."""
+    return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0) + r["train"].get("seeding_cpu_s", 0.0)
+               + sum(x.get("replaced_train_cpu_s", 0.0) + x.get("seeding_cpu_s", 0.0)
+                     + x.get("replaced_seeding_cpu_s", 0.0) for x in raises(r))
                for r in records) / 3600
+
+
+def untimed_seedings(records: list[dict]) -> int:
+    """How many of the BC and BC-seeded runs among finished runs' records have a first seeding (demonstrations,
+    and BC-SAC's BC fit) that was never timed, so not in cpu_hours_spent: runs finished before run_one timed it,
+    and the runs their seeded retrains replaced."""
+    def timed(r: dict) -> bool:
+        return "seeding_cpu_s" in r["train"] or any("replaced_seeding_cpu_s" in x for x in raises(r))
+
+    return sum(r["contender"] in ("bc", "bc-sac") and not timed(r) for r in records)
 
 
 def _dagger_settings(job: dict) -> dict:
@@ -1088,8 +1110,11 @@ def main(argv=None) -> list[dict]:
     spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
+    untimed = untimed_seedings(records)
+    untimed = (f"; nor the first demonstrations and BC fit of {untimed} BC and BC-seeded run{'s' * (untimed > 1)}, "
+               "which predate their timing (~80 CPU-seconds a quadcopter seed)") if untimed else ""
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
-                                            "(single-thread runs; evaluation not counted).\n")
+                                            f"(single-thread runs; evaluation not counted{untimed}).\n")
     learning_curves(records, jobs, args.out)
     profiles(rows, records, args.out)
     print(md + to_raise)

@@ -1463,8 +1463,10 @@ def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_
     assert "raise_blocked" not in record and record["train"]["timesteps"] >= target and record["raise"]["retrained"]
     assert 0 < json.loads((run / "result.json").read_text())["resumed_from"] < target   # continued the killed one
     seeding = record["raise"]["seeding_cpu_s"]   # its demonstrations and BC fit, counted in the sweep's CPU
-    assert seeding > 0 and rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx(
-        (record["train"]["train_cpu_s"] + old["train"]["train_cpu_s"] + seeding) / 3600)
+    first = old["train"]["seeding_cpu_s"]   # and the replaced run's, which run_one timed
+    assert seeding > 0 and record["raise"]["replaced_seeding_cpu_s"] == first > 0
+    assert "seeding_cpu_s" not in record["train"] and rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx(
+        (record["train"]["train_cpu_s"] + old["train"]["train_cpu_s"] + seeding + first) / 3600)
     config = json.loads((run / "config.json").read_text())
     assert config["init_from"] == str(run / "bc") and config["demos"] == str(run / "demos.npz")
     assert config["obs_stats"] == "frozen at the BC run's"
@@ -1477,3 +1479,42 @@ def test_raise_retrain_seeds_a_bc_seeded_run_again_before_training_it_from_step_
     curve = np.load(run / "evaluations.npz")
     assert curve["timesteps"][0] == 0   # the clone, before any training, as the seeded run's curve starts
     assert not stage.exists() or not any(stage.iterdir())
+
+
+def test_the_sweep_counts_a_bc_seeded_runs_demonstrations_and_fit_in_its_cpu_hours(tmp_path):
+    """BC's demonstrations and BC-SAC's demonstrations and BC fit are CPU the comparison spends (about 80 CPU-s a
+    quadcopter seed): run_one times them (train["seeding_cpu_s"]), cpu_hours_spent counts them, and a raise that
+    continues the run keeps them in its new train record."""
+    from experiments import rl_vs_ddp
+
+    rows = {}
+    for contender in ("bc", "bc-sac"):
+        rl_vs_ddp.main(["--quick", "--systems", "car", "--contenders", contender, "--out", str(tmp_path),
+                        "--workers", "1"])
+        rows[contender] = json.loads((tmp_path / "car" / "1" / contender / "seed_0" / "eval.json").read_text())
+    for record in rows.values():
+        train = record["train"]
+        assert train["seeding_cpu_s"] > 0
+        assert rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx(
+            (rl_vs_ddp._train_seconds(train) + train["seeding_cpu_s"]) / 3600)
+    run = tmp_path / "car" / "1" / "bc-sac" / "seed_0"
+    old, steps = rows["bc-sac"], rows["bc-sac"]["train"]["timesteps"]
+    t = (np.array([0.2, 0.4, 0.6, 0.85, 0.9, 1.0]) * steps).astype(int)
+    np.savez(run / "evaluations.npz", timesteps=t, results=-np.repeat(np.array([30, 12, 11, 10.9, 10.5, 10.0])[:, None],
+             5, 1), ep_lengths=np.ones((6, 5)))   # not flat at the end; its state is kept: a continuation
+    rl_vs_ddp.main(["--quick", "--systems", "car", "--contenders", "bc-sac", "--out", str(tmp_path), "--workers", "1",
+                    "--raise-budget", "2"])
+    record = json.loads((run / "eval.json").read_text())
+    assert record["raise"] == {"to": 2 * rl_vs_ddp.budgets(True)["bc-sac"], "from": steps}   # not a retrain
+    assert record["train"]["seeding_cpu_s"] == old["train"]["seeding_cpu_s"]
+    assert rl_vs_ddp.cpu_hours_spent([record]) == pytest.approx(
+        (record["train"]["train_cpu_s"] + old["train"]["seeding_cpu_s"]) / 3600)
+    args = ["--quick", "--systems", "car", "--contenders", "bc", "bc-sac", "--out", str(tmp_path), "--summarize"]
+    rl_vs_ddp.main(args)
+    assert "evaluation not counted)." in (tmp_path / "comparison.md").read_text()   # every seeding counted
+    bc = tmp_path / "car" / "1" / "bc" / "seed_0" / "eval.json"   # a run from before run_one timed its seeding
+    untimed = json.loads(bc.read_text())
+    del untimed["train"]["seeding_cpu_s"]
+    bc.write_text(json.dumps(untimed))
+    rl_vs_ddp.main(args)
+    assert "nor the first demonstrations and BC fit of 1 BC and BC-seeded run," in (tmp_path / "comparison.md").read_text()
