@@ -434,6 +434,13 @@ def cpu_hours_spent(records: list[dict]) -> float:
                for r in records) / 3600
 
 
+def seeding_seconds(record: dict) -> list[float]:
+    """The timed seedings (demonstrations and BC fit, CPU-seconds) a finished run's eval.json record counts: its
+    own (train) and its raises' (a seeded retrain's, a replaced run's)."""
+    chain = [record["train"], *raises(record)]
+    return [x[k] for x in chain for k in ("seeding_cpu_s", "replaced_seeding_cpu_s") if k in x]
+
+
 def untimed_seedings(records: list[dict]) -> int:
     """How many of the BC and BC-seeded runs among finished runs' records have a first seeding (demonstrations,
     and BC-SAC's BC fit) that was never timed, so not in cpu_hours_spent: runs finished before run_one timed it,
@@ -1110,9 +1117,10 @@ def main(argv=None) -> list[dict]:
     spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
-    untimed = untimed_seedings(records)
+    untimed, timed = untimed_seedings(records), [x for r in records for x in seeding_seconds(r)]
     untimed = (f"; nor the first demonstrations and BC fit of {untimed} BC and BC-seeded run{'s' * (untimed > 1)}, "
-               "which predate their timing (~80 CPU-seconds a quadcopter seed)") if untimed else ""
+               "which predate their timing" + (f": the {len(timed)} timed took {np.median(timed):.0f} CPU-seconds "
+                                               "(median)" if timed else "")) if untimed else ""
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
                                             f"(single-thread runs; evaluation not counted{untimed}).\n")
     learning_curves(records, jobs, args.out)

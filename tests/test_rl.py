@@ -1517,4 +1517,7 @@ def test_the_sweep_counts_a_bc_seeded_runs_demonstrations_and_fit_in_its_cpu_hou
     del untimed["train"]["seeding_cpu_s"]
     bc.write_text(json.dumps(untimed))
     rl_vs_ddp.main(args)
-    assert "nor the first demonstrations and BC fit of 1 BC and BC-seeded run," in (tmp_path / "comparison.md").read_text()
+    timed = rows["bc-sac"]["train"]["seeding_cpu_s"]   # the one seeding still timed: the BC-SAC run's
+    assert rl_vs_ddp.seeding_seconds(json.loads((run / "eval.json").read_text())) == [timed]
+    assert (f"nor the first demonstrations and BC fit of 1 BC and BC-seeded run, which predate their timing: the 1 "
+            f"timed took {timed:.0f} CPU-seconds (median))") in (tmp_path / "comparison.md").read_text()
