@@ -451,6 +451,17 @@ def untimed_seedings(records: list[dict]) -> int:
     return sum(r["contender"] in ("bc", "bc-sac") and not timed(r) for r in records)
 
 
+def _untimed_note(records: list[dict]) -> str:
+    """The summary's CPU line's clause on the seedings cpu_hours_spent cannot count (untimed_seedings), with
+    the timed ones' median for scale; empty when every seeding is counted."""
+    untimed, timed = untimed_seedings(records), [x for r in records for x in seeding_seconds(r)]
+    if not untimed:
+        return ""
+    scale = f": the {len(timed)} timed took {np.median(timed):.0f} CPU-seconds (median)" if timed else ""
+    return (f"; nor the first demonstrations and BC fit of {untimed} BC and BC-seeded run{'s' * (untimed > 1)}, "
+            f"which predate their timing{scale}")
+
+
 def _dagger_settings(job: dict) -> dict:
     """The DAgger settings of a sweep job: experiments/dagger_study.py's for the cell (tiny ones with quick)."""
     from experiments.dagger_study import ROUNDS, SETTINGS
@@ -1117,12 +1128,8 @@ def main(argv=None) -> list[dict]:
     spent = cpu_hours_spent(records)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=2, default=float))
-    untimed, timed = untimed_seedings(records), [x for r in records for x in seeding_seconds(r)]
-    untimed = (f"; nor the first demonstrations and BC fit of {untimed} BC and BC-seeded run{'s' * (untimed > 1)}, "
-               "which predate their timing" + (f": the {len(timed)} timed took {np.median(timed):.0f} CPU-seconds "
-                                               "(median)" if timed else "")) if untimed else ""
     (args.out / "comparison.md").write_text(md + f"\nTraining and planning time of these runs: {spent:.2f} CPU-hours "
-                                            f"(single-thread runs; evaluation not counted{untimed}).\n")
+                                            f"(single-thread runs; evaluation not counted{_untimed_note(records)}).\n")
     learning_curves(records, jobs, args.out)
     profiles(rows, records, args.out)
     print(md + to_raise)
