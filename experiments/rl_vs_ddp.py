@@ -422,23 +422,22 @@ def raises(record: dict) -> list[dict]:
     return chain
 
 
+def seeding_seconds(record: dict) -> list[float]:
+    """The timed seedings (demonstrations and BC fit, CPU-seconds) a finished run's eval.json record counts: its
+    own (train) and its raises' (a seeded retrain's, a replaced run's)."""
+    chain = [record["train"], *raises(record)]
+    return [x[k] for x in chain for k in ("seeding_cpu_s", "replaced_seeding_cpu_s") if k in x]
+
+
 def cpu_hours_spent(records: list[dict]) -> float:
     """The training and planning CPU-hours of finished runs' eval.json records (_train_seconds), the runs a
     --raise-retrain replaced included, at any of a run's raises, and a BC or BC-seeded run's demonstrations and
     BC fit (seeding_cpu_s: run_one's in "train", a seeded retrain's in its raise, a replaced run's as
     replaced_seeding_cpu_s; runs finished before run_one timed their seeding have none: their first seeding is
     not counted)."""
-    return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0) + r["train"].get("seeding_cpu_s", 0.0)
-               + sum(x.get("replaced_train_cpu_s", 0.0) + x.get("seeding_cpu_s", 0.0)
-                     + x.get("replaced_seeding_cpu_s", 0.0) for x in raises(r))
+    return sum(_train_seconds(r["train"]) + r["train"].get("planning_s", 0.0) + sum(seeding_seconds(r))
+               + sum(x.get("replaced_train_cpu_s", 0.0) for x in raises(r))
                for r in records) / 3600
-
-
-def seeding_seconds(record: dict) -> list[float]:
-    """The timed seedings (demonstrations and BC fit, CPU-seconds) a finished run's eval.json record counts: its
-    own (train) and its raises' (a seeded retrain's, a replaced run's)."""
-    chain = [record["train"], *raises(record)]
-    return [x[k] for x in chain for k in ("seeding_cpu_s", "replaced_seeding_cpu_s") if k in x]
 
 
 def untimed_seedings(records: list[dict]) -> int:
