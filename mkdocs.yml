@@ -14,6 +14,7 @@ nav:
   - Obstacles: obstacles.md
   - RL baselines: rl.md
   - RL against BO-DDP: comparison.md
+  - The sweep's budget raises: raises.md
   - RL notes: rl_notes.md
   - Reproducing the paper: reproduce.md
   - Bring your own system: byo_model.md

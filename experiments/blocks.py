@@ -252,19 +252,15 @@ def _raise_marks(chain: list[dict]) -> str:
                           for i, k in enumerate(kinds))
 
 
-def raises(results: Path) -> str:
-    """What the budget raises of the sweep did, cell by cell in the table's order (issue 18.3: a run not flat
-    at the end of its budget is continued, `--raise-budget`): per learner of the sweep table (its seeds, J_fixed_by_seed), the runs
-    raised, each one's J from the paper's start at the last evaluation of its budget (its curve,
-    evaluations.npz, at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
-    replaced run's J, raise.J_before) and after the raise (eval.json), how many ended lower, and how
-    many are flat after (the plateau criterion, experiments.rl_vs_ddp.flat_at_end). A run raised a second time
-    shows its latest raise (from the earlier one's end), its raises named in order (_raise_marks)."""
+def _raised_runs(results: Path):
+    """The sweep's raised runs, per learner row of the sweep table (_sweep_learner_runs, its order): yields
+    (cell label, learner, row, raised) with `raised` a list of (seed label with its raise marks, J from the
+    paper's start at the last evaluation of its budget, J after the raise, the latest raise record, flat after,
+    trained again at least once) over the row's raised seeds. The J "at the budget" is the run's curve
+    (evaluations.npz) at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
+    replaced run's J (raise.J_before). A run raised a second time shows its latest raise."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
-    lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
-             "lower after | flat after |", "|---|---|---:|---|---|---:|---:|"]
-    last = None
     for cell, learner, row, runs in _sweep_learner_runs(results):
         done = []
         for seed, run in runs:
@@ -280,16 +276,53 @@ def raises(results: Path) -> str:
             marks = _raise_marks(chain)
             label = seed + (f" ({marks})" if marks else "")
             done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
-                         flat_at_end(run, up_to=int(record["train"]["timesteps"]))))
+                         flat_at_end(run, up_to=int(record["train"]["timesteps"])),
+                         any(r.get("retrained", False) for r in chain)))
+        yield cell, learner, row, done
+
+
+def raises(results: Path) -> str:
+    """What the budget raises of the sweep did, cell by cell in the table's order (issue 18.3: a run not flat
+    at the end of its budget is continued, `--raise-budget`): per learner of the sweep table (its seeds,
+    J_fixed_by_seed), the runs raised, each one's J from the paper's start at its budget and after the raise
+    (_raised_runs), how many ended lower, and how many are flat after (the plateau criterion,
+    experiments.rl_vs_ddp.flat_at_end). A run raised a second time shows its latest raise (from the earlier
+    one's end), its raises named in order (_raise_marks)."""
+    lines = ["| cell | learner | raised | env steps | J from the paper's start: at the budget → raised, per seed | "
+             "lower after | flat after |", "|---|---|---:|---|---|---:|---:|"]
+    last = None
+    for cell, learner, row, done in _raised_runs(results):
         if not done:
             continue
         spans = [f"{_steps(a)} → {_steps(b)}"   # the budgets, in step order (a run raised twice: its latest)
-                 for a, b in sorted({(round(r['from'], -5), r['to']) for *_, r, _ in done})]
+                 for a, b in sorted({(round(r['from'], -5), r['to']) for _, _, _, r, _, _ in done})]
         cell, last = ("" if cell == last else cell), cell   # a cell named on its first row only
         lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
                      + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
-                     + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f in done)} |")
+                     + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f, _ in done)} |")
     return "\n".join(lines) + "\n"
+
+
+def raises_summary(results: Path, tol: float = STAY_PUT_TOL) -> str:
+    """The raises block in one sentence, for the comparison page (the run-by-run table is on docs/raises.md):
+    of the sweep table's PPO/SAC/TD3/BC-SAC runs, how many were raised (how many of those trained again from
+    step 0 at least once), how many ended lower than at their budget, how many are flat after, and how many
+    of the flat ones sit at the cost of the episode that never moves (within `tol`, as the stay-put block
+    counts it): a plateau there is a policy that stopped doing anything."""
+    runs = raised = retrained = lower = flat = still = 0
+    for cell, learner, row, done in _raised_runs(results):
+        runs += len(row["J_fixed_by_seed"])
+        raised += len(done)
+        retrained += sum(again for *_, again in done)
+        lower += sum(a < b for _, b, a, *_ in done)
+        flat_J = [a for _, _, a, _, f, _ in done if f is True]
+        flat += len(flat_J)
+        if flat_J:
+            null = _null_cost(row["system"], row["ratio"])
+            still += sum(abs(J / null - 1.0) <= tol for J in flat_J)
+    return (f"Of the sweep's {runs} PPO/SAC/TD3/BC-SAC runs, {raised} were raised ({retrained} of them trained again "
+            f"from step 0 at least once); {lower} of the {raised} ended lower than at their budget and {flat} are flat "
+            f"after, {still} of those {flat} at the cost of the episode that never moves.\n")
 
 
 def _gap(g: float) -> str:
@@ -991,6 +1024,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "headline-rl": headline_rl,
     "stay-put": stay_put,
     "raises": raises,
+    "raises-summary": raises_summary,
     "plateau-readings": plateau_readings,
     "comparison-in-short": comparison_in_short,
     "tuning": tuning_summary,

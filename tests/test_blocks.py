@@ -210,6 +210,34 @@ def test_the_raises_block_compares_each_raised_seed_at_its_budget_and_after(tmp_
                         "2: 8e+06 → 1.3e+07, 6 (trained again): 5e+06 → 2e+06, 11: 9e+06 → 4e+06, 12: 8e+06 → 4e+06 | 4 | 4 |")
 
 
+def test_the_raises_summary_counts_raised_retrained_lower_flat_and_flat_at_the_episode_that_never_moves(tmp_path):
+    import json
+
+    from experiments.blocks import _null_cost, raises_summary
+
+    null = _null_cost("quadcopter", 199.0)
+    rows = [{"system": "quadcopter", "ratio": 199.0, "contender": "ppo", "J_fixed_by_seed": dict.fromkeys("0123", 1.0)},
+            {"system": "quadcopter", "ratio": 199.0, "contender": "sbx-td3", "J_fixed_by_seed": {"0": 1.0}}]
+    (tmp_path / "compare").mkdir()
+    (tmp_path / "compare" / "comparison.json").write_text(json.dumps(rows))
+    steps = [1_000_000, 2_000_000, 3_000_000, 4_000_000, 5_000_000]
+    runs = {("ppo", 0): ([3 * null, 2 * null] + [null] * 3, {}),                        # lower, flat at the null cost
+            ("ppo", 1): ([1e6, 3e6, 5e6, 4e6, 6e6], {"retrained": True, "J_before": 2e6}),  # trained again, higher
+            ("ppo", 2): ([1e6, 5e5], None),                                              # not raised
+            ("ppo", 3): ([9e5, 1e5, 1e5, 1e5, 1e5], {}),                                 # as low as before, flat
+            ("sbx-td3", 0): ([9e5, 3e5, 2e5, 1e5, 5e4], {"earlier": {"retrained": True, "from": 1, "to": 2}})}
+    for (learner, seed), (J, raise_) in runs.items():
+        run = tmp_path / "compare" / "quadcopter" / "199" / learner / f"seed_{seed}"
+        _curve(run, steps[:len(J)], J)
+        record = {"fixed_start": {"return_mean": -J[-1]}, "train": {"timesteps": steps[len(J) - 1]}}
+        if raise_ is not None:
+            record["raise"] = {"from": 2_000_000, "to": 5_000_000, **raise_}
+        (run / "eval.json").write_text(json.dumps(record))
+    assert raises_summary(tmp_path) == ("Of the sweep's 5 PPO/SAC/TD3/BC-SAC runs, 4 were raised (2 of them trained again "
+                                        "from step 0 at least once); 2 of the 4 ended lower than at their budget and 2 "
+                                        "are flat after, 1 of those 2 at the cost of the episode that never moves.\n")
+
+
 def test_the_headline_table_writes_env_steps_shortly():
     from experiments.blocks import _steps
 
