@@ -15,6 +15,7 @@ nav:
   - RL baselines: rl.md
   - RL against BO-DDP: comparison.md
   - The sweep's budget raises: raises.md
+  - DAgger, the studies: dagger.md
   - RL notes: rl_notes.md
   - Reproducing the paper: reproduce.md
   - Bring your own system: byo_model.md

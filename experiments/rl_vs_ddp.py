@@ -61,7 +61,7 @@ DAGGER_CPU_H = {"car": 0.2, "quadcopter": 1.9,
 # from that variant's directory. Empty: the study's plain settings in every cell.
 # The quadcopter at 199 fits inside the expert's tube of costs (fit_tube 2, results/dagger/quadcopter-199-tube2):
 # the plain study's seed 7 diverged early and never succeeded, and no refit of all its labels helped while
-# leaving out the off-tube ones did (docs/comparison.md); its ten seeds are also the cell's first trained with
+# leaving out the off-tube ones did (docs/dagger.md); its ten seeds are also the cell's first trained with
 # one code version (the plain study's seeds 0-3 predate the solver's 2026-12-17/18 cold-start defaults)
 DAGGER_VARIANT: dict[tuple[str, float], dict] = {("quadcopter", 199.0): {"fit_tube": 2.0}}
 # Runs the sweep leaves out by decision, with why (issue 18.3: "where the compute budget ends first, say so"):
