@@ -15,7 +15,7 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = re.compile(r"(<!-- (?P<name>[\w-]+):start -->\n)(?P<body>.*?)(<!-- (?P=name):end -->)", re.S)
@@ -252,11 +252,19 @@ def _raise_marks(chain: list[dict]) -> str:
                           for i, k in enumerate(kinds))
 
 
+class Raised(NamedTuple):
+    """One raised run of the sweep, as the raises blocks read it (_raised_runs)."""
+    label: str          # its seed, with its raises named in order (_raise_marks)
+    before: float       # J from the paper's start at the last evaluation of its budget
+    after: float        # J after the raise (eval.json)
+    latest: dict        # its latest raise record
+    flat: bool | None   # flat at the end after the raise (experiments.rl_vs_ddp.flat_at_end)
+    retrained: bool     # trained again from step 0 (--raise-retrain) in any of its raises
+
+
 def _raised_runs(results: Path):
     """The sweep's raised runs, per learner row of the sweep table (_sweep_learner_runs, its order): yields
-    (cell label, learner, row, raised) with `raised` a list of (seed label with its raise marks, J from the
-    paper's start at the last evaluation of its budget, J after the raise, the latest raise record, flat after,
-    trained again at least once) over the row's raised seeds. The J "at the budget" is the run's curve
+    (cell label, learner, row, raised) with `raised` the row's raised seeds as Raised records. The J "at the budget" is the run's curve
     (evaluations.npz) at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J (raise.J_before). A run raised a second time shows its latest raise."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
@@ -275,9 +283,9 @@ def _raised_runs(results: Path):
                 before = [J for t, J in _curve(run).items() if t <= latest["from"]]
             marks = _raise_marks(chain)
             label = seed + (f" ({marks})" if marks else "")
-            done.append((label, before[-1], -record["fixed_start"]["return_mean"], latest,
-                         flat_at_end(run, up_to=int(record["train"]["timesteps"])),
-                         any(r.get("retrained", False) for r in chain)))
+            done.append(Raised(label, before[-1], -record["fixed_start"]["return_mean"], latest,
+                               flat_at_end(run, up_to=int(record["train"]["timesteps"])),
+                               any(r.get("retrained", False) for r in chain)))
         yield cell, learner, row, done
 
 
@@ -295,11 +303,11 @@ def raises(results: Path) -> str:
         if not done:
             continue
         spans = [f"{_steps(a)} → {_steps(b)}"   # the budgets, in step order (a run raised twice: its latest)
-                 for a, b in sorted({(round(r['from'], -5), r['to']) for _, _, _, r, _, _ in done})]
+                 for a, b in sorted({(round(r.latest['from'], -5), r.latest['to']) for r in done})]
         cell, last = ("" if cell == last else cell), cell   # a cell named on its first row only
         lines.append(f"| {cell} | {learner} | {len(done)} of {len(row['J_fixed_by_seed'])} | {', '.join(spans)} | "
-                     + ", ".join(f"{s}: {b:.3g} → {a:.3g}" for s, b, a, *_ in done)
-                     + f" | {sum(a < b for _, b, a, *_ in done)} | {sum(f is True for *_, f, _ in done)} |")
+                     + ", ".join(f"{r.label}: {r.before:.3g} → {r.after:.3g}" for r in done)
+                     + f" | {sum(r.after < r.before for r in done)} | {sum(r.flat is True for r in done)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -313,9 +321,9 @@ def raises_summary(results: Path, tol: float = STAY_PUT_TOL) -> str:
     for cell, learner, row, done in _raised_runs(results):
         runs += len(row["J_fixed_by_seed"])
         raised += len(done)
-        retrained += sum(again for *_, again in done)
-        lower += sum(a < b for _, b, a, *_ in done)
-        flat_J = [a for _, _, a, _, f, _ in done if f is True]
+        retrained += sum(r.retrained for r in done)
+        lower += sum(r.after < r.before for r in done)
+        flat_J = [r.after for r in done if r.flat is True]
         flat += len(flat_J)
         if flat_J:
             null = _null_cost(row["system"], row["ratio"])
