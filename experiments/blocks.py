@@ -264,8 +264,8 @@ class Raised(NamedTuple):
 
 def _raised_runs(results: Path):
     """The sweep's raised runs, per learner row of the sweep table (_sweep_learner_runs, its order): yields
-    (cell label, learner, row, raised) with `raised` the row's raised seeds as Raised records. The J "at the budget" is the run's curve
-    (evaluations.npz) at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
+    (cell label, learner, row, raised) with `raised` the row's raised seeds as Raised records. The J "at the
+    budget" is the run's curve (evaluations.npz) at or before raise.from; for a run trained again from step 0 with --raise-retrain, the
     replaced run's J (raise.J_before). A run raised a second time shows its latest raise."""
     from experiments.rl_vs_ddp import flat_at_end, raises as raise_chain
 
@@ -326,8 +326,7 @@ def raises_summary(results: Path, tol: float = STAY_PUT_TOL) -> str:
         flat_J = [r.after for r in done if r.flat is True]
         flat += len(flat_J)
         if flat_J:
-            null = _null_cost(row["system"], row["ratio"])
-            still += sum(abs(J / null - 1.0) <= tol for J in flat_J)
+            still += _count_at_null(flat_J, _null_cost(row["system"], row["ratio"]), tol)
     return (f"Of the sweep's {runs} PPO/SAC/TD3/BC-SAC runs, {raised} were raised ({retrained} of them trained again "
             f"from step 0 at least once); {lower} of the {raised} ended lower than at their budget and {flat} are flat "
             f"after, {still} of those {flat} at the cost of the episode that never moves.\n")
@@ -440,10 +439,15 @@ def _null_cost(system: str, ratio: float) -> float:
     return null_episode_cost(env_id, {"w_t_over_w_e": ratio})
 
 
+def _count_at_null(Js, null: float, tol: float = STAY_PUT_TOL) -> int:
+    """How many of the costs `Js` lie within `tol` of `null`, the cost of the episode that never moves."""
+    return sum(abs(J / null - 1.0) <= tol for J in Js)
+
+
 def _at_null(row: dict, null: float, tol: float = STAY_PUT_TOL) -> int:
     """How many of a table row's seeds end from the paper's start within `tol` of `null`, the cost of the
     episode that never moves (J_fixed_by_seed)."""
-    return sum(abs(J / null - 1.0) <= tol for J in row["J_fixed_by_seed"].values())
+    return _count_at_null(row["J_fixed_by_seed"].values(), null, tol)
 
 
 def _never_move(row: dict, null: float, name: str) -> str:
